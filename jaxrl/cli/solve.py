@@ -1,0 +1,129 @@
+"""`jaxrl solve`: solve a tabular MDP exactly and show values and policy."""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import inspect
+import os
+
+import jax
+
+import envs
+from envs import checks
+import jaxrl
+from jaxrl import render
+
+METHODS = {"vi": "value iteration", "qvi": "Q-value iteration",
+           "pi": "policy iteration", "fh": "finite-horizon backward induction"}
+# Defaults the command line fills in for generators whose Python signature has none.
+_CLI_DEFAULTS = {"garnet": {"num_mdps": None, "num_states": 20, "num_actions": 4,
+                            "branching": 5}}
+
+
+def add_parser(sub) -> None:
+  p = sub.add_parser(
+      "solve", help="solve a tabular MDP exactly (VI, QVI, PI, finite horizon)",
+      description="Solve a tabular MDP exactly. Generator parameters go as "
+      "--NAME VALUE or --param NAME=VALUE (e.g. --map_name 8x8 --slippery false). "
+      "With no arguments: the lecture's inventory problem over horizon N = 3.")
+  p.add_argument("--env", default="inventory",
+                 help=f"one of {', '.join(sorted(envs.tabular.GENERATORS))} "
+                 "(a 'tabular/' prefix is accepted)")
+  p.add_argument("--method", default=None, choices=sorted(METHODS),
+                 help="default: fh for inventory, vi otherwise")
+  p.add_argument("--gamma", type=float, default=None, help="override the discount")
+  p.add_argument("--horizon", type=int, default=3, help="N for --method fh")
+  p.add_argument("--tol", type=float, default=1e-6)
+  p.add_argument("--max-iters", type=int, default=10_000)
+  p.add_argument("--seed", type=int, default=0, help="PRNG seed (garnet)")
+  p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
+  p.add_argument("--out", default=os.path.join("jaxrl_out", "solve"),
+                 help="folder for the PNG")
+  p.set_defaults(run=run)
+
+
+def _parse_value(text: str):
+  low = text.lower()
+  if low in ("true", "false"):
+    return low == "true"
+  if low == "none":
+    return None
+  try:
+    return ast.literal_eval(text)
+  except (ValueError, SyntaxError):
+    return text
+
+
+def parse_params(extra: list[str], pairs: list[str]) -> dict:
+  """Raw generator kwargs from leftover '--name value' words and '--param k=v' pairs."""
+  params = {}
+  for pair in pairs:
+    if "=" not in pair:
+      raise ValueError(f"--param expects NAME=VALUE, got {pair!r}")
+    k, v = pair.split("=", 1)
+    params[k.strip().replace("-", "_")] = v
+  i = 0
+  while i < len(extra):
+    word = extra[i]
+    if not word.startswith("--") or word == "--":
+      raise ValueError(f"unexpected argument {word!r}")
+    key, _, val = word[2:].partition("=")
+    if not val:
+      if i + 1 >= len(extra) or extra[i + 1].startswith("--"):
+        raise ValueError(f"parameter --{key} needs a value")
+      val, i = extra[i + 1], i + 1
+    params[key.replace("-", "_")] = val
+    i += 1
+  return params
+
+
+def build_mdp(name: str, params: dict, seed: int) -> envs.TabularMDP:
+  name = name.removeprefix("tabular/")
+  checks.one_of(name, "env", envs.tabular.GENERATORS)
+  fn = envs.tabular.GENERATORS[name]
+  signature = inspect.signature(fn).parameters
+  accepted = [p for p in signature if p != "key"]
+  for key in params:
+    if key not in accepted:
+      raise ValueError(f"unknown parameter {key!r} for env {name!r}"
+                       f"{checks.suggest(key, accepted)}")
+  # Text stays text where the parameter's default is text (e.g. layout "3.5").
+  typed = {k: v if isinstance(signature[k].default, str) else _parse_value(v)
+           for k, v in params.items()}
+  kwargs = {**_CLI_DEFAULTS.get(name, {}), **typed}
+  if name == "garnet":
+    if kwargs.get("num_mdps") is not None:
+      raise ValueError("jaxrl solve shows one MDP; leave num_mdps unset")
+    return fn(jax.random.PRNGKey(seed), **kwargs)
+  return fn(**kwargs)
+
+
+def run(args: argparse.Namespace, extra: list[str]) -> int:
+  mdp = build_mdp(args.env, parse_params(extra, args.param), args.seed)
+  if args.gamma is not None:
+    mdp = mdp.with_gamma(args.gamma)
+  method = args.method or ("fh" if mdp.meta.name == "inventory" else "vi")
+  if method == "fh":
+    res = jaxrl.finite_horizon(mdp, args.horizon)
+  elif method == "pi":
+    res = jaxrl.policy_iteration(mdp, max_iters=args.max_iters)
+  else:
+    solver = jaxrl.value_iteration if method == "vi" else jaxrl.q_value_iteration
+    res = solver(mdp, tol=args.tol, max_iters=args.max_iters)
+  gamma = float(mdp.gamma)
+  head = f"{mdp.meta.name}: {METHODS[method]}, gamma = {gamma:g}"
+  if method == "fh":
+    head += f", horizon N = {args.horizon}"
+  else:
+    head += (f", {int(res.iterations)} iterations, residual {float(res.residual):.2e}"
+             f"{'' if bool(res.converged) else ' (NOT converged)'}")
+  if mdp.meta.cost:
+    head += "  (cost problem: J = -V)"
+  print(head)
+  print(render.text_table(mdp, res, finite=method == "fh"))
+  path = os.path.join(args.out, f"{mdp.meta.name}_{method}.png")
+  render.save_figure(mdp, res, method == "fh", path,
+                     title=head.split("  (")[0].replace(", ", "\n", 1))
+  print(f"\nwrote {path}")
+  return 0

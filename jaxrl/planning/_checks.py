@@ -1,0 +1,72 @@
+"""Eager checks of the solvers' arguments (before anything is traced)."""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+import numpy as np
+
+from envs import TabularMDP, checks
+from envs.mdp import check_probabilities
+
+
+def mdp(m: Any, *, discounted: bool) -> TabularMDP:
+  """Checks `m` is a TabularMDP; with `discounted`, that gamma < 1.
+
+  gamma = 1 is accepted for infinite-horizon solvers only on MDPs with terminal
+  states (episodic, stochastic-shortest-path problems such as Sutton & Barto's
+  Example 4.1), where values stay finite under proper policies.
+  """
+  if not isinstance(m, TabularMDP):
+    raise TypeError(f"expected an envs.TabularMDP, got {type(m).__name__}; build one "
+                    "with TabularMDP.from_dense/from_sparse or envs.tabular")
+  if discounted and checks.is_concrete((m.gamma, m.terminal)):
+    gamma = np.asarray(m.gamma)
+    episodic = np.asarray(m.terminal).any(axis=-1)
+    bad = (gamma >= 1) & ~episodic
+    if bad.any():
+      idx = np.argwhere(bad)[0] if bad.ndim else ()
+      where = f" (MDP {tuple(int(i) for i in idx)} of the batch)" if bad.ndim else ""
+      raise ValueError(f"gamma must lie in [0, 1) for an infinite-horizon solver, got "
+                       f"{float(gamma[tuple(idx)])}{where}; gamma = 1 needs terminal "
+                       "states (or use finite_horizon)")
+  return m
+
+
+def tol_iters(tol: Any, max_iters: Any) -> tuple[Any, int]:
+  checks.positive_float(tol, "tol")
+  return tol, checks.int_at_least(max_iters, "max_iters", 1)
+
+
+def chunk(chunk_size: Optional[int]) -> Optional[int]:
+  return None if chunk_size is None else checks.int_at_least(chunk_size, "chunk_size", 1)
+
+
+def batched_arg(x: Any, name: str, m: TabularMDP, event_shape: tuple) -> np.ndarray:
+  """Checks `x` has shape batch + event_shape or event_shape (then broadcast)."""
+  arr = np.asarray(x)
+  batch = m.batch_shape
+  if arr.shape not in (batch + event_shape, event_shape):
+    raise ValueError(f"{name} must have shape {batch + event_shape} or {event_shape} "
+                     f"for this MDP, got {arr.shape}")
+  return np.broadcast_to(arr, batch + event_shape)
+
+
+def policy(pi: Any, m: TabularMDP) -> np.ndarray:
+  """A deterministic int [..., S] or stochastic [..., S, A] policy, checked."""
+  S, A = m.num_states, m.num_actions
+  arr = np.asarray(pi)
+  if arr.dtype.kind in "iu":
+    arr = batched_arg(arr, "policy", m, (S,))
+    bad = (arr < 0) | (arr >= A)
+    if bad.any():
+      idx = tuple(np.argwhere(bad)[0])
+      raise ValueError(f"policy{list(idx)} = {int(arr[idx])} is not an action in "
+                       f"[0, {A})")
+    return arr
+  if arr.dtype.kind == "f":
+    arr = batched_arg(arr, "policy", m, (S, A))
+    check_probabilities(arr, "policy", m.batch_shape)
+    return arr
+  raise TypeError(f"policy must be int actions [..., S] or float probabilities "
+                  f"[..., S, A], got dtype {arr.dtype}")

@@ -1,0 +1,62 @@
+"""Finite-horizon dynamic programming by backward induction."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any, Optional
+
+import jax
+import jax.numpy as jnp
+
+from envs import TabularMDP, checks
+from jaxrl.planning import _checks
+from jaxrl.planning.bellman import default_chunk, greedy, map_mdps
+from jaxrl.planning.result import DPResult
+
+
+def finite_horizon(mdp: TabularMDP, horizon: int, *, terminal_values: Any = None,
+                   chunk_size: Optional[int] = None) -> DPResult:
+  """Backward induction: J_N = g_N, J_k(x) = max_u [R(x,u) + gamma E J_{k+1}(x')].
+
+  The DP algorithm of the lecture (previous chapter, and the inventory example of
+  section 3.2) with time-varying values and policies; gamma = 1 is allowed.
+  Terminal states are absorbing with zero reward, so J_k there is
+  gamma^(N-k) g_N(x).
+
+  Args:
+    mdp: single or batched TabularMDP (any gamma in [0, 1]).
+    horizon: N >= 1, the number of decisions k = 0..N-1.
+    terminal_values: g_N(x), [..., S] or [S]; default 0.
+    chunk_size: as in `value_iteration`.
+  Returns:
+    DPResult with V [..., N+1, S] (V[..., k, :] = J_k, V[..., N, :] = g_N),
+    Q [..., N, S, A], policy [..., N, S] (mu_k, lowest index on ties),
+    iterations = N, residual 0, converged True.
+  """
+  _checks.mdp(mdp, discounted=False)
+  horizon = checks.int_at_least(horizon, "horizon", 1)
+  S = mdp.num_states
+  if terminal_values is None:
+    g = jnp.zeros(mdp.batch_shape + (S,), mdp.R.dtype)
+  else:
+    g = _checks.batched_arg(terminal_values, "terminal_values", mdp, (S,))
+    if not checks.is_concrete(g) or not jnp.all(jnp.isfinite(jnp.asarray(g))):
+      raise ValueError("terminal_values must be finite numbers")
+    g = jnp.asarray(g, mdp.R.dtype)
+  chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
+  return _finite_horizon(mdp, g, horizon, chunk)
+
+
+@functools.partial(jax.jit, static_argnames=("horizon", "chunk"))
+def _finite_horizon(mdp, terminal_values, horizon, chunk):
+  def solve(m, g):
+    def stage(V_next, _):
+      Q = m.q_values(V_next)
+      V = jnp.max(Q, axis=-1)
+      return V, (V, Q, greedy(Q))
+
+    _, (V, Q, pol) = jax.lax.scan(stage, g, None, length=horizon, reverse=True)
+    V = jnp.concatenate([V, g[None]], axis=0)
+    n = jnp.int32(horizon)
+    return DPResult(V, Q, pol, n, jnp.zeros((), m.R.dtype), jnp.bool_(True))
+  return map_mdps(solve, mdp, terminal_values, chunk_size=chunk)

@@ -1,0 +1,88 @@
+"""Value iteration and Q-value iteration (lecture notes, sections 3.2 and 3.1.2)."""
+
+from __future__ import annotations
+
+import functools
+from typing import Optional
+
+import jax
+import jax.numpy as jnp
+
+from envs import TabularMDP
+from jaxrl.planning import _checks
+from jaxrl.planning.bellman import default_chunk, greedy, map_mdps
+from jaxrl.planning.result import DPResult
+
+
+def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_000,
+                    chunk_size: Optional[int] = None) -> DPResult:
+  """Value iteration: V_{k+1}(x) = max_u [R(x,u) + gamma sum_x' p(x'|x,u) V_k(x')].
+
+  Lecture notes, Bellman equation (3.8) iterated from V_0 = 0 until
+  ``max_x |V_{k+1}(x) - V_k(x)| <= tol`` (then ``||V - V*|| <= tol gamma/(1-gamma)``)
+  or `max_iters` sweeps. Each MDP of a batch stops on its own.
+
+  Args:
+    mdp: a single or batched TabularMDP, dense or sparse, gamma < 1 (or = 1 with
+      terminal states).
+    tol: stopping threshold on the sup-norm change of V (> 0). In float32, values
+      of magnitude M cannot change by less than about M * 6e-8.
+    max_iters: most sweeps.
+    chunk_size: MDPs of a batch vmapped together (default: as many as fit in
+      about 1 MiB, see `bellman.map_mdps`). Results do not depend on it.
+  Returns:
+    DPResult: V [..., S] (the last iterate), Q [..., S, A] (one backup of V),
+    greedy policy [..., S] (lowest index on ties), iterations, residual, converged.
+  """
+  _checks.mdp(mdp, discounted=True)
+  tol, max_iters = _checks.tol_iters(tol, max_iters)
+  chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
+  return _value_iteration(mdp, jnp.asarray(tol, mdp.R.dtype), max_iters, chunk)
+
+
+def q_value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_000,
+                      chunk_size: Optional[int] = None) -> DPResult:
+  """Q-value iteration: Q_{k+1}(x,u) = R(x,u) + gamma sum p(x'|x,u) max_u' Q_k(x',u').
+
+  The Q form of the Bellman optimality equation in the lecture notes (3.1.2),
+  iterated from Q_0 = 0 until the sup-norm change of Q is <= tol. Arguments and
+  result as in `value_iteration`, with V = max_u Q.
+  """
+  _checks.mdp(mdp, discounted=True)
+  tol, max_iters = _checks.tol_iters(tol, max_iters)
+  chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
+  return _q_value_iteration(mdp, jnp.asarray(tol, mdp.R.dtype), max_iters, chunk)
+
+
+def _iterate(backup, x0, tol, max_iters):
+  """Runs x <- backup(x) until the sup-norm change is <= tol or max_iters sweeps."""
+  def cond(carry):
+    i, _, res = carry
+    return (i < max_iters) & (res > tol)
+
+  def body(carry):
+    i, x, _ = carry
+    x_new = backup(x)
+    return i + 1, x_new, jnp.max(jnp.abs(x_new - x))
+
+  init = (jnp.int32(0), x0, jnp.asarray(jnp.inf, x0.dtype))
+  return jax.lax.while_loop(cond, body, init)
+
+
+@functools.partial(jax.jit, static_argnames=("chunk",))
+def _value_iteration(mdp, tol, max_iters, chunk):
+  def solve(m):
+    V0 = jnp.zeros(m.num_states, m.R.dtype)
+    i, V, res = _iterate(lambda V: jnp.max(m.q_values(V), axis=-1), V0, tol, max_iters)
+    Q = m.q_values(V)
+    return DPResult(V, Q, greedy(Q), i, res, res <= tol)
+  return map_mdps(solve, mdp, chunk_size=chunk)
+
+
+@functools.partial(jax.jit, static_argnames=("chunk",))
+def _q_value_iteration(mdp, tol, max_iters, chunk):
+  def solve(m):
+    Q0 = jnp.zeros(m.R.shape, m.R.dtype)
+    i, Q, res = _iterate(lambda Q: m.q_values(jnp.max(Q, axis=-1)), Q0, tol, max_iters)
+    return DPResult(jnp.max(Q, axis=-1), Q, greedy(Q), i, res, res <= tol)
+  return map_mdps(solve, mdp, chunk_size=chunk)
