@@ -46,7 +46,7 @@ def float_in_range(value: Any, name: str, low: float, high: float, *,
     idx = np.argwhere(bad)[0]
     where = f"[{', '.join(map(str, idx))}]" if arr.ndim else ""
     shown = arr[tuple(idx)] if arr.ndim else arr
-    interval = f"{'(' if low_open else '['}{low}, {high}{')' if high_open else ']'}"
+    interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
     raise ValueError(f"{name}{where} must lie in {interval}, got {float(shown)!r}")
   return value
 

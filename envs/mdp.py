@@ -147,7 +147,7 @@ class TabularMDP:
       raise ValueError(f"branching={K} is smaller than the largest row support "
                        f"{int(nnz.max())}")
     # Stable sort puts the nonzero entries first, in state order.
-    order = np.argsort(-(P > 0), axis=-1, kind="stable")[..., :K]
+    order = np.argsort(~(P > 0), axis=-1, kind="stable")[..., :K]
     probs = np.take_along_axis(P, order, axis=-1)
     return self.replace(P=None, next_states=jnp.asarray(order, jnp.int32),
                         probs=jnp.asarray(probs, self.R.dtype))

@@ -16,7 +16,7 @@ def chain(num_states: int = 6, *, gamma: float = 0.95, left_reward: float = 0.00
   moves left, and pays ``left_reward`` at state 0), action 1 swims RIGHT (against
   it): in the middle it moves right w.p. 0.35, stays w.p. 0.6, drifts left w.p.
   0.05; at state 0 it moves right w.p. 0.6 (stays 0.4); at state N-1 it stays
-  w.p. 0.6 (and is paid ``right_reward``) or drifts left w.p. 0.4. Start at 0.
+  w.p. 0.6 or drifts left w.p. 0.4, and pays ``right_reward``. Start at 0.
   Dithering exploration keeps collecting the small left reward; the optimum is to
   swim right all the way.
   """
@@ -29,7 +29,7 @@ def chain(num_states: int = 6, *, gamma: float = 0.95, left_reward: float = 0.00
       P[x, 1, 0], P[x, 1, 1] = 0.4, 0.6
     elif x == N - 1:
       P[x, 1, x - 1], P[x, 1, x] = 0.4, 0.6
-      R[x, 1] = 0.6 * right_reward
+      R[x, 1] = right_reward
     else:
       P[x, 1, x - 1], P[x, 1, x], P[x, 1, x + 1] = 0.05, 0.6, 0.35
   R[0, 0] = left_reward

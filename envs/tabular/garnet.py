@@ -53,12 +53,26 @@ def garnet(key: chex.PRNGKey, num_mdps: Optional[int], num_states: int,
   return TabularMDP.from_dense(P, R, gamma, meta=meta)
 
 
+# Above this many (B*S*A*S) scores, successors are drawn without the dense sort.
+_DENSE_DRAW_LIMIT = 1 << 26
+
+
 @functools.partial(jax.jit, static_argnums=(1, 2, 3, 4))
 def _draw(key, B, S, A, K):
   k_succ, k_prob, k_rew = jax.random.split(key, 3)
-  # K distinct successors per (x, u): the K smallest of S uniforms.
-  scores = jax.random.uniform(k_succ, (B, S, A, S))
-  ns = jnp.argsort(scores, axis=-1)[..., :K].astype(jnp.int32)
+  if B * S * A * S <= _DENSE_DRAW_LIMIT:
+    # K distinct successors per (x, u), uniform over K-subsets: the K smallest of
+    # S uniforms.
+    scores = jax.random.uniform(k_succ, (B, S, A, S))
+    ns = jnp.argsort(scores, axis=-1)[..., :K]
+  else:
+    # Large S (e.g. 10^6 states): sorted draws y_1 <= .. <= y_K from [0, S-K] plus
+    # their rank are K distinct states in O(K) memory per row. Not exactly uniform
+    # over K-subsets (subsets from tied draws are rarer), a deviation of order
+    # K^2 / S that is negligible where this branch runs.
+    y = jnp.sort(jax.random.randint(k_succ, (B, S, A, K), 0, S - K + 1), axis=-1)
+    ns = y + jnp.arange(K)
+  ns = ns.astype(jnp.int32)
   probs = jax.random.dirichlet(k_prob, jnp.ones(K), (B, S, A))
   R = jax.random.uniform(k_rew, (B, S, A))
   return ns, probs, R

@@ -61,7 +61,7 @@ def policy(pi: Any, m: TabularMDP) -> np.ndarray:
     bad = (arr < 0) | (arr >= A)
     if bad.any():
       idx = tuple(np.argwhere(bad)[0])
-      raise ValueError(f"policy{list(idx)} = {int(arr[idx])} is not an action in "
+      raise ValueError(f"policy{[int(i) for i in idx]} = {int(arr[idx])} is not an action in "
                        f"[0, {A})")
     return arr
   if arr.dtype.kind == "f":

@@ -86,7 +86,7 @@ def policy_iteration(mdp: TabularMDP, *, max_iters: int = 1_000,
 
 
 def _evaluate(m: TabularMDP, pi, tol, max_iters, method):
-  """V^pi for one MDP and a policy table pi [S, A]. Returns (V, iterations, residual)."""
+  """V^pi for one MDP and a policy table pi [S, A]: (iterations, V, residual, ok)."""
   R_pi = jnp.sum(pi * m.R, axis=-1)
 
   def backup(V):
@@ -104,17 +104,15 @@ def _evaluate(m: TabularMDP, pi, tol, max_iters, method):
   # Terminal rows become V(x) = 0: (I - P_pi) is singular there when gamma = 1.
   A = jnp.where(m.terminal[:, None], eye, eye - m.gamma * P_pi)
   V = jnp.linalg.solve(A, jnp.where(m.terminal, 0.0, R_pi))
-  return jnp.int32(1), V, jnp.max(jnp.abs(backup(V) - V))
+  res = jnp.max(jnp.abs(backup(V) - V))
+  return jnp.int32(1), V, res, jnp.isfinite(res)
 
 
 @functools.partial(jax.jit, static_argnames=("method", "chunk"))
 def _policy_evaluation(mdp, policy, tol, max_iters, method, chunk):
   def solve(m, pol):
     pi = policy_table(pol, m.num_actions, m.R.dtype)
-    i, V, res = _evaluate(m, pi, tol, max_iters, method)
-    ok = res <= (tol if method == "iterative" else jnp.inf)
-    if method == "exact":
-      ok = jnp.isfinite(res)
+    i, V, res, ok = _evaluate(m, pi, tol, max_iters, method)
     return DPResult(V, m.q_values(V), pol, i, res, ok)
   return map_mdps(solve, mdp, policy, chunk_size=chunk)
 

@@ -25,8 +25,9 @@ def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_0
   Args:
     mdp: a single or batched TabularMDP, dense or sparse, gamma < 1 (or = 1 with
       terminal states).
-    tol: stopping threshold on the sup-norm change of V (> 0). In float32, values
-      of magnitude M cannot change by less than about M * 6e-8.
+    tol: stopping threshold on the sup-norm change of V (> 0). It is floored at
+      4 float-eps times max|V| (float32: about 5e-7 |V|), the smallest change
+      rounding can resolve, so a tol below the precision still terminates.
     max_iters: most sweeps.
     chunk_size: MDPs of a batch vmapped together (default: as many as fit in
       about 1 MiB, see `bellman.map_mdps`). Results do not depend on it.
@@ -54,11 +55,22 @@ def q_value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10
   return _q_value_iteration(mdp, jnp.asarray(tol, mdp.R.dtype), max_iters, chunk)
 
 
+def rounding_floor(x):
+  """The smallest sup-norm change that float rounding lets `x` resolve."""
+  return 4 * jnp.finfo(x.dtype).eps * jnp.max(jnp.abs(x))
+
+
 def _iterate(backup, x0, tol, max_iters):
-  """Runs x <- backup(x) until the sup-norm change is <= tol or max_iters sweeps."""
+  """Runs x <- backup(x) until the sup-norm change is <= tol or max_iters sweeps.
+
+  The threshold is floored at a few float-epsilons of the values' magnitude: below
+  that the change is rounding noise (float32 values near 17 cannot move by less
+  than 2e-6), and waiting for it would run to max_iters.
+  Returns (iterations, x, residual, converged).
+  """
   def cond(carry):
-    i, _, res = carry
-    return (i < max_iters) & (res > tol)
+    i, x, res = carry
+    return (i < max_iters) & (res > jnp.maximum(tol, rounding_floor(x)))
 
   def body(carry):
     i, x, _ = carry
@@ -66,16 +78,18 @@ def _iterate(backup, x0, tol, max_iters):
     return i + 1, x_new, jnp.max(jnp.abs(x_new - x))
 
   init = (jnp.int32(0), x0, jnp.asarray(jnp.inf, x0.dtype))
-  return jax.lax.while_loop(cond, body, init)
+  i, x, res = jax.lax.while_loop(cond, body, init)
+  return i, x, res, res <= jnp.maximum(tol, rounding_floor(x))
 
 
 @functools.partial(jax.jit, static_argnames=("chunk",))
 def _value_iteration(mdp, tol, max_iters, chunk):
   def solve(m):
     V0 = jnp.zeros(m.num_states, m.R.dtype)
-    i, V, res = _iterate(lambda V: jnp.max(m.q_values(V), axis=-1), V0, tol, max_iters)
+    i, V, res, ok = _iterate(lambda V: jnp.max(m.q_values(V), axis=-1), V0, tol,
+                             max_iters)
     Q = m.q_values(V)
-    return DPResult(V, Q, greedy(Q), i, res, res <= tol)
+    return DPResult(V, Q, greedy(Q), i, res, ok)
   return map_mdps(solve, mdp, chunk_size=chunk)
 
 
@@ -83,6 +97,7 @@ def _value_iteration(mdp, tol, max_iters, chunk):
 def _q_value_iteration(mdp, tol, max_iters, chunk):
   def solve(m):
     Q0 = jnp.zeros(m.R.shape, m.R.dtype)
-    i, Q, res = _iterate(lambda Q: m.q_values(jnp.max(Q, axis=-1)), Q0, tol, max_iters)
-    return DPResult(jnp.max(Q, axis=-1), Q, greedy(Q), i, res, res <= tol)
+    i, Q, res, ok = _iterate(lambda Q: m.q_values(jnp.max(Q, axis=-1)), Q0, tol,
+                             max_iters)
+    return DPResult(jnp.max(Q, axis=-1), Q, greedy(Q), i, res, ok)
   return map_mdps(solve, mdp, chunk_size=chunk)
