@@ -11,9 +11,9 @@ import jax.numpy as jnp
 
 from envs import TabularMDP
 
-# Bytes of model one chunk of vmapped MDPs may hold: about one core's L2, so that a
+# Bytes of model one chunk of vmapped MDPs may hold: well inside one core's L2, so a
 # chunk stays in cache while it iterates to convergence (see `map_mdps`).
-CHUNK_BYTES = 1 << 20
+CHUNK_BYTES = 3 << 18  # 768 KiB; measured best for S=50, A=4 garnets here
 
 
 def greedy(q: chex.Array, tie_tol: Optional[float] = None) -> chex.Array:

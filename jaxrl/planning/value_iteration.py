@@ -30,7 +30,7 @@ def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_0
       rounding can resolve, so a tol below the precision still terminates.
     max_iters: most sweeps.
     chunk_size: MDPs of a batch vmapped together (default: as many as fit in
-      about 1 MiB, see `bellman.map_mdps`). Results do not depend on it.
+      about 768 KiB, see `bellman.map_mdps`). Results do not depend on it.
   Returns:
     DPResult: V [..., S] (the last iterate), Q [..., S, A] (one backup of V),
     greedy policy [..., S] (lowest index on ties), iterations, residual, converged.

@@ -1,0 +1,1 @@
+"""jaxrl's benchmark suites (run with ``python -m benchmarks``)."""

@@ -1,0 +1,85 @@
+"""Timing, machine description and result files shared by the suites."""
+
+from __future__ import annotations
+
+import datetime
+import importlib.metadata
+import json
+import os
+import platform
+import socket
+import statistics
+import time
+from typing import Any, Callable
+
+import jax
+import numpy as np
+
+
+def timeit(fn: Callable[[], Any], *, reps: int = 5, warmup: int = 1) -> dict:
+  """Median wall time of `fn()` (blocked until ready) after `warmup` calls.
+
+  Returns {"median_s", "min_s", "max_s", "reps", "first_s"}; first_s is the
+  first warm-up call, which includes compilation.
+  """
+  first = None
+  for i in range(warmup):
+    t = time.perf_counter()
+    jax.block_until_ready(fn())
+    if i == 0:
+      first = time.perf_counter() - t
+  times = []
+  for _ in range(reps):
+    t = time.perf_counter()
+    jax.block_until_ready(fn())
+    times.append(time.perf_counter() - t)
+  return {"median_s": statistics.median(times), "min_s": min(times),
+          "max_s": max(times), "reps": reps, "first_s": first}
+
+
+def machine() -> dict:
+  """What the figures were measured on."""
+  cpu = platform.processor()
+  try:
+    with open("/proc/cpuinfo") as f:
+      cpu = next(l.split(":", 1)[1].strip() for l in f if l.startswith("model name"))
+  except (OSError, StopIteration):
+    pass
+  mem = None
+  try:
+    with open("/proc/meminfo") as f:
+      mem = int(next(l.split()[1] for l in f if l.startswith("MemTotal"))) / 2**20
+  except (OSError, StopIteration):
+    pass
+  versions = {"python": platform.python_version()}
+  for dist in ("jax", "jaxlib", "numpy", "brax", "flax", "optax", "gymnax", "mujoco",
+               "mujoco-mjx", "pymdptoolbox"):
+    try:
+      versions[dist] = importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+      versions[dist] = None
+  return {"host": socket.gethostname(), "cpu": cpu, "cores": os.cpu_count(),
+          "memory_gib": round(mem, 1) if mem else None, "versions": versions,
+          "devices": [str(d) for d in jax.devices()],
+          "date": datetime.datetime.now().isoformat(timespec="seconds")}
+
+
+def peak_rss_gib() -> float:
+  """Peak resident memory of this process so far."""
+  import resource  # pylint: disable=import-outside-toplevel
+  return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+
+
+def write_json(path: str, data: dict) -> str:
+  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+  with open(path, "w") as f:
+    json.dump(data, f, indent=2, default=float)
+  return path
+
+
+def table(rows: list[dict], columns: list[str]) -> str:
+  """A Markdown table of `rows` restricted to `columns`."""
+  fmt = lambda v: f"{v:.4g}" if isinstance(v, float) else str(v)
+  out = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+  out += ["| " + " | ".join(fmt(r.get(c, "")) for c in columns) + " |" for r in rows]
+  return "\n".join(out)
