@@ -66,6 +66,9 @@ class TabularMDP:
     P: dense transition model p(x' | x, u) or None    # [..., S, A, S]
     next_states: sparse successor indices or None     # [..., S, A, K] int32
     probs: sparse successor probabilities or None     # [..., S, A, K]
+    R_next: reward of each successor, or None (then R(x, u) is paid whatever the
+      successor); samplers (`envs.from_mdp`) pay it, solvers use R
+                                                      # [..., S, A, S] or [..., S, A, K]
     meta: static description (not a pytree leaf)
 
   The dataclass constructor does no checking (it is also called by JAX when it
@@ -78,6 +81,7 @@ class TabularMDP:
   P: Optional[chex.Array] = None
   next_states: Optional[chex.Array] = None
   probs: Optional[chex.Array] = None
+  R_next: Optional[chex.Array] = None
   meta: MDPMeta = struct.field(pytree_node=False, default=MDPMeta())
 
   # ---------------------------------------------------------------- shapes
@@ -134,7 +138,11 @@ class TabularMDP:
     S = self.num_states
     onehot = jax.nn.one_hot(self.next_states, S, dtype=self.probs.dtype)
     P = jnp.einsum("...k,...ky->...y", self.probs, onehot)
-    return self.replace(P=P, next_states=None, probs=None)
+    R_next = None
+    if self.R_next is not None:  # probability-weighted reward of merged successors
+      mass = jnp.einsum("...k,...ky->...y", self.probs * self.R_next, onehot)
+      R_next = jnp.where(P > 0, mass / jnp.where(P > 0, P, 1), 0.0)
+    return self.replace(P=P, next_states=None, probs=None, R_next=R_next)
 
   def to_sparse(self, branching: Optional[int] = None) -> "TabularMDP":
     """The same MDP in sparse form, K = the largest row support (eager)."""
@@ -149,8 +157,10 @@ class TabularMDP:
     # Stable sort puts the nonzero entries first, in state order.
     order = np.argsort(~(P > 0), axis=-1, kind="stable")[..., :K]
     probs = np.take_along_axis(P, order, axis=-1)
+    R_next = None if self.R_next is None else jnp.asarray(
+        np.take_along_axis(np.asarray(self.R_next), order, axis=-1), self.R.dtype)
     return self.replace(P=None, next_states=jnp.asarray(order, jnp.int32),
-                        probs=jnp.asarray(probs, self.R.dtype))
+                        probs=jnp.asarray(probs, self.R.dtype), R_next=R_next)
 
   def with_gamma(self, gamma: Any) -> "TabularMDP":
     """A copy with another discount, checked to lie in [0, 1]."""
@@ -187,16 +197,10 @@ class TabularMDP:
       raise ValueError(f"P must have shape [..., S, A, S]: its last axis has "
                        f"{S2} entries but it has {S} states (shape {P.shape})")
     check_probabilities(P, "P", batch)
-    R = _float_array(R, "R")
-    if R.shape == batch + (S, A, S):
-      _check_finite(R, "R", batch)
-      R = np.einsum("...xuy,...xuy->...xu", P, R)
-    elif R.shape != batch + (S, A):
-      raise ValueError(f"R must have shape {batch + (S, A)} (or {batch + (S, A, S)}) "
-                       f"to match P of shape {P.shape}, got {R.shape}")
+    R, R_next = _reward(R, P, batch, S, A, S)
     terminal, initial = _terminal_initial(terminal, initial, batch, S)
-    P, R = _absorb_dense(P, R, terminal)
-    return cls._build(R, gamma, terminal, initial, meta, P=P)
+    P, R, R_next = _absorb(P, R, R_next, terminal, dense=True)
+    return cls._build(R, gamma, terminal, initial, meta, P=P, R_next=R_next)
 
   @classmethod
   def from_sparse(cls, next_states: Any, probs: Any, R: Any, gamma: Any, *,
@@ -231,16 +235,11 @@ class TabularMDP:
       raise ValueError(f"next_states{_where(idx, batch, ('x', 'u', 'k'))} = "
                        f"{int(ns[idx])} is out of range [0, {S})")
     check_probabilities(probs, "probs", batch)
-    R = _float_array(R, "R")
-    if R.shape == batch + (S, A, K):
-      _check_finite(R, "R", batch)
-      R = np.sum(probs * R, axis=-1)
-    elif R.shape != batch + (S, A):
-      raise ValueError(f"R must have shape {batch + (S, A)} (or {batch + (S, A, K)}) "
-                       f"to match probs of shape {probs.shape}, got {R.shape}")
+    R, R_next = _reward(R, probs, batch, S, A, K)
     terminal, initial = _terminal_initial(terminal, initial, batch, S)
-    ns, probs, R = _absorb_sparse(ns.astype(np.int32), probs, R, terminal)
-    return cls._build(R, gamma, terminal, initial, meta,
+    (ns, probs), R, R_next = _absorb((ns.astype(np.int32), probs), R, R_next, terminal,
+                                     dense=False)
+    return cls._build(R, gamma, terminal, initial, meta, R_next=R_next,
                       next_states=jnp.asarray(ns, jnp.int32), probs=probs)
 
   @classmethod
@@ -249,7 +248,7 @@ class TabularMDP:
     _check_finite(R, "R", batch)
     gamma = np.broadcast_to(_check_gamma(gamma, batch), batch)
     dtype = jnp.asarray(np.zeros((), R.dtype)).dtype  # float32 unless x64 is on
-    model = {k: (v if k == "next_states" else jnp.asarray(v, dtype))
+    model = {k: (v if k == "next_states" or v is None else jnp.asarray(v, dtype))
              for k, v in model.items()}
     return cls(R=jnp.asarray(R, dtype), gamma=jnp.asarray(gamma, dtype),
                terminal=jnp.asarray(terminal, bool), initial=jnp.asarray(initial, dtype),
@@ -362,23 +361,35 @@ def _terminal_initial(terminal, initial, batch, S):
   return terminal, initial
 
 
-def _absorb_dense(P, R, terminal):
-  if not terminal.any():
-    return P, R
-  P, R = P.copy(), R.copy()
-  S = P.shape[-1]
-  P[terminal] = np.eye(S, dtype=P.dtype)[np.nonzero(terminal)[-1]][:, None, :]
-  R[terminal] = 0.0
-  return P, R
+def _reward(R, probs, batch, S, A, K):
+  """(R [..., S, A], R_next or None) from R(x,u) or per-successor R(x,u,y|k)."""
+  R = _float_array(R, "R")
+  if R.shape == batch + (S, A, K):
+    _check_finite(R, "R", batch)
+    return np.sum(probs * R, axis=-1), R
+  if R.shape != batch + (S, A):
+    raise ValueError(f"R must have shape {batch + (S, A)} (or {batch + (S, A, K)}) "
+                     f"to match the transition model of shape {probs.shape}, "
+                     f"got {R.shape}")
+  return R, None
 
 
-def _absorb_sparse(ns, probs, R, terminal):
+def _absorb(model, R, R_next, terminal, *, dense):
+  """Replaces terminal rows by zero-reward self-loops (copies; inputs untouched)."""
   if not terminal.any():
-    return ns, probs, R
-  ns, probs, R = ns.copy(), probs.copy(), R.copy()
+    return model, R, R_next
   states = np.nonzero(terminal)[-1]
+  R = R.copy()
+  R[terminal] = 0.0
+  if R_next is not None:
+    R_next = R_next.copy()
+    R_next[terminal] = 0.0
+  if dense:
+    P = model.copy()
+    P[terminal] = np.eye(P.shape[-1], dtype=P.dtype)[states][:, None, :]
+    return P, R, R_next
+  ns, probs = model[0].copy(), model[1].copy()
   ns[terminal] = states[:, None, None]
   probs[terminal] = 0.0
   probs[terminal, :, 0] = 1.0
-  R[terminal] = 0.0
-  return ns, probs, R
+  return (ns, probs), R, R_next

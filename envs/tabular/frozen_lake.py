@@ -46,7 +46,9 @@ def frozen_lake(map_name: str = "4x4", slippery: bool = True, *,
   S, A = H * W, 4
   fail = (1.0 - success_rate) / 2.0
   P = np.zeros((S, A, S))
-  R = np.zeros((S, A))
+  # The reward depends on the cell entered only: R(x, u, y) = reward of y.
+  cell_reward = np.array([reward_schedule["GHF".index(desc[y // W][y % W].replace(
+      "S", "F"))] for y in range(S)], float)
   terminal = np.array([desc[s // W][s % W] in "GH" for s in range(S)])
   for s in range(S):
     if terminal[s]:
@@ -59,11 +61,11 @@ def frozen_lake(map_name: str = "4x4", slippery: bool = True, *,
         rr = min(max(r + _MOVES[b][0], 0), H - 1)
         cc = min(max(c + _MOVES[b][1], 0), W - 1)
         P[s, a, rr * W + cc] += p
-        R[s, a] += p * reward_schedule["GHF".index(desc[rr][cc].replace("S", "F"))]
   P[terminal] = 1.0 / S  # placeholder rows, replaced by from_dense's self-loop
   start = np.array([desc[s // W][s % W] == "S" for s in range(S)], float)
   if not start.any():
     raise ValueError("desc needs an 'S' start cell")
   meta = MDPMeta(name="frozen_lake", grid=desc, action_names=ARROWS)
+  R = np.broadcast_to(cell_reward, (S, A, S))
   return TabularMDP.from_dense(P, R, gamma, terminal=terminal,
                                initial=start / start.sum(), meta=meta)

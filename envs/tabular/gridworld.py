@@ -63,8 +63,12 @@ def gridworld(layout: Union[str, Sequence[str]] = "sutton_barto_3_5", *,
                                              goal_reward, trap_reward)
   S, A = nxt.shape
   onehot = np.eye(S)[nxt]                                    # [S, A, S]
-  P = (1 - noise) * onehot + noise * onehot.mean(axis=1, keepdims=True)
-  R = (1 - noise) * rew + noise * rew.mean(axis=1, keepdims=True)
+  # w[u, b]: probability that action b is executed when u is chosen.
+  w = (1 - noise) * np.eye(A) + noise / A
+  P = np.einsum("ub,xby->xuy", w, onehot)
+  # Reward of each successor: the mean reward of the moves that lead there.
+  mass = np.einsum("ub,xby,xb->xuy", w, onehot, rew)
+  R = np.where(P > 0, mass / np.where(P > 0, P, 1.0), 0.0)
   meta = MDPMeta(name="gridworld", grid=tuple(r.replace("a", ".").replace("b", ".")
                                               for r in rows), action_names=ARROWS)
   return TabularMDP.from_dense(P, R, gamma, terminal=terminal, initial=start, meta=meta)
