@@ -1,10 +1,26 @@
-"""envs: the environment layer of jaxrl (tabular MDPs, and later Brax/gymnax).
+"""envs: the environment layer of jaxrl.
+
+Tabular MDPs and their generators, one functional environment API
+(``reset(key, params)``, ``step(key, state, action, params)``) over tabular MDPs,
+Brax (all backends, MJX included) and gymnax, its wrappers and a registry.
 
 This top-level package is named ``envs`` as the project's layout asks; it is not the
 unrelated PyPI distribution of the same name, which must not be installed beside it.
 """
 
 from envs import tabular
+from envs.core import Environment, Step, check_action
 from envs.mdp import MDPMeta, TabularMDP, stack
+from envs.registry import from_brax, from_gymnax, from_mdp, make, names
+from envs.spaces import Box, Discrete
+from envs.wrappers import (AutoReset, ClipAction, EpisodeStats, NormalizeObservation,
+                           RescaleAction, RunningStats, TimeLimit, VecEnv, Wrapper,
+                           normalize, update_stats)
 
-__all__ = ["MDPMeta", "TabularMDP", "stack", "tabular"]
+__all__ = [
+    "AutoReset", "Box", "ClipAction", "Discrete", "Environment", "EpisodeStats",
+    "MDPMeta", "NormalizeObservation", "RescaleAction", "RunningStats", "Step",
+    "TabularMDP", "TimeLimit", "VecEnv", "Wrapper", "check_action", "from_brax",
+    "from_gymnax", "from_mdp", "make", "names", "normalize", "stack", "tabular",
+    "update_stats",
+]

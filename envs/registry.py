@@ -1,0 +1,140 @@
+"""Environment registry: ``envs.make(name, **kwargs) -> (env, params)``.
+
+Names are ``tabular/<generator>``, ``brax/<env>`` (``backend=`` generalized,
+positional, spring or mjx) and ``gymnax/<env>``. Brax and gymnax are imported only
+when one of their environments is asked for.
+"""
+
+from __future__ import annotations
+
+import inspect
+from typing import Any, Optional
+
+import jax
+
+from envs import checks, tabular
+from envs.brax_env import BACKENDS, BraxEnv
+from envs.core import Environment
+from envs.gymnax_env import GymnaxEnv
+from envs.mdp import TabularMDP
+from envs.tabular_env import TabularEnv
+from envs.wrappers import TimeLimit
+
+# Default episode limits: Gymnasium's for FrozenLake-v1, Brax training's 1000 steps.
+DEFAULT_TABULAR_STEPS = 100
+BRAX_EPISODE_LENGTH = 1000
+
+
+def _brax_names() -> list[str]:
+  from brax import envs as brax_envs  # pylint: disable=import-outside-toplevel
+  return sorted(brax_envs._envs)  # pylint: disable=protected-access
+
+
+def _gymnax_names() -> list[str]:
+  import gymnax  # pylint: disable=import-outside-toplevel
+  return list(gymnax.registered_envs)
+
+
+def names(family: Optional[str] = None) -> list[str]:
+  """Every registered name, or those of one family ("tabular", "brax", "gymnax")."""
+  families = {"tabular": lambda: sorted(tabular.GENERATORS),
+              "brax": _brax_names, "gymnax": _gymnax_names}
+  if family is not None:
+    checks.one_of(family, "env family", families)
+  chosen = [family] if family else list(families)
+  return [f"{f}/{n}" for f in chosen for n in families[f]()]
+
+
+def make(name: str, **kwargs: Any) -> tuple[Environment, Any]:
+  """Builds a registered environment and its default params.
+
+  Args:
+    name: e.g. "tabular/frozen_lake", "brax/ant", "gymnax/CartPole-v1".
+    **kwargs: tabular: generator arguments plus ``observation`` ("index" or
+      "onehot"), ``max_steps`` (time limit, default 100; 200 for the 8x8 frozen
+      lake, as Gymnasium) and ``seed`` (garnet); brax: ``backend`` (default
+      "generalized"), ``episode_length`` (default 1000) and Brax's own
+      environment arguments; gymnax: gymnax.make's arguments.
+  Raises:
+    ValueError: unknown name (with the closest names) or argument.
+  """
+  if not isinstance(name, str) or "/" not in name:
+    raise ValueError(f"unknown environment {name!r}: names look like "
+                     f"'tabular/frozen_lake', 'brax/ant', 'gymnax/CartPole-v1'")
+  family, env_name = name.split("/", 1)
+  builders = {"tabular": _make_tabular, "brax": _make_brax, "gymnax": _make_gymnax}
+  if family not in builders:
+    raise ValueError(f"unknown environment family {family!r}"
+                     f"{checks.suggest(family, builders)}")
+  known = names(family)
+  if name not in known:
+    raise ValueError(f"unknown environment {name!r}{checks.suggest(name, known)}")
+  return builders[family](env_name, dict(kwargs))
+
+
+def _make_tabular(name: str, kw: dict):
+  fn = tabular.GENERATORS[name]
+  observation = kw.pop("observation", "index")
+  default_steps = 200 if name == "frozen_lake" and kw.get("map_name") == "8x8" else \
+      DEFAULT_TABULAR_STEPS
+  max_steps = kw.pop("max_steps", default_steps)
+  accepted = [p for p in inspect.signature(fn).parameters if p != "key"]
+  if name == "garnet":
+    accepted.append("seed")
+  for key in kw:
+    if key not in accepted:
+      raise ValueError(f"unknown argument {key!r} for tabular/{name}"
+                       f"{checks.suggest(key, accepted + ['observation', 'max_steps'])}")
+  if name == "garnet":
+    seed = kw.pop("seed", 0)
+    kw.setdefault("num_mdps", None)
+    for k, v in (("num_states", 20), ("num_actions", 4), ("branching", 5)):
+      kw.setdefault(k, v)
+    mdp = fn(jax.random.PRNGKey(seed), **kw)
+  else:
+    mdp = fn(**kw)
+  return from_mdp(mdp, observation=observation, max_steps=max_steps)
+
+
+def _make_brax(name: str, kw: dict):
+  from brax import envs as brax_envs  # pylint: disable=import-outside-toplevel
+  backend = checks.one_of(kw.pop("backend", "generalized"), "brax backend", BACKENDS)
+  episode_length = kw.pop("episode_length", BRAX_EPISODE_LENGTH)
+  try:
+    env = brax_envs.get_environment(name, backend=backend, **kw)
+  except TypeError as e:
+    raise ValueError(f"brax/{name} rejected its arguments {sorted(kw)}: {e}") from None
+  return from_brax(env, episode_length=episode_length, name=f"{name}")
+
+
+def _make_gymnax(name: str, kw: dict):
+  import gymnax  # pylint: disable=import-outside-toplevel
+  try:
+    env, params = gymnax.make(name, **kw)
+  except TypeError as e:
+    raise ValueError(f"gymnax/{name} rejected its arguments {sorted(kw)}: {e}") from None
+  return from_gymnax(env, params, name=name)
+
+
+def from_mdp(mdp: TabularMDP, *, observation: str = "index",
+             max_steps: Optional[int] = DEFAULT_TABULAR_STEPS):
+  """A user's TabularMDP as an environment (time limit `max_steps`, None for none)."""
+  env = TabularEnv(mdp, observation)
+  if max_steps is not None:
+    env = TimeLimit(env, max_steps)
+  return env, env.default_params()
+
+
+def from_brax(env, *, episode_length: Optional[int] = BRAX_EPISODE_LENGTH,
+              name: str = "custom"):
+  """A user's `brax.envs.Env` as an environment, with a time limit."""
+  wrapped = BraxEnv(env, name)
+  if episode_length is not None:
+    wrapped = TimeLimit(wrapped, episode_length)
+  return wrapped, wrapped.default_params()
+
+
+def from_gymnax(env, params=None, *, name: Optional[str] = None):
+  """A user's gymnax environment (its own time limit applies)."""
+  wrapped = GymnaxEnv(env, params, name)
+  return wrapped, wrapped.default_params()

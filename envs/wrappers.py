@@ -1,0 +1,259 @@
+"""Wrappers, one concern each. They compose around any `Environment`:
+
+    env = NormalizeObservation(EpisodeStats(AutoReset(VecEnv(TimeLimit(base, 1000), 256))))
+
+`VecEnv` vmaps N copies; `AutoReset` and `NormalizeObservation` act on the whole
+batch (one `lax.cond` for resets, one set of normaliser statistics merged across
+the batch).
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from envs import checks
+from envs.core import Environment, Step
+from envs.spaces import Box
+
+
+class Wrapper(Environment):
+  """Delegates everything to `env`; subclasses override what they change."""
+
+  def __init__(self, env: Environment):
+    if not isinstance(env, Environment):
+      raise TypeError(f"{type(self).__name__} wraps an envs.Environment, got "
+                      f"{type(env).__name__}")
+    self.env = env
+    self.batch_shape = env.batch_shape
+
+  @property
+  def name(self) -> str:
+    return f"{type(self).__name__}({self.env.name})"
+
+  @property
+  def unwrapped(self) -> Environment:
+    return self.env.unwrapped if isinstance(self.env, Wrapper) else self.env
+
+  def default_params(self):
+    return self.env.default_params()
+
+  def observation_space(self, params):
+    return self.env.observation_space(params)
+
+  def action_space(self, params):
+    return self.env.action_space(params)
+
+  def _reset(self, key, params):
+    return self.env.reset(key, params)
+
+  def _step(self, key, state, action, params):
+    return self.env.step(key, state, action, params)
+
+
+def _where(mask: chex.Array, a: Any, b: Any) -> Any:
+  """Per-env select of pytrees whose leaves start with mask's batch shape."""
+  def pick(x, y):
+    m = jnp.reshape(mask, mask.shape + (1,) * (jnp.ndim(x) - mask.ndim))
+    return jnp.where(m, x, y)
+  return jax.tree.map(pick, a, b)
+
+
+class VecEnv(Wrapper):
+  """N independent copies under `jax.vmap`; params are shared (not batched)."""
+
+  def __init__(self, env: Environment, num_envs: int):
+    super().__init__(env)
+    self.num_envs = checks.int_at_least(num_envs, "num_envs", 1)
+    self.batch_shape = (self.num_envs,) + env.batch_shape
+
+  def _reset(self, key, params):
+    keys = jax.random.split(key, self.num_envs)
+    return jax.vmap(self.env.reset, (0, None))(keys, params)
+
+  def _step(self, key, state, action, params):
+    keys = jax.random.split(key, self.num_envs)
+    return Step(*jax.vmap(self.env.step, (0, 0, 0, None))(keys, state, action, params))
+
+
+class TimeLimitState(NamedTuple):
+  inner: Any
+  t: chex.Array
+
+
+class TimeLimit(Wrapper):
+  """Sets `truncated` once `max_steps` steps have passed without termination."""
+
+  def __init__(self, env: Environment, max_steps: int):
+    super().__init__(env)
+    self.max_steps = checks.int_at_least(max_steps, "max_steps", 1)
+
+  def _reset(self, key, params):
+    obs, inner = self.env.reset(key, params)
+    return obs, TimeLimitState(inner, jnp.zeros(self.batch_shape, jnp.int32))
+
+  def _step(self, key, state, action, params):
+    out = self.env.step(key, state.inner, action, params)
+    t = state.t + 1
+    truncated = out.truncated | ((t >= self.max_steps) & ~out.terminated)
+    return out._replace(state=TimeLimitState(out.state, t), truncated=truncated)
+
+
+class AutoReset(Wrapper):
+  """Starts a new episode when one ends, from a freshly drawn initial state.
+
+  The observation returned at the step that ends an episode is the first of the
+  next one; the last observation of the finished episode is in
+  ``info["final_obs"]`` (bootstrap from it on truncation). ``terminated`` and
+  ``truncated`` describe the finished episode. On a batch, the reset runs only on
+  steps where some environment finished (one `lax.cond`), with a new key each
+  time: never a cached first state.
+  """
+
+  def _step(self, key, state, action, params):
+    k_step, k_reset = jax.random.split(key)
+    out = self.env.step(k_step, state, action, params)
+    done = out.terminated | out.truncated
+
+    def reset(_):
+      obs0, state0 = self.env.reset(k_reset, params)
+      return _where(done, obs0, out.obs), _where(done, state0, out.state)
+
+    obs, new_state = jax.lax.cond(jnp.any(done), reset, lambda _: (out.obs, out.state),
+                                  None)
+    info = {**out.info, "final_obs": out.obs}
+    return out._replace(obs=obs, state=new_state, info=info)
+
+
+class EpisodeStatsState(NamedTuple):
+  inner: Any
+  episode_return: chex.Array
+  episode_length: chex.Array
+
+
+class EpisodeStats(Wrapper):
+  """Tracks the return and length of the running episode of every env.
+
+  ``info["episode_return"]`` / ``["episode_length"]`` hold, at the step an
+  episode ends, its undiscounted return and length (0 elsewhere);
+  ``info["episode_done"]`` marks those steps.
+  """
+
+  def _reset(self, key, params):
+    obs, inner = self.env.reset(key, params)
+    zeros = jnp.zeros(self.batch_shape)
+    return obs, EpisodeStatsState(inner, zeros, zeros.astype(jnp.int32))
+
+  def _step(self, key, state, action, params):
+    out = self.env.step(key, state.inner, action, params)
+    ret = state.episode_return + out.reward
+    length = state.episode_length + 1
+    done = out.terminated | out.truncated
+    info = {**out.info, "episode_return": jnp.where(done, ret, 0.0),
+            "episode_length": jnp.where(done, length, 0), "episode_done": done}
+    new = EpisodeStatsState(out.state, jnp.where(done, 0.0, ret), jnp.where(done, 0, length))
+    return out._replace(state=new, info=info)
+
+
+class RunningStats(NamedTuple):
+  """Welford statistics of observations: mean, M2 (sum of squared deviations), count."""
+  mean: chex.Array
+  m2: chex.Array
+  count: chex.Array
+
+  @property
+  def var(self) -> chex.Array:
+    return self.m2 / jnp.maximum(self.count, 1.0)
+
+
+def init_stats(shape: tuple) -> RunningStats:
+  return RunningStats(jnp.zeros(shape), jnp.zeros(shape), jnp.zeros(()))
+
+
+def update_stats(stats: RunningStats, batch: chex.Array, num_batch_axes: int) -> RunningStats:
+  """Merges a batch into the statistics (Chan, Golub & LeVeque's parallel update)."""
+  axes = tuple(range(num_batch_axes))
+  x = batch.astype(jnp.float32)
+  n_b = jnp.asarray(float(np.prod([x.shape[i] for i in axes])) if axes else 1.0)
+  mean_b = jnp.mean(x, axis=axes) if axes else x
+  m2_b = jnp.sum((x - mean_b) ** 2, axis=axes) if axes else jnp.zeros_like(x)
+  n = stats.count + n_b
+  delta = mean_b - stats.mean
+  mean = stats.mean + delta * n_b / n
+  m2 = stats.m2 + m2_b + delta ** 2 * stats.count * n_b / n
+  return RunningStats(mean, m2, n)
+
+
+def normalize(obs: chex.Array, stats: RunningStats, clip: float = 10.0,
+              eps: float = 1e-8) -> chex.Array:
+  """(obs - mean) / sqrt(var + eps), clipped to [-clip, clip]."""
+  z = (obs.astype(jnp.float32) - stats.mean) / jnp.sqrt(stats.var + eps)
+  return jnp.clip(z, -clip, clip)
+
+
+class NormalizeState(NamedTuple):
+  inner: Any
+  stats: RunningStats
+
+
+class NormalizeObservation(Wrapper):
+  """Normalises observations by running mean and variance, merged across the batch.
+
+  The statistics are part of the state (a checkpoint carries them) and are
+  updated with every batch of observations (after reset, and after each step);
+  ``info["final_obs"]`` is normalised with the same statistics. A policy applies
+  them with `normalize(obs, state.stats)`.
+  """
+
+  def __init__(self, env: Environment, clip: float = 10.0, eps: float = 1e-8):
+    super().__init__(env)
+    self.clip = checks.positive_float(clip, "clip")
+    self.eps = checks.positive_float(eps, "eps")
+
+  def _reset(self, key, params):
+    obs, inner = self.env.reset(key, params)
+    stats = update_stats(init_stats(self.observation_space(params).shape), obs,
+                         len(self.batch_shape))
+    return normalize(obs, stats, self.clip, self.eps), NormalizeState(inner, stats)
+
+  def _step(self, key, state, action, params):
+    out = self.env.step(key, state.inner, action, params)
+    stats = update_stats(state.stats, out.obs, len(self.batch_shape))
+    info = dict(out.info)
+    if "final_obs" in info:
+      info["final_obs"] = normalize(info["final_obs"], stats, self.clip, self.eps)
+    return out._replace(obs=normalize(out.obs, stats, self.clip, self.eps),
+                        state=NormalizeState(out.state, stats), info=info)
+
+
+class ClipAction(Wrapper):
+  """Clips Box actions to the action space's bounds."""
+
+  def _step(self, key, state, action, params):
+    space = self.env.action_space(params)
+    return self.env.step(key, state, jnp.clip(action, space.low, space.high), params)
+
+
+class RescaleAction(Wrapper):
+  """Exposes a Box action space [low, high] mapped linearly onto the env's bounds."""
+
+  def __init__(self, env: Environment, low: float = -1.0, high: float = 1.0):
+    super().__init__(env)
+    space = env.action_space(env.default_params())
+    if not isinstance(space, Box) or not space.bounded:
+      raise ValueError(f"RescaleAction needs a bounded Box action space, got {space}")
+    if not low < high:
+      raise ValueError(f"RescaleAction needs low < high, got {low}, {high}")
+    self.low, self.high = float(low), float(high)
+
+  def action_space(self, params):
+    return Box(self.low, self.high, self.env.action_space(params).shape)
+
+  def _step(self, key, state, action, params):
+    inner = self.env.action_space(params)
+    frac = (jnp.clip(action, self.low, self.high) - self.low) / (self.high - self.low)
+    return self.env.step(key, state, inner.low + frac * (inner.high - inner.low), params)
