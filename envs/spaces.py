@@ -39,25 +39,39 @@ class Box:
   dtype: Any = jnp.float32
 
   def __post_init__(self):
-    object.__setattr__(self, "low", np.broadcast_to(np.asarray(self.low, np.float32),
-                                                   self.shape))
-    object.__setattr__(self, "high", np.broadcast_to(np.asarray(self.high, np.float32),
-                                                    self.shape))
+    object.__setattr__(self, "shape", tuple(self.shape))
+    for name in ("low", "high"):
+      value = getattr(self, name)
+      # Bounds read from traced params (gymnax) stay JAX arrays; else numpy.
+      arr = jnp.broadcast_to(jnp.asarray(value, jnp.float32), self.shape) \
+          if isinstance(value, jax.core.Tracer) else \
+          np.broadcast_to(np.asarray(value, np.float32), self.shape)
+      object.__setattr__(self, name, arr)
 
   def __hash__(self):
-    return hash((self.shape, self.low.tobytes(), self.high.tobytes()))
+    return hash(self.shape)
 
   def __eq__(self, other):
-    return (isinstance(other, Box) and self.shape == other.shape and
-            np.array_equal(self.low, other.low) and np.array_equal(self.high, other.high))
+    if not isinstance(other, Box) or self.shape != other.shape:
+      return False
+    try:
+      return bool(np.array_equal(self.low, other.low) and
+                  np.array_equal(self.high, other.high))
+    except jax.errors.TracerArrayConversionError:
+      return NotImplemented
 
   def __repr__(self):
+    if isinstance(self.low, jax.core.Tracer) or isinstance(self.high, jax.core.Tracer):
+      return f"Box(shape={self.shape})"
     lo, hi = np.unique(self.low), np.unique(self.high)
     show = lambda v: f"{float(v[0]):g}" if v.size == 1 else "[...]"
     return f"Box(shape={self.shape}, low={show(lo)}, high={show(hi)})"
 
   @property
   def bounded(self) -> bool:
+    """Finite bounds on every axis (False when the bounds are traced)."""
+    if isinstance(self.low, jax.core.Tracer) or isinstance(self.high, jax.core.Tracer):
+      return False
     return bool(np.isfinite(self.low).all() and np.isfinite(self.high).all())
 
   def sample(self, key: chex.PRNGKey) -> chex.Array:

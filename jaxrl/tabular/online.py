@@ -1,0 +1,191 @@
+"""Online tabular Q-learning and SARSA with epsilon-greedy exploration.
+
+The notes' Q-learning update (Algorithm 4) applied to transitions as N vectorised
+environments produce them, behaving epsilon-greedily (section 3.4). SARSA
+bootstraps from the action the behaviour policy takes next instead of the max.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+import envs
+from envs import checks
+from jaxrl import schedules
+from jaxrl.planning import greedy
+from jaxrl.tabular.exploration import epsilon_greedy
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+  """Static settings: they fix shapes and loop counts."""
+  total_steps: int = 200_000   # env steps, all envs together
+  num_envs: int = 16
+  num_evals: int = 20          # points on the learning curve
+  eval_episodes: int = 100
+  alpha_schedule: str = "constant"
+  epsilon_schedule: str = "constant"
+
+
+@struct.dataclass
+class HParams:
+  """Traced hyperparameters (pytree leaves: vmap over them is a sweep)."""
+  alpha: Any = 0.1
+  alpha_end: Any = 0.01
+  alpha_decay_steps: Any = 100_000.0
+  epsilon: Any = 0.1
+  epsilon_end: Any = 0.01
+  epsilon_decay_steps: Any = 100_000.0
+  gamma: Any = 0.99
+  q_init: Any = 0.0
+
+
+class State(NamedTuple):
+  q: chex.Array            # [S, A]
+  env_state: Any
+  obs: chex.Array          # [N]
+  action: chex.Array       # [N] next action (SARSA)
+  key: chex.PRNGKey
+  t: chex.Array            # env steps so far
+
+
+def validate(config: Config, hp: HParams, env, params) -> None:
+  for name in ("total_steps", "num_envs", "num_evals", "eval_episodes"):
+    checks.int_at_least(getattr(config, name), name, 1)
+  if config.total_steps < config.num_envs * config.num_evals:
+    raise ValueError(f"total_steps={config.total_steps} is less than num_envs * "
+                     f"num_evals = {config.num_envs * config.num_evals}")
+  _schedules(config, hp)
+  checks.float_in_range(hp.gamma, "gamma", 0.0, 1.0, high_open=True)
+  checks.float_in_range(hp.q_init, "q_init", -np.inf, np.inf)
+  act, obs = env.action_space(params), env.observation_space(params)
+  if not isinstance(act, envs.Discrete):
+    raise ValueError(f"tabular learners need a discrete action space; {env.name} has "
+                     f"{act}")
+  if not (isinstance(obs, envs.Discrete) or (isinstance(obs, envs.Box) and
+                                             len(obs.shape) == 1)):
+    raise ValueError(f"tabular learners need discrete (index or one-hot) "
+                     f"observations; {env.name} has {obs}")
+
+
+def _schedules(config: Config, hp: HParams):
+  alpha = schedules.make("alpha", config.alpha_schedule, hp.alpha, hp.alpha_end,
+                         hp.alpha_decay_steps, low=0.0, high=np.inf, low_open=True)
+  eps = schedules.make("epsilon", config.epsilon_schedule, hp.epsilon, hp.epsilon_end,
+                       hp.epsilon_decay_steps, low=0.0, high=1.0)
+  return alpha, eps
+
+
+def num_states(env, params) -> int:
+  space = env.observation_space(params)
+  return space.n if isinstance(space, envs.Discrete) else space.shape[0]
+
+
+def _index(obs):
+  return obs.astype(jnp.int32) if jnp.issubdtype(obs.dtype, jnp.integer) else \
+      jnp.argmax(obs, axis=-1).astype(jnp.int32)
+
+
+def make_train(config: Config, env, params, *, sarsa: bool = False):
+  """A pure train(key, hparams) -> (State, metrics), whole loop under one scan."""
+  S = num_states(env, params)
+  A = env.action_space(params).n
+  N = config.num_envs
+  venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, N)))
+  iters = config.total_steps // (N * config.num_evals)
+  evaluate = make_evaluate(env, params, config.eval_episodes)
+
+  def train(key, hp: HParams):
+    alpha_s, eps_s = _schedules(config, hp)
+    key, k_reset, k_act = jax.random.split(key, 3)
+    obs, env_state = venv.reset(k_reset, params)
+    q = jnp.full((S, A), hp.q_init, jnp.float32)
+    action = epsilon_greedy(k_act, q[_index(obs)], eps_s(0))
+    state = State(q, env_state, obs, action, key, jnp.int32(0))
+
+    def step(state: State, _):
+      key, k_step, k_next = jax.random.split(state.key, 3)
+      eps, alpha = eps_s(state.t), alpha_s(state.t)
+      x, u = _index(state.obs), state.action
+      out = venv.step(k_step, state.env_state, u, params)
+      x_next = _index(out.info["final_obs"])
+      u_next = epsilon_greedy(k_next, state.q[x_next], eps)
+      bootstrap = state.q[x_next, u_next] if sarsa else jnp.max(state.q[x_next], axis=-1)
+      target = out.reward + hp.gamma * jnp.where(out.terminated, 0.0, bootstrap)
+      delta = target - state.q[x, u]
+      # Envs that hit the same (x, u) in one step share one averaged update.
+      total = jnp.zeros((S, A)).at[x, u].add(delta)
+      count = jnp.zeros((S, A)).at[x, u].add(1.0)
+      q = state.q + alpha * total / jnp.maximum(count, 1.0)
+      done = out.terminated | out.truncated
+      # After a reset the next action is drawn at the new episode's first state.
+      u_reset = epsilon_greedy(jax.random.fold_in(k_next, 1), q[_index(out.obs)], eps)
+      action = jnp.where(done, u_reset, u_next) if sarsa else \
+          epsilon_greedy(jax.random.fold_in(k_next, 2), q[_index(out.obs)], eps)
+      new = State(q, out.state, out.obs, action, key, state.t + N)
+      stats = (out.info["episode_return"].sum(), out.info["episode_done"].sum(),
+               jnp.abs(delta).mean())
+      return new, stats
+
+    def chunk(state: State, _):
+      state, (ret_sum, n_done, td) = jax.lax.scan(step, state, None, iters)
+      key, k_eval = jax.random.split(state.key)
+      state = state._replace(key=key)
+      n = n_done.sum()
+      metrics = {"step": state.t,
+                 "train_return": jnp.where(n > 0, ret_sum.sum() / jnp.maximum(n, 1),
+                                           jnp.nan),
+                 "episodes": n, "eval_return": evaluate(k_eval, state.q),
+                 "td_error": td.mean(), "epsilon": eps_s(state.t),
+                 "alpha": alpha_s(state.t)}
+      return state, metrics
+
+    return jax.lax.scan(chunk, state, None, config.num_evals)
+
+  return train
+
+
+def time_limit(env) -> int:
+  """The episode limit of the TimeLimit in `env`'s wrapper chain (default 1000)."""
+  while True:
+    if isinstance(env, envs.TimeLimit):
+      return env.max_steps
+    if not isinstance(env, envs.Wrapper):
+      return 1000
+    env = env.env
+
+
+def make_evaluate(env, params, episodes: int):
+  """evaluate(key, q) -> mean undiscounted return of the greedy policy over
+  `episodes` episodes, each run to its end (or the env's time limit)."""
+  venv = envs.VecEnv(env, episodes)
+  horizon = time_limit(env)
+
+  def evaluate(key, q):
+    k_reset, key = jax.random.split(key)
+    obs, state = venv.reset(k_reset, params)
+
+    def step(carry, k):
+      obs, state, alive, ret = carry
+      out = venv.step(k, state, greedy(q[_index(obs)]), params)
+      ret = ret + jnp.where(alive, out.reward, 0.0)
+      alive = alive & ~(out.terminated | out.truncated)
+      return (out.obs, out.state, alive, ret), None
+
+    init = (obs, state, jnp.ones(episodes, bool), jnp.zeros(episodes))
+    (_, _, _, ret), _ = jax.lax.scan(step, init, jax.random.split(key, horizon))
+    return ret.mean()
+
+  return evaluate
+
+
+def policy_fn(q: chex.Array, obs: chex.Array) -> chex.Array:
+  """Greedy actions (lowest index on ties) for raw observations."""
+  return greedy(q[_index(jnp.asarray(obs))])

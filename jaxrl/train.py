@@ -1,0 +1,214 @@
+"""`jaxrl.train`: one entry point for every learner.
+
+    result = jaxrl.train("q_learning", "tabular/frozen_lake", seed=0, total_steps=2e5)
+    result.q, result.metrics, result.policy(obs), result.evaluate(100)
+
+Each algorithm is a spec: a static `Config` (shapes and loop counts), traced
+`HParams` (pytree leaves, so `jax.vmap` over them is a sweep), a validator and
+`make_train(config, env, params) -> train(key, hparams)`, a pure function whose
+whole loop is one `lax.scan`. `jaxrl.train` vmaps it over seeds and jits it once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Any, Callable, Optional, Union
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs
+from envs import checks
+from jaxrl.tabular import online
+
+
+@dataclasses.dataclass(frozen=True)
+class AlgoSpec:
+  """How `jaxrl.train` builds and runs one algorithm."""
+  name: str
+  config_cls: type
+  hparams_cls: type
+  validate: Callable
+  make_train: Callable          # (config, env, params) -> train(key, hparams)
+  policy: Callable              # (train_state, obs) -> action, jittable
+  learned: Callable             # train_state -> what `.params` returns
+  defaults: Callable = lambda env_name: {}   # tuned defaults per env family
+
+
+ALGORITHMS: dict[str, AlgoSpec] = {
+    "q_learning": AlgoSpec("q_learning", online.Config, online.HParams, online.validate,
+                           online.make_train, lambda s, o: online.policy_fn(s.q, o),
+                           lambda s: s.q),
+    "sarsa": AlgoSpec("sarsa", online.Config, online.HParams, online.validate,
+                      functools.partial(online.make_train, sarsa=True),
+                      lambda s, o: online.policy_fn(s.q, o), lambda s: s.q),
+}
+
+
+def field_names(cls) -> list[str]:
+  return [f.name for f in dataclasses.fields(cls)]
+
+
+def split_settings(spec: AlgoSpec, settings: dict) -> tuple[Any, Any]:
+  """(Config, HParams) from flat keyword settings; unknown names are an error."""
+  static, traced = field_names(spec.config_cls), field_names(spec.hparams_cls)
+  for key in settings:
+    if key not in static and key not in traced:
+      raise ValueError(f"unknown setting {key!r} for {spec.name}"
+                       f"{checks.suggest(key, static + traced)}")
+  config = spec.config_cls(**{k: _static(k, v) for k, v in settings.items() if k in static})
+  hparams = spec.hparams_cls(**{k: v for k, v in settings.items() if k in traced})
+  return config, hparams
+
+
+def _static(key: str, value: Any) -> Any:
+  # Integers given as floats (total_steps=2e5) are accepted when they are whole.
+  if isinstance(value, float) and value.is_integer():
+    return int(value)
+  return value
+
+
+def as_leaves(hparams: Any) -> Any:
+  """Every traced hyperparameter as a float32 array (a pytree leaf)."""
+  return jax.tree.map(lambda v: jnp.asarray(v, jnp.float32), hparams)
+
+
+def resolve_env(env: Union[str, tuple], env_kwargs: Optional[dict]):
+  """(name, env, params) from a registry name or an (env, params) pair."""
+  if isinstance(env, str):
+    e, p = envs.make(env, **(env_kwargs or {}))
+    return env, e, p
+  if isinstance(env, tuple) and len(env) == 2 and isinstance(env[0], envs.Environment):
+    if env_kwargs:
+      raise ValueError("env_kwargs only applies to a registry name")
+    return env[0].name, env[0], env[1]
+  raise TypeError(f"env must be a registry name (see envs.names()) or an (env, params) "
+                  f"pair, got {type(env).__name__}")
+
+
+@dataclasses.dataclass
+class TrainResult:
+  """What `jaxrl.train` returns. With num_seeds > 1 every array has a leading seed axis.
+
+  Attributes:
+    algo, env_name, config, hparams: what was run.
+    state: the final train state (a pytree of jax arrays).
+    metrics: the learning curve, numpy arrays [num_evals] ([num_seeds, num_evals]).
+    num_seeds: 1, or the size of the leading seed axis.
+  """
+  algo: str
+  env_name: str
+  config: Any
+  hparams: Any
+  state: Any
+  metrics: dict
+  num_seeds: int
+  env: Any = dataclasses.field(repr=False, default=None)
+  env_params: Any = dataclasses.field(repr=False, default=None)
+  spec: AlgoSpec = dataclasses.field(repr=False, default=None)
+
+  @property
+  def params(self) -> Any:
+    """The learned parameters (a Q table for tabular learners)."""
+    return self.spec.learned(self.state)
+
+  @property
+  def q(self) -> np.ndarray:
+    """The learned Q table [S, A] ([num_seeds, S, A]) of a tabular learner."""
+    if not hasattr(self.state, "q"):
+      raise AttributeError(f"{self.algo} learns no Q table")
+    return np.asarray(self.state.q)
+
+  def policy(self, obs: Any) -> np.ndarray:
+    """Deterministic (greedy) actions for raw observations as the env emits them.
+
+    numpy in, numpy out; any leading batch axes. With num_seeds > 1 the result
+    gains a leading seed axis: every seed's policy acts on the same observations.
+    """
+    obs = np.asarray(obs)
+    space = self.env.observation_space(self.env_params)
+    if isinstance(space, envs.Discrete):
+      if obs.dtype.kind not in "iu" or (obs.size and (obs.min() < 0 or obs.max() >= space.n)):
+        raise ValueError(f"observations of {self.env_name} are state indices in "
+                         f"[0, {space.n}), got {obs.dtype} values")
+    elif obs.shape[-len(space.shape):] != space.shape:
+      raise ValueError(f"observations of {self.env_name} have shape {space.shape}, got "
+                       f"{obs.shape}")
+    fn = self._policy_fn()
+    return np.asarray(fn(self.state, jnp.asarray(obs)))
+
+  def _policy_fn(self):
+    fn = self.spec.policy
+    if self.num_seeds > 1:
+      fn = jax.vmap(fn, in_axes=(0, None))
+    return jax.jit(fn)
+
+  def evaluate(self, episodes: int = 100, seed: int = 0) -> np.ndarray:
+    """Mean undiscounted return of the deterministic policy over `episodes` episodes
+    (per seed with num_seeds > 1)."""
+    episodes = checks.int_at_least(episodes, "episodes", 1)
+    run = jax.jit(functools.partial(_evaluate, self.env, self.env_params, episodes,
+                                    self.spec.policy, online.time_limit(self.env)))
+    key = jax.random.PRNGKey(seed)
+    if self.num_seeds > 1:
+      return np.asarray(jax.vmap(run, in_axes=(0, None))(self.state, key))
+    return np.asarray(run(self.state, key))
+
+
+def _evaluate(env, params, episodes, policy, horizon, train_state, key):
+  venv = envs.VecEnv(env, episodes)
+  k_reset, key = jax.random.split(key)
+  obs, state = venv.reset(k_reset, params)
+
+  def step(carry, k):
+    obs, state, alive, ret = carry
+    out = venv.step(k, state, policy(train_state, obs), params)
+    ret = ret + jnp.where(alive, out.reward, 0.0)
+    return (out.obs, out.state, alive & ~(out.terminated | out.truncated), ret), None
+
+  init = (obs, state, jnp.ones(episodes, bool), jnp.zeros(episodes))
+  (_, _, _, ret), _ = jax.lax.scan(step, init, jax.random.split(key, horizon))
+  return ret.mean()
+
+
+def train(algo: str, env: Union[str, tuple], *, seed: int = 0, num_seeds: int = 1,
+          total_steps: Optional[int] = None, env_kwargs: Optional[dict] = None,
+          **settings: Any) -> TrainResult:
+  """Trains `algo` on `env` and returns a `TrainResult`.
+
+  Args:
+    algo: one of `jaxrl.ALGORITHMS` ("q_learning", "sarsa", ...).
+    env: a registry name (e.g. "tabular/frozen_lake") or an (env, params) pair.
+    seed: PRNG seed; seeds seed, seed+1, ... with num_seeds > 1 (vmapped).
+    num_seeds: independent runs in one vmapped program.
+    total_steps: env steps per seed (all envs together).
+    env_kwargs: arguments for `envs.make`.
+    **settings: the algorithm's static config and traced hyperparameters by name
+      (e.g. num_envs, alpha, epsilon, epsilon_schedule, gamma).
+  """
+  checks.one_of(algo, "algorithm", ALGORITHMS)
+  spec = ALGORITHMS[algo]
+  checks.int_at_least(seed, "seed", 0)
+  num_seeds = checks.int_at_least(num_seeds, "num_seeds", 1)
+  env_name, env_obj, params = resolve_env(env, env_kwargs)
+  defaults = spec.defaults(env_name)
+  if total_steps is not None:
+    settings["total_steps"] = total_steps
+  config, hparams = split_settings(spec, {**defaults, **settings})
+  spec.validate(config, hparams, env_obj, params)
+  state, metrics = run(spec, config, as_leaves(hparams), env_obj, params, seed, num_seeds)
+  return TrainResult(algo, env_name, config, hparams, state, metrics, num_seeds,
+                     env_obj, params, spec)
+
+
+def run(spec, config, hparams, env, params, seed: int, num_seeds: int):
+  """Runs the jitted (seed-vmapped) program; metrics come back as numpy."""
+  fn = spec.make_train(config, env, params)
+  keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(seed, seed + num_seeds))
+  if num_seeds == 1:
+    state, metrics = jax.jit(fn)(keys[0], hparams)
+  else:
+    state, metrics = jax.jit(jax.vmap(fn, in_axes=(0, None)))(keys, hparams)
+  return state, jax.tree.map(np.asarray, metrics)
