@@ -15,12 +15,13 @@ from envs.registry import from_brax, from_gymnax, from_mdp, make, names
 from envs.spaces import Box, Discrete
 from envs.wrappers import (AutoReset, ClipAction, EpisodeStats, NormalizeObservation,
                            RescaleAction, RunningStats, TimeLimit, VecEnv, Wrapper,
-                           normalize, update_stats)
+                           episode_limit, normalize, update_stats)
 
 __all__ = [
     "AutoReset", "Box", "ClipAction", "Discrete", "Environment", "EpisodeStats",
     "MDPMeta", "NormalizeObservation", "RescaleAction", "RunningStats", "Step",
-    "TabularMDP", "TimeLimit", "VecEnv", "Wrapper", "check_action", "from_brax",
+    "TabularMDP", "TimeLimit", "VecEnv", "Wrapper", "check_action", "episode_limit",
+    "from_brax",
     "from_gymnax", "from_mdp", "make", "names", "normalize", "stack", "tabular",
     "update_stats",
 ]

@@ -257,3 +257,14 @@ class RescaleAction(Wrapper):
     inner = self.env.action_space(params)
     frac = (jnp.clip(action, self.low, self.high) - self.low) / (self.high - self.low)
     return self.env.step(key, state, inner.low + frac * (inner.high - inner.low), params)
+
+
+def episode_limit(env: Environment, params: Any, default: int = 1000) -> int:
+  """The longest episode `env` allows: its TimeLimit, gymnax's
+  ``max_steps_in_episode``, else `default`. Evaluation loops run this many steps."""
+  while isinstance(env, Wrapper):
+    if isinstance(env, TimeLimit):
+      return env.max_steps
+    env = env.env
+  limit = getattr(params, "max_steps_in_episode", None)
+  return int(limit) if limit is not None and checks.is_concrete(limit) else default

@@ -21,6 +21,7 @@ import numpy as np
 
 import envs
 from envs import checks
+from jaxrl.deep import ppo
 from jaxrl.tabular import online
 
 
@@ -30,20 +31,30 @@ class AlgoSpec:
   name: str
   config_cls: type
   hparams_cls: type
-  validate: Callable
+  validate: Callable            # (config, hparams, env, params), raises on bad input
   make_train: Callable          # (config, env, params) -> train(key, hparams)
-  policy: Callable              # (train_state, obs) -> action, jittable
+  make_policy: Callable         # (config, env, params) -> policy(train_state, raw_obs)
   learned: Callable             # train_state -> what `.params` returns
   defaults: Callable = lambda env_name: {}   # tuned defaults per env family
 
 
+def _ppo_defaults(env_name: str) -> dict:
+  """PureJaxRL's CartPole settings for gymnax; a Brax-tuned set for Brax."""
+  if env_name.startswith("brax/"):
+    return {"total_steps": 1_000_000, "num_envs": 64, "num_steps": 32,
+            "update_epochs": 4, "num_minibatches": 4, "normalize_obs": True,
+            "lr": 1e-3, "ent_coef": 0.0, "gae_lambda": 0.95, "num_evals": 10}
+  return {}
+
+
 ALGORITHMS: dict[str, AlgoSpec] = {
     "q_learning": AlgoSpec("q_learning", online.Config, online.HParams, online.validate,
-                           online.make_train, lambda s, o: online.policy_fn(s.q, o),
-                           lambda s: s.q),
+                           online.make_train, online.make_policy, lambda s: s.q),
     "sarsa": AlgoSpec("sarsa", online.Config, online.HParams, online.validate,
                       functools.partial(online.make_train, sarsa=True),
-                      lambda s, o: online.policy_fn(s.q, o), lambda s: s.q),
+                      online.make_policy, lambda s: s.q),
+    "ppo": AlgoSpec("ppo", ppo.Config, ppo.HParams, ppo.validate, ppo.make_train,
+                    ppo.make_policy, lambda s: s.params, _ppo_defaults),
 }
 
 
@@ -64,9 +75,12 @@ def split_settings(spec: AlgoSpec, settings: dict) -> tuple[Any, Any]:
 
 
 def _static(key: str, value: Any) -> Any:
-  # Integers given as floats (total_steps=2e5) are accepted when they are whole.
+  # Integers given as floats (total_steps=2e5) are accepted when they are whole;
+  # lists (hidden=[64, 64]) become tuples so the config stays hashable.
   if isinstance(value, float) and value.is_integer():
     return int(value)
+  if isinstance(value, list):
+    return tuple(value)
   return value
 
 
@@ -139,8 +153,11 @@ class TrainResult:
     fn = self._policy_fn()
     return np.asarray(fn(self.state, jnp.asarray(obs)))
 
+  def _policy(self):
+    return self.spec.make_policy(self.config, self.env, self.env_params)
+
   def _policy_fn(self):
-    fn = self.spec.policy
+    fn = self._policy()
     if self.num_seeds > 1:
       fn = jax.vmap(fn, in_axes=(0, None))
     return jax.jit(fn)
@@ -150,7 +167,8 @@ class TrainResult:
     (per seed with num_seeds > 1)."""
     episodes = checks.int_at_least(episodes, "episodes", 1)
     run = jax.jit(functools.partial(_evaluate, self.env, self.env_params, episodes,
-                                    self.spec.policy, online.time_limit(self.env)))
+                                    self._policy(),
+                                    envs.episode_limit(self.env, self.env_params)))
     key = jax.random.PRNGKey(seed)
     if self.num_seeds > 1:
       return np.asarray(jax.vmap(run, in_axes=(0, None))(self.state, key))

@@ -26,7 +26,8 @@ from jaxrl.tabular.exploration import epsilon_greedy
 @dataclasses.dataclass(frozen=True)
 class Config:
   """Static settings: they fix shapes and loop counts."""
-  total_steps: int = 200_000   # env steps, all envs together
+  total_steps: int = 200_000   # env steps, all envs together (rounded up to a
+                               # multiple of num_envs * num_evals)
   num_envs: int = 16
   num_evals: int = 20          # points on the learning curve
   eval_episodes: int = 100
@@ -99,7 +100,8 @@ def make_train(config: Config, env, params, *, sarsa: bool = False):
   A = env.action_space(params).n
   N = config.num_envs
   venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, N)))
-  iters = config.total_steps // (N * config.num_evals)
+  # Whole iterations of N env steps per learning-curve point, rounded up.
+  iters = -(-config.total_steps // (N * config.num_evals))
   evaluate = make_evaluate(env, params, config.eval_episodes)
 
   def train(key, hp: HParams):
@@ -152,21 +154,11 @@ def make_train(config: Config, env, params, *, sarsa: bool = False):
   return train
 
 
-def time_limit(env) -> int:
-  """The episode limit of the TimeLimit in `env`'s wrapper chain (default 1000)."""
-  while True:
-    if isinstance(env, envs.TimeLimit):
-      return env.max_steps
-    if not isinstance(env, envs.Wrapper):
-      return 1000
-    env = env.env
-
-
 def make_evaluate(env, params, episodes: int):
   """evaluate(key, q) -> mean undiscounted return of the greedy policy over
   `episodes` episodes, each run to its end (or the env's time limit)."""
   venv = envs.VecEnv(env, episodes)
-  horizon = time_limit(env)
+  horizon = envs.episode_limit(env, params)
 
   def evaluate(key, q):
     k_reset, key = jax.random.split(key)
@@ -186,6 +178,7 @@ def make_evaluate(env, params, episodes: int):
   return evaluate
 
 
-def policy_fn(q: chex.Array, obs: chex.Array) -> chex.Array:
-  """Greedy actions (lowest index on ties) for raw observations."""
-  return greedy(q[_index(jnp.asarray(obs))])
+def make_policy(config: Config, env, params):
+  """policy(train_state, raw_obs) -> greedy actions (lowest index on ties)."""
+  del config, env, params
+  return lambda state, obs: greedy(state.q[_index(jnp.asarray(obs))])

@@ -1,0 +1,167 @@
+"""Environment suite: wrapper overhead on Brax, and tabular Q-learning throughput.
+
+    python -m benchmarks.envs [--quick] [--out DIR]
+
+1. Env steps/s of the wrapped, vmapped env (EpisodeStats(AutoReset(VecEnv(
+   TimeLimit(brax))))) against the raw ``lax.scan(vmap(brax_env.step))`` loop, for
+   N = 64, 256, 1024, 4096 envs: brax/inverted_pendulum on all four backends and
+   brax/ant on positional and mjx. Random actions in both. Target: overhead <= 10%.
+   Writes envs_steps.png (steps/s against N).
+2. Tabular Q-learning env steps/s on tabular/frozen_lake vmapped over 1,024 seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+
+import envs
+import jaxrl
+from benchmarks import common
+from jaxrl import train as train_mod
+
+CASES = [("inverted_pendulum", b) for b in ("generalized", "positional", "spring", "mjx")]
+CASES += [("ant", "positional"), ("ant", "mjx")]
+
+
+def _raw_loop(brax_env, n, steps, action_size):
+  def run(key):
+    state = jax.vmap(brax_env.reset)(jax.random.split(key, n))
+
+    def step(state, k):
+      a = jax.random.uniform(k, (n, action_size), minval=-1.0, maxval=1.0)
+      s = jax.vmap(brax_env.step)(state, a)
+      return s, s.reward.sum()
+    return jax.lax.scan(step, state, jax.random.split(key, steps))[1]
+  return jax.jit(run)
+
+
+def _wrapped_loop(env, params, n, steps, action_size):
+  venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, n)))
+
+  def run(key):
+    _, state = venv.reset(key, params)
+
+    def step(state, k):
+      a = jax.random.uniform(k, (n, action_size), minval=-1.0, maxval=1.0)
+      out = venv.step(k, state, a, params)
+      return out.state, out.reward.sum()
+    return jax.lax.scan(step, state, jax.random.split(key, steps))[1]
+  return jax.jit(run)
+
+
+def brax_overhead(quick: bool) -> list[dict]:
+  rows = []
+  reps = 2 if quick else 3
+  for name, backend in CASES:
+    sizes = (64, 256, 1024) if quick or name == "ant" else (64, 256, 1024, 4096)
+    if name == "ant" and quick:
+      sizes = (64, 256)
+    steps = (5 if quick else 10) if name == "ant" else (20 if quick else 50)
+    env, params = envs.make(f"brax/{name}", backend=backend)
+    brax_env = env.unwrapped.brax_env
+    act = env.action_space(params).shape[0]
+    for n in sizes:
+      key = jax.random.PRNGKey(0)
+      f_raw = _raw_loop(brax_env, n, steps, act)
+      f_wrap = _wrapped_loop(env, params, n, steps, act)
+      t_raw = common.timeit(lambda: f_raw(key), reps=reps)
+      t_wrap = common.timeit(lambda: f_wrap(key), reps=reps)
+      raw_sps = n * steps / t_raw["median_s"]
+      wrap_sps = n * steps / t_wrap["median_s"]
+      rows.append({"env": name, "backend": backend, "num_envs": n, "steps": steps,
+                   "reps": reps, "raw_steps_per_s": raw_sps,
+                   "wrapped_steps_per_s": wrap_sps,
+                   "overhead": raw_sps / wrap_sps - 1.0,
+                   "raw_spread_s": [t_raw["min_s"], t_raw["max_s"]],
+                   "wrapped_spread_s": [t_wrap["min_s"], t_wrap["max_s"]]})
+      print(f"  {name}/{backend} N={n}: raw {raw_sps:,.0f}/s wrapped {wrap_sps:,.0f}/s "
+            f"overhead {rows[-1]['overhead']:+.1%}", flush=True)
+  return rows
+
+
+def q_learning_throughput(num_seeds: int, total_steps: int) -> dict:
+  spec = train_mod.ALGORITHMS["q_learning"]
+  env, params = envs.make("tabular/frozen_lake")
+  config, hparams = train_mod.split_settings(spec, {"total_steps": total_steps,
+                                                    "num_envs": 1, "num_evals": 4,
+                                                    "eval_episodes": 10})
+  fn = jax.jit(jax.vmap(spec.make_train(config, env, params), in_axes=(0, None)))
+  keys = jax.random.split(jax.random.PRNGKey(0), num_seeds)
+  hp = train_mod.as_leaves(hparams)
+  t0 = time.perf_counter()
+  compiled = fn.lower(keys, hp).compile()
+  compile_s = time.perf_counter() - t0
+  t = common.timeit(lambda: compiled(keys, hp), reps=3)
+  steps = num_seeds * config.num_evals * -(-config.total_steps // config.num_evals)
+  return {"num_seeds": num_seeds, "steps_per_seed": steps // num_seeds,
+          "compile_s": compile_s, **t, "env_steps_per_s": steps / t["median_s"]}
+
+
+def plot(rows: list[dict], path: str) -> str:
+  import matplotlib  # pylint: disable=import-outside-toplevel
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt  # pylint: disable=import-outside-toplevel
+  fig, ax = plt.subplots(figsize=(7, 4.5))
+  for name, backend in CASES:
+    sel = [r for r in rows if r["env"] == name and r["backend"] == backend]
+    if not sel:
+      continue
+    ns = [r["num_envs"] for r in sel]
+    line, = ax.plot(ns, [r["wrapped_steps_per_s"] for r in sel], "o-",
+                    label=f"{name}/{backend} wrapped")
+    ax.plot(ns, [r["raw_steps_per_s"] for r in sel], "x--", color=line.get_color(),
+            alpha=0.6, label=f"{name}/{backend} raw")
+  ax.set_xscale("log", base=2)
+  ax.set_yscale("log")
+  ax.set_xlabel("number of envs N")
+  ax.set_ylabel("env steps / s")
+  ax.set_title("Brax stepping: wrapped (solid) vs raw lax.scan(vmap(step)) (dashed)",
+               fontsize=9)
+  ax.legend(fontsize=6, ncol=2)
+  fig.tight_layout()
+  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+  return path
+
+
+def run(quick: bool = False, out: str = ".") -> dict:
+  rows = brax_overhead(quick)
+  return {"brax": rows, "plot": plot(rows, os.path.join(out, "envs_steps.png")),
+          "q_learning": q_learning_throughput(1024, 2_000 if quick else 10_000)}
+
+
+def report(res: dict) -> str:
+  lines = [f"### Wrapper overhead on Brax (median of {res['brax'][0]['reps']} after "
+           "warm-up; random actions)"]
+  lines.append(common.table(
+      [{**r, "overhead": f"{r['overhead']:+.1%}", "target": "<= +10%"} for r in res["brax"]],
+      ["env", "backend", "num_envs", "raw_steps_per_s", "wrapped_steps_per_s",
+       "overhead", "target"]))
+  q = res["q_learning"]
+  lines += [f"\n### Tabular Q-learning on tabular/frozen_lake, {q['num_seeds']} seeds "
+            f"vmapped ({q['steps_per_seed']:,} steps each, median of {q['reps']})",
+            common.table([{"env steps/s": q["env_steps_per_s"], "compile s": q["compile_s"],
+                           "run s": q["median_s"]}], ["env steps/s", "compile s", "run s"]),
+            f"\nPlot: {res['plot']}"]
+  return "\n".join(lines)
+
+
+def main() -> None:
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--quick", action="store_true")
+  p.add_argument("--out", default=os.path.join("benchmarks", "results", "latest"))
+  args = p.parse_args()
+  res = {"suite": "envs", "quick": args.quick, "machine": common.machine(),
+         **run(args.quick, args.out)}
+  print(report(res))
+  print("wrote", common.write_json(os.path.join(args.out, "envs.json"), res))
+
+
+if __name__ == "__main__":
+  main()

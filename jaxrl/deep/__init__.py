@@ -1,0 +1,1 @@
+"""Deep learners: networks, advantage estimation and the policy-gradient learners."""

@@ -1,0 +1,91 @@
+"""Flax networks: MLP torso, categorical and Gaussian policies, value and Q heads."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import chex
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+ACTIVATIONS = {"tanh": nn.tanh, "relu": nn.relu, "elu": nn.elu, "swish": nn.swish}
+
+
+class MLP(nn.Module):
+  """Dense layers with orthogonal initialisation; the last layer is linear."""
+  hidden: Sequence[int]
+  out: int
+  activation: str = "tanh"
+  out_scale: float = 1.0
+
+  @nn.compact
+  def __call__(self, x):
+    act = ACTIVATIONS[self.activation]
+    for width in self.hidden:
+      x = act(nn.Dense(width, kernel_init=nn.initializers.orthogonal(np.sqrt(2)))(x))
+    return nn.Dense(self.out, kernel_init=nn.initializers.orthogonal(self.out_scale))(x)
+
+
+class ActorCritic(nn.Module):
+  """Separate policy and value MLPs on the same observation.
+
+  Discrete actions: the policy outputs logits [..., A]. Box actions: the mean
+  [..., D] and a state-independent log standard deviation (a parameter) [D].
+  """
+  action_dim: int
+  discrete: bool
+  hidden: Sequence[int] = (64, 64)
+  activation: str = "tanh"
+
+  @nn.compact
+  def __call__(self, obs):
+    x = obs.reshape(obs.shape[:-1] + (-1,)) if obs.ndim > 1 else obs
+    pi = MLP(self.hidden, self.action_dim, self.activation, 0.01, name="policy")(x)
+    value = MLP(self.hidden, 1, self.activation, 1.0, name="value")(x)[..., 0]
+    if self.discrete:
+      return pi, value
+    log_std = self.param("log_std", nn.initializers.zeros, (self.action_dim,))
+    return (pi, jnp.broadcast_to(log_std, pi.shape)), value
+
+
+class QNetwork(nn.Module):
+  """Q_theta(x, .): one output per discrete action."""
+  num_actions: int
+  hidden: Sequence[int] = (64, 64)
+  activation: str = "relu"
+
+  @nn.compact
+  def __call__(self, obs):
+    return MLP(self.hidden, self.num_actions, self.activation, 1.0)(obs)
+
+
+# ------------------------------------------------------------- distributions
+def categorical_log_prob(logits: chex.Array, action: chex.Array) -> chex.Array:
+  return jnp.take_along_axis(jax.nn.log_softmax(logits), action[..., None], -1)[..., 0]
+
+
+def categorical_entropy(logits: chex.Array) -> chex.Array:
+  logp = jax.nn.log_softmax(logits)
+  return -jnp.sum(jnp.exp(logp) * logp, axis=-1)
+
+
+def gaussian_log_prob(mean: chex.Array, log_std: chex.Array, x: chex.Array) -> chex.Array:
+  """log N(x; mean, diag(exp(log_std))^2), summed over the action dimensions."""
+  z = (x - mean) * jnp.exp(-log_std)
+  return jnp.sum(-0.5 * z ** 2 - log_std - 0.5 * jnp.log(2 * jnp.pi), axis=-1)
+
+
+def gaussian_entropy(log_std: chex.Array) -> chex.Array:
+  """Differential entropy of a diagonal Gaussian: sum(log_std + 0.5 log(2 pi e))."""
+  return jnp.sum(log_std + 0.5 * jnp.log(2 * jnp.pi * jnp.e), axis=-1)
+
+
+def to_bounds(u: chex.Array, low: chex.Array, high: chex.Array) -> chex.Array:
+  """A Gaussian sample in the policy's space [-1, 1] (clipped) mapped onto [low, high].
+
+  The log-probabilities are those of the unclipped sample: the clip belongs to
+  the environment's side, as in CleanRL/PureJaxRL PPO.
+  """
+  return low + (jnp.clip(u, -1.0, 1.0) + 1.0) * 0.5 * (high - low)

@@ -1,0 +1,264 @@
+"""PPO: clipped surrogate actor-critic (Schulman et al., 2017), PureJaxRL-style.
+
+The actor-critic of the lecture notes (3.3.3) with a learned V_phi baseline, GAE
+advantages that bootstrap through time-limit truncation but not termination,
+minibatch epochs over each rollout, optional value clipping, gradient clipping,
+learning-rate annealing and running observation normalisation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+import envs
+from envs import checks
+from jaxrl.deep import networks as nets
+from jaxrl.deep import policy as pol
+from jaxrl.deep.gae import gae
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+  """Static settings (shapes and loop counts)."""
+  total_steps: int = 500_000
+  num_envs: int = 4
+  num_steps: int = 128          # rollout length per env and update
+  update_epochs: int = 4
+  num_minibatches: int = 4
+  hidden: tuple = (64, 64)
+  activation: str = "tanh"
+  normalize_obs: bool = False
+  anneal_lr: bool = True
+  value_clipping: bool = False
+  num_evals: int = 10           # points on the learning curve
+  eval_episodes: int = 8
+
+
+@struct.dataclass
+class HParams:
+  """Traced hyperparameters."""
+  lr: Any = 2.5e-4
+  gamma: Any = 0.99
+  gae_lambda: Any = 0.95
+  clip_eps: Any = 0.2
+  ent_coef: Any = 0.01
+  vf_coef: Any = 0.5
+  max_grad_norm: Any = 0.5
+
+
+class TrainState(NamedTuple):
+  params: Any
+  opt_state: Any
+  env_state: Any
+  obs: chex.Array
+  key: chex.PRNGKey
+  update: chex.Array        # updates done
+  diverged_at: chex.Array   # env step of the first non-finite update, -1 if none
+
+
+def validate(config: Config, hp: HParams, env, params) -> None:
+  for name in ("total_steps", "num_envs", "num_steps", "update_epochs",
+               "num_minibatches", "num_evals", "eval_episodes"):
+    checks.int_at_least(getattr(config, name), name, 1)
+  checks.one_of(config.activation, "activation", nets.ACTIVATIONS)
+  if not config.hidden or any(int(h) < 1 for h in config.hidden):
+    raise ValueError(f"hidden must be a non-empty list of layer widths >= 1, got "
+                     f"{config.hidden}")
+  batch = config.num_envs * config.num_steps
+  if batch % config.num_minibatches:
+    raise ValueError(f"num_minibatches={config.num_minibatches} must divide "
+                     f"num_envs * num_steps = {batch}")
+  if config.total_steps < batch * config.num_evals:
+    raise ValueError(f"total_steps={config.total_steps} is less than one update "
+                     f"({batch} steps) per learning-curve point (num_evals="
+                     f"{config.num_evals})")
+  checks.float_in_range(hp.lr, "lr", 0.0, np.inf, low_open=True, high_open=True)
+  checks.float_in_range(hp.gamma, "gamma", 0.0, 1.0, high_open=True)
+  checks.float_in_range(hp.gae_lambda, "gae_lambda", 0.0, 1.0)
+  checks.float_in_range(hp.clip_eps, "clip_eps", 0.0, np.inf, low_open=True)
+  checks.float_in_range(hp.ent_coef, "ent_coef", 0.0, np.inf)
+  checks.float_in_range(hp.vf_coef, "vf_coef", 0.0, np.inf)
+  checks.float_in_range(hp.max_grad_norm, "max_grad_norm", 0.0, np.inf, low_open=True)
+  pol.policy_spec(env, params)
+
+
+def clipped_surrogate(logp: chex.Array, logp_old: chex.Array, adv: chex.Array,
+                      clip_eps: chex.Array) -> chex.Array:
+  """-E[min(rho A, clip(rho, 1 - eps, 1 + eps) A)], rho = pi/pi_old (PPO eq. 7)."""
+  ratio = jnp.exp(logp - logp_old)
+  clipped = jnp.clip(ratio, 1.0 - clip_eps, 1.0 + clip_eps)
+  return -jnp.mean(jnp.minimum(ratio * adv, clipped * adv))
+
+
+def value_loss(v: chex.Array, v_old: chex.Array, target: chex.Array,
+               clip_eps: chex.Array, clip: bool) -> chex.Array:
+  """0.5 E[(V - target)^2], or PPO2's clipped form max of both errors."""
+  err = (v - target) ** 2
+  if clip:
+    v_clip = v_old + jnp.clip(v - v_old, -clip_eps, clip_eps)
+    err = jnp.maximum(err, (v_clip - target) ** 2)
+  return 0.5 * jnp.mean(err)
+
+
+def training_env(env, config):
+  venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, config.num_envs)))
+  return envs.NormalizeObservation(venv) if config.normalize_obs else venv
+
+
+def observation_stats(env_state, config):
+  """The normaliser statistics inside a training env state (None when off)."""
+  return env_state.stats if config.normalize_obs else None
+
+
+def make_train(config: Config, env, params):
+  spec = pol.policy_spec(env, params)
+  net = pol.make_network(spec, config.hidden, config.activation)
+  venv = training_env(env, config)
+  N, T = config.num_envs, config.num_steps
+  batch = N * T
+  updates_per_eval = -(-config.total_steps // (batch * config.num_evals))
+  num_updates = updates_per_eval * config.num_evals
+  mb_size = batch // config.num_minibatches
+  evaluate = make_evaluate(env, params, config, spec, net)
+
+  def train(key, hp: HParams):
+    key, k_net, k_env = jax.random.split(key, 3)
+    obs, env_state = venv.reset(k_env, params)
+    net_params = net.init(k_net, obs)
+    opt = optax.chain(optax.clip_by_global_norm(hp.max_grad_norm),
+                      optax.scale_by_adam(eps=1e-5))
+    state = TrainState(net_params, opt.init(net_params), env_state, obs, key,
+                       jnp.int32(0), jnp.int32(-1))
+
+    def env_step(carry, _):
+      p, obs, env_state, key = carry
+      key, k_act, k_env = jax.random.split(key, 3)
+      pi, value = net.apply(p, obs)
+      a, logp = pol.sample(spec, k_act, pi)
+      out = venv.step(k_env, env_state, pol.env_action(spec, a), params)
+      _, next_value = net.apply(p, out.info["final_obs"])
+      tr = (obs, a, logp, value, out.reward, out.terminated, out.truncated, next_value,
+            out.info["episode_return"], out.info["episode_done"])
+      return (p, out.obs, out.state, key), tr
+
+    def loss_fn(p, mb, hp):
+      obs, a, logp_old, v_old, adv, target = mb
+      pi, v = net.apply(p, obs)
+      adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+      pg = clipped_surrogate(pol.log_prob(spec, pi, a), logp_old, adv, hp.clip_eps)
+      vl = value_loss(v, v_old, target, hp.clip_eps, config.value_clipping)
+      ent = pol.entropy(spec, pi).mean()
+      return pg + hp.vf_coef * vl - hp.ent_coef * ent, (pg, vl, ent)
+
+    def update(state: TrainState, _):
+      (p, obs, env_state, key), tr = jax.lax.scan(
+          env_step, (state.params, state.obs, state.env_state, state.key), None, T)
+      o, a, logp, v, r, term, trunc, v_next, ep_ret, ep_done = tr
+      adv, target = gae(r, v, v_next, term, trunc, hp.gamma, hp.gae_lambda)
+      data = jax.tree.map(lambda x: x.reshape((batch,) + x.shape[2:]),
+                          (o, a, logp, v, adv, target))
+      frac = 1.0 - state.update / num_updates if config.anneal_lr else 1.0
+      lr = hp.lr * frac
+
+      def epoch(carry, k):
+        p, opt_state = carry
+        perm = jax.random.permutation(k, batch)
+        mbs = jax.tree.map(lambda x: x[perm].reshape((config.num_minibatches, mb_size)
+                                                     + x.shape[1:]), data)
+
+        def minibatch(carry, mb):
+          p, opt_state = carry
+          (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(p, mb, hp)
+          upd, opt_state = opt.update(grads, opt_state, p)
+          p = optax.apply_updates(p, jax.tree.map(lambda u: -lr * u, upd))
+          return (p, opt_state), (loss, *aux)
+        return jax.lax.scan(minibatch, (p, opt_state), mbs)
+
+      key, k_epochs = jax.random.split(key)
+      (p_new, opt_new), losses = jax.lax.scan(
+          epoch, (p, state.opt_state), jax.random.split(k_epochs, config.update_epochs))
+      loss, pg, vl, ent = (x.mean() for x in losses)
+      ok = jnp.isfinite(loss) & _all_finite(p_new)
+      first_bad = (state.diverged_at < 0) & ~ok
+      steps_now = (state.update + 1) * batch
+      diverged_at = jnp.where(first_bad, steps_now, state.diverged_at)
+      keep = diverged_at < 0  # freeze the last finite parameters once diverged
+      p_next = jax.tree.map(lambda n, o_: jnp.where(keep, n, o_), p_new, state.params)
+      opt_next = jax.tree.map(lambda n, o_: jnp.where(keep, n, o_), opt_new, state.opt_state)
+      new = TrainState(p_next, opt_next, env_state, obs, key, state.update + 1,
+                       diverged_at)
+      n_done = ep_done.sum()
+      stats = {"loss": loss, "policy_loss": pg, "value_loss": vl, "entropy": ent,
+               "return_sum": ep_ret.sum(), "episodes": n_done}
+      return new, stats
+
+    def chunk(state: TrainState, _):
+      state, stats = jax.lax.scan(update, state, None, updates_per_eval)
+      key, k_eval = jax.random.split(state.key)
+      state = state._replace(key=key)
+      n = stats["episodes"].sum()
+      metrics = {"step": state.update * batch,
+                 "eval_return": evaluate(k_eval, state.params,
+                                         observation_stats(state.env_state, config)),
+                 "train_return": jnp.where(n > 0, stats["return_sum"].sum() /
+                                           jnp.maximum(n, 1), jnp.nan),
+                 "episodes": n, "diverged_at": state.diverged_at,
+                 **{k: stats[k].mean() for k in ("loss", "policy_loss", "value_loss",
+                                                 "entropy")}}
+      return state, metrics
+
+    return jax.lax.scan(chunk, state, None, config.num_evals)
+
+  return train
+
+
+def _all_finite(tree) -> chex.Array:
+  return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(tree)]))
+
+
+def make_evaluate(env, params, config, spec, net):
+  """evaluate(key, net_params, obs_stats) -> mean return of the deterministic policy
+  over `eval_episodes` episodes, each run to its end or the env's time limit."""
+  episodes = config.eval_episodes
+  venv = envs.VecEnv(env, episodes)
+  horizon = envs.episode_limit(env, params)
+
+  def evaluate(key, p, stats):
+    k0, key = jax.random.split(key)
+    obs, st = venv.reset(k0, params)
+
+    def step(carry, k):
+      obs, st, alive, ret = carry
+      x = obs if stats is None else envs.normalize(obs, stats)
+      pi, _ = net.apply(p, x)
+      out = venv.step(k, st, pol.deterministic(spec, pi), params)
+      ret = ret + jnp.where(alive, out.reward, 0.0)
+      return (out.obs, out.state, alive & ~(out.terminated | out.truncated), ret), None
+
+    init = (obs, st, jnp.ones(episodes, bool), jnp.zeros(episodes))
+    (_, _, _, ret), _ = jax.lax.scan(step, init, jax.random.split(key, horizon))
+    return ret.mean()
+
+  return evaluate
+
+
+def make_policy(config: Config, env, params):
+  """policy(train_state, raw_obs) -> deterministic action (normalisation included)."""
+  spec = pol.policy_spec(env, params)
+  net = pol.make_network(spec, config.hidden, config.activation)
+
+  def policy(state: TrainState, obs):
+    stats = observation_stats(state.env_state, config)
+    x = obs.astype(jnp.float32) if stats is None else envs.normalize(obs, stats)
+    pi, _ = net.apply(state.params, x)
+    return pol.deterministic(spec, pi)
+
+  return policy

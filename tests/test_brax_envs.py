@@ -1,0 +1,37 @@
+"""Every Brax environment at every backend resets and steps under jit + vmap.
+
+Two steps on a batch of 2 with random actions; outputs must be finite. This is the
+slowest test module (it compiles 96 small programs).
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from envs.brax_env import BACKENDS
+
+BRAX_NAMES = [n.split("/", 1)[1] for n in envs.names("brax")]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name", BRAX_NAMES)
+def test_brax_env_steps(name, backend):
+  # Two small programs (vmapped reset, vmapped step) keep compilation short; the
+  # wrappers themselves are covered by test_wrappers.py and the benchmarks.
+  env, params = envs.make(f"brax/{name}", backend=backend)
+  venv = envs.VecEnv(env, 2)
+  space = env.action_space(params)
+  obs, state = jax.jit(venv.reset)(jax.random.PRNGKey(0), params)
+  step = jax.jit(venv.step)
+  assert obs.shape == (2,) + env.observation_space(params).shape
+  for t in range(2):
+    k = jax.random.PRNGKey(t + 1)
+    a = jax.random.uniform(k, (2,) + space.shape, minval=-1.0, maxval=1.0)
+    out = step(k, state, a, params)
+    state = out.state
+    assert out.obs.shape == obs.shape
+    assert np.isfinite(np.asarray(out.obs)).all()
+    assert np.isfinite(np.asarray(out.reward)).all()
+    assert out.terminated.dtype == jnp.bool_ and not np.asarray(out.truncated).any()
