@@ -11,12 +11,12 @@ from jaxrl.schedules import Schedule
 from jaxrl.tabular.exploration import epsilon_greedy, epsilon_greedy_probs
 from jaxrl.tabular.q_learning import (Transitions, q_learning_from_samples,
                                       q_learning_update, sample_transitions)
-from jaxrl.train import ALGORITHMS, TrainResult, train
+from jaxrl.train import ALGORITHMS, DivergenceWarning, TrainResult, train
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "ALGORITHMS", "DPResult", "Schedule", "TrainResult", "Transitions",
+    "ALGORITHMS", "DPResult", "DivergenceWarning", "Schedule", "TrainResult", "Transitions",
     "epsilon_greedy", "epsilon_greedy_probs", "finite_horizon", "greedy",
     "policy_evaluation", "policy_iteration", "q_learning_from_samples",
     "q_learning_update", "q_value_iteration", "sample_transitions", "train",

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import warnings
 from typing import Any, Callable, Optional, Union
 
 import jax
@@ -102,6 +103,10 @@ def resolve_env(env: Union[str, tuple], env_kwargs: Optional[dict]):
                   f"pair, got {type(env).__name__}")
 
 
+class DivergenceWarning(RuntimeWarning):
+  """A run's loss or parameters became non-finite; updates stopped there."""
+
+
 @dataclasses.dataclass
 class TrainResult:
   """What `jaxrl.train` returns. With num_seeds > 1 every array has a leading seed axis.
@@ -122,6 +127,14 @@ class TrainResult:
   env: Any = dataclasses.field(repr=False, default=None)
   env_params: Any = dataclasses.field(repr=False, default=None)
   spec: AlgoSpec = dataclasses.field(repr=False, default=None)
+
+  @property
+  def diverged_at(self) -> Optional[int]:
+    """Env step of the first non-finite update (the largest over seeds), or None."""
+    d = self.metrics.get("diverged_at")
+    if d is None or int(np.max(d)) < 0:
+      return None
+    return int(np.max(d))
 
   @property
   def params(self) -> Any:
@@ -217,8 +230,14 @@ def train(algo: str, env: Union[str, tuple], *, seed: int = 0, num_seeds: int = 
   config, hparams = split_settings(spec, {**defaults, **settings})
   spec.validate(config, hparams, env_obj, params)
   state, metrics = run(spec, config, as_leaves(hparams), env_obj, params, seed, num_seeds)
-  return TrainResult(algo, env_name, config, hparams, state, metrics, num_seeds,
-                     env_obj, params, spec)
+  result = TrainResult(algo, env_name, config, hparams, state, metrics, num_seeds,
+                       env_obj, params, spec)
+  if result.diverged_at is not None:
+    warnings.warn(DivergenceWarning(
+        f"{algo} on {env_name}: the loss or parameters became non-finite at env step "
+        f"{result.diverged_at}; updates stopped there and the result holds the last "
+        "finite parameters and the metrics so far"), stacklevel=2)
+  return result
 
 
 def run(spec, config, hparams, env, params, seed: int, num_seeds: int):

@@ -1,8 +1,14 @@
 """Every Brax environment at every backend resets and steps under jit + vmap.
 
-Two steps on a batch of 2 with random actions; outputs must be finite. This is the
-slowest test module (it compiles 96 small programs).
+Two steps on a batch of 2 with random actions; outputs must be finite.
+
+Compiling Brax programs is slow on a 2-core machine (ant/humanoid: 15-25 s each),
+so the whole 12 x 4 matrix (about 25 minutes here) runs when JAXRL_TEST_ALL_BRAX=1;
+by default CI runs every environment on the spring backend (the quickest to
+compile) and every backend on inverted_pendulum, fast and ant.
 """
+
+import os
 
 import jax
 import jax.numpy as jnp
@@ -13,10 +19,19 @@ import envs
 from envs.brax_env import BACKENDS
 
 BRAX_NAMES = [n.split("/", 1)[1] for n in envs.names("brax")]
+if os.environ.get("JAXRL_TEST_ALL_BRAX") == "1":
+  CASES = [(n, b) for n in BRAX_NAMES for b in BACKENDS]
+else:
+  CASES = sorted({(n, "spring") for n in BRAX_NAMES} |
+                 {(n, b) for n in ("inverted_pendulum", "fast", "ant") for b in BACKENDS})
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-@pytest.mark.parametrize("name", BRAX_NAMES)
+def test_every_brax_env_is_covered():
+  assert {n for n, _ in CASES} == set(BRAX_NAMES) and len(BRAX_NAMES) >= 10
+  assert {b for _, b in CASES} == set(BACKENDS)
+
+
+@pytest.mark.parametrize("name, backend", CASES)
 def test_brax_env_steps(name, backend):
   # Two small programs (vmapped reset, vmapped step) keep compilation short; the
   # wrappers themselves are covered by test_wrappers.py and the benchmarks.

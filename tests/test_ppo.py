@@ -1,0 +1,82 @@
+"""PPO through jaxrl.train: learning, seeds, determinism, bad input."""
+
+import numpy as np
+import pytest
+
+import jaxrl
+
+
+@pytest.fixture(scope="module")
+def cartpole():
+  # PureJaxRL's reference settings are the gymnax defaults: 4 envs x 128 steps,
+  # 4 epochs, 4 minibatches, lr 2.5e-4 annealed, 500k steps.
+  return jaxrl.train("ppo", "gymnax/CartPole-v1", seed=0)
+
+
+def test_ppo_cartpole_reaches_475(cartpole):
+  assert cartpole.metrics["step"][-1] <= 510_000
+  assert cartpole.metrics["eval_return"][-1] >= 475, cartpole.metrics["eval_return"]
+  assert float(cartpole.evaluate(20)) >= 475
+  assert (cartpole.metrics["diverged_at"] == -1).all()
+
+
+def test_policy_numpy_in_numpy_out(cartpole):
+  obs = np.zeros((5, 4), np.float32)
+  a = cartpole.policy(obs)
+  assert isinstance(a, np.ndarray) and a.shape == (5,) and a.dtype.kind == "i"
+  with pytest.raises(ValueError, match=r"have shape \(4,\)"):
+    cartpole.policy(np.zeros((5, 3)))
+
+
+def test_ppo_brax_inverted_pendulum_defaults_learn():
+  # Tuned Brax defaults (64 envs x 32 steps, obs normalisation, lr 1e-3): eval
+  # return 1000 after 200k steps here; the test allows 400k of the 1M budget.
+  res = jaxrl.train("ppo", "brax/inverted_pendulum", seed=0, total_steps=400_000,
+                    num_evals=4)
+  assert res.metrics["eval_return"].max() >= 950, res.metrics["eval_return"]
+  a = res.policy(np.zeros(4, np.float32))
+  assert a.shape == (1,) and -3.0 <= float(a[0]) <= 3.0
+
+
+def test_seed_sweep_matches_separate_runs():
+  kw = dict(total_steps=8_192, num_envs=4, num_steps=64, num_evals=2, eval_episodes=2)
+  sweep = jaxrl.train("ppo", "gymnax/CartPole-v1", seed=10, num_seeds=4, **kw)
+  assert sweep.metrics["eval_return"].shape == (4, 2)
+  for i in range(4):
+    one = jaxrl.train("ppo", "gymnax/CartPole-v1", seed=10 + i, **kw)
+    np.testing.assert_allclose(sweep.metrics["loss"][i], one.metrics["loss"], rtol=1e-4,
+                               atol=1e-5)
+    np.testing.assert_allclose(sweep.metrics["eval_return"][i], one.metrics["eval_return"])
+
+
+def test_same_seed_bit_identical():
+  kw = dict(total_steps=4_096, num_envs=4, num_steps=32, num_evals=2, eval_episodes=2)
+  a = jaxrl.train("ppo", "gymnax/CartPole-v1", seed=1, **kw)
+  b = jaxrl.train("ppo", "gymnax/CartPole-v1", seed=1, **kw)
+  for k in a.metrics:
+    np.testing.assert_array_equal(a.metrics[k], b.metrics[k])
+  la, lb = (np.concatenate([np.ravel(x) for x in __import__("jax").tree.leaves(r.params)])
+            for r in (a, b))
+  np.testing.assert_array_equal(la, lb)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"lr": 0.0}, r"lr must lie in \(0, inf\)"),
+    ({"gamma": 1.0}, r"gamma must lie in \[0, 1\)"),
+    ({"clip_eps": 0.0}, r"clip_eps must lie in \(0, inf\]"),
+    ({"num_minibatches": 3}, "must divide num_envs \\* num_steps = 512"),
+    ({"learning_rate": 1e-3}, "unknown setting 'learning_rate'"),
+    ({"activation": "sigmoid"}, "unknown activation"),
+])
+def test_bad_settings_rejected_before_tracing(kwargs, match):
+  with pytest.raises(ValueError, match=match):
+    jaxrl.train("ppo", "gymnax/CartPole-v1", **kwargs)
+
+
+def test_divergence_stops_updates_and_reports_the_step():
+  with pytest.warns(jaxrl.DivergenceWarning, match="non-finite at env step"):
+    res = jaxrl.train("ppo", "gymnax/CartPole-v1", total_steps=4_096, num_envs=4,
+                      num_steps=32, num_evals=2, eval_episodes=2, lr=1e30)
+  assert res.diverged_at is not None and res.diverged_at > 0
+  import jax
+  assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(res.params))
