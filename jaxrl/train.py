@@ -22,7 +22,7 @@ import numpy as np
 
 import envs
 from envs import checks
-from jaxrl.deep import ppo
+from jaxrl.deep import a2c, ppo, reinforce
 from jaxrl.tabular import online
 
 
@@ -56,6 +56,11 @@ ALGORITHMS: dict[str, AlgoSpec] = {
                       online.make_policy, lambda s: s.q),
     "ppo": AlgoSpec("ppo", ppo.Config, ppo.HParams, ppo.validate, ppo.make_train,
                     ppo.make_policy, lambda s: s.params, _ppo_defaults),
+    "a2c": AlgoSpec("a2c", a2c.Config, a2c.HParams, a2c.validate, a2c.make_train,
+                    a2c.make_policy, lambda s: s.params),
+    "reinforce": AlgoSpec("reinforce", reinforce.Config, reinforce.HParams,
+                          reinforce.validate, reinforce.make_train,
+                          reinforce.make_policy, lambda s: s.params),
 }
 
 

@@ -38,6 +38,8 @@ class Config:
   normalize_obs: bool = False
   anneal_lr: bool = True
   value_clipping: bool = False
+  normalize_advantages: bool = True
+  surrogate: str = "clip"       # "clip" (PPO) or "pg" (plain policy gradient, A2C)
   num_evals: int = 10           # points on the learning curve
   eval_episodes: int = 8
 
@@ -69,6 +71,7 @@ def validate(config: Config, hp: HParams, env, params) -> None:
                "num_minibatches", "num_evals", "eval_episodes"):
     checks.int_at_least(getattr(config, name), name, 1)
   checks.one_of(config.activation, "activation", nets.ACTIVATIONS)
+  checks.one_of(config.surrogate, "surrogate", ("clip", "pg"))
   if not config.hidden or any(int(h) < 1 for h in config.hidden):
     raise ValueError(f"hidden must be a non-empty list of layer widths >= 1, got "
                      f"{config.hidden}")
@@ -152,8 +155,11 @@ def make_train(config: Config, env, params):
     def loss_fn(p, mb, hp):
       obs, a, logp_old, v_old, adv, target = mb
       pi, v = net.apply(p, obs)
-      adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-      pg = clipped_surrogate(pol.log_prob(spec, pi, a), logp_old, adv, hp.clip_eps)
+      if config.normalize_advantages:
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+      logp = pol.log_prob(spec, pi, a)
+      pg = clipped_surrogate(logp, logp_old, adv, hp.clip_eps) \
+          if config.surrogate == "clip" else -jnp.mean(logp * adv)
       vl = value_loss(v, v_old, target, hp.clip_eps, config.value_clipping)
       ent = pol.entropy(spec, pi).mean()
       return pg + hp.vf_coef * vl - hp.ent_coef * ent, (pg, vl, ent)
