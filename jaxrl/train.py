@@ -22,7 +22,7 @@ import numpy as np
 
 import envs
 from envs import checks
-from jaxrl.deep import a2c, ppo, reinforce
+from jaxrl.deep import a2c, dqn, ppo, reinforce
 from jaxrl.tabular import online
 
 
@@ -58,6 +58,8 @@ ALGORITHMS: dict[str, AlgoSpec] = {
                     ppo.make_policy, lambda s: s.params, _ppo_defaults),
     "a2c": AlgoSpec("a2c", a2c.Config, a2c.HParams, a2c.validate, a2c.make_train,
                     a2c.make_policy, lambda s: s.params),
+    "dqn": AlgoSpec("dqn", dqn.Config, dqn.HParams, dqn.validate, dqn.make_train,
+                    dqn.make_policy, lambda s: s.params),
     "reinforce": AlgoSpec("reinforce", reinforce.Config, reinforce.HParams,
                           reinforce.validate, reinforce.make_train,
                           reinforce.make_policy, lambda s: s.params),
