@@ -23,6 +23,13 @@ from envs.wrappers import TimeLimit
 # Default episode limits: Gymnasium's for FrozenLake-v1, Brax training's 1000 steps.
 DEFAULT_TABULAR_STEPS = 100
 BRAX_EPISODE_LENGTH = 1000
+# Brax environments that refuse some backends (brax 0.14.2); the rest take all four.
+BRAX_BACKENDS = {"swimmer": ("generalized",)}
+
+
+def brax_backends(name: str) -> tuple[str, ...]:
+  """The backends Brax accepts for environment `name`."""
+  return BRAX_BACKENDS.get(name, BACKENDS)
 
 
 def _brax_names() -> list[str]:
@@ -100,6 +107,9 @@ def _make_brax(name: str, kw: dict):
   from brax import envs as brax_envs  # pylint: disable=import-outside-toplevel
   backend = checks.one_of(kw.pop("backend", "generalized"), "brax backend", BACKENDS)
   episode_length = kw.pop("episode_length", BRAX_EPISODE_LENGTH)
+  if backend not in BRAX_BACKENDS.get(name, BACKENDS):
+    raise ValueError(f"brax/{name} does not support backend {backend!r} (Brax itself "
+                     f"refuses it); supported: {', '.join(BRAX_BACKENDS[name])}")
   try:
     env = brax_envs.get_environment(name, backend=backend, **kw)
   except TypeError as e:

@@ -3,9 +3,10 @@
 Two steps on a batch of 2 with random actions; outputs must be finite.
 
 Compiling Brax programs is slow on a 2-core machine (ant/humanoid: 15-25 s each),
-so the whole 12 x 4 matrix (about 25 minutes here) runs when JAXRL_TEST_ALL_BRAX=1;
-by default CI runs every environment on the spring backend (the quickest to
-compile) and every backend on inverted_pendulum, fast and ant.
+so the whole matrix (every env at every backend Brax accepts for it, 45 programs,
+about 25 minutes here) runs when JAXRL_TEST_ALL_BRAX=1; by default CI runs every
+environment on its quickest backend (spring where offered) and every backend on
+inverted_pendulum and fast.
 """
 
 import os
@@ -17,18 +18,27 @@ import pytest
 
 import envs
 from envs.brax_env import BACKENDS
+from envs.registry import brax_backends
 
 BRAX_NAMES = [n.split("/", 1)[1] for n in envs.names("brax")]
+# The backend each env compiles quickest on (spring, where Brax offers it).
+CHEAPEST = {n: ("spring" if "spring" in brax_backends(n) else brax_backends(n)[0])
+            for n in BRAX_NAMES}
 if os.environ.get("JAXRL_TEST_ALL_BRAX") == "1":
-  CASES = [(n, b) for n in BRAX_NAMES for b in BACKENDS]
+  CASES = [(n, b) for n in BRAX_NAMES for b in brax_backends(n)]
 else:
-  CASES = sorted({(n, "spring") for n in BRAX_NAMES} |
-                 {(n, b) for n in ("inverted_pendulum", "fast", "ant") for b in BACKENDS})
+  CASES = sorted(set(CHEAPEST.items()) |
+                 {(n, b) for n in ("inverted_pendulum", "fast") for b in BACKENDS})
 
 
 def test_every_brax_env_is_covered():
   assert {n for n, _ in CASES} == set(BRAX_NAMES) and len(BRAX_NAMES) >= 10
   assert {b for _, b in CASES} == set(BACKENDS)
+
+
+def test_unsupported_backend_is_a_clear_error():
+  with pytest.raises(ValueError, match="brax/swimmer does not support backend 'mjx'"):
+    envs.make("brax/swimmer", backend="mjx")
 
 
 @pytest.mark.parametrize("name, backend", CASES)

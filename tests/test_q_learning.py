@@ -165,3 +165,27 @@ def test_bad_algorithm_and_continuous_actions():
   res = jaxrl.train("q_learning", "tabular/chain", total_steps=2000, num_evals=2)
   with pytest.raises(ValueError, match="state indices in \\[0, 6\\)"):
     res.policy(np.array([7]))
+
+
+def test_one_program_vmapped_over_seeds_and_hyperparameters():
+  # make_train's train(key, hparams) is pure: vmap it over (alpha, gamma, epsilon)
+  # configurations and seeds at once; each lane equals its own separate run.
+  import importlib
+  import jax
+  train_mod = importlib.import_module("jaxrl.train")
+  spec = train_mod.ALGORITHMS["q_learning"]
+  env, params = envs.make("tabular/chain")
+  config, hp = train_mod.split_settings(spec, {"total_steps": 8_000, "num_envs": 4,
+                                               "num_evals": 2, "eval_episodes": 4})
+  train = spec.make_train(config, env, params)
+  hps = train_mod.as_leaves(hp).replace(alpha=jnp.array([0.05, 0.5]),
+                                        gamma=jnp.array([0.9, 0.99]),
+                                        epsilon=jnp.array([0.1, 0.3]))
+  keys = jax.random.split(jax.random.PRNGKey(0), 3)
+  over_seeds = jax.vmap(train, in_axes=(0, None))
+  state, metrics = jax.jit(jax.vmap(over_seeds, in_axes=(None, 0)))(keys, hps)
+  assert state.q.shape == (2, 3, 6, 2) and metrics["step"].shape == (2, 3, 2)
+  one_hp = jax.tree.map(lambda x: x[1], hps)
+  single, _ = jax.jit(train)(keys[2], one_hp)
+  np.testing.assert_allclose(state.q[1, 2], single.q, rtol=1e-5, atol=1e-6)
+  assert not np.allclose(state.q[0, 2], state.q[1, 2])

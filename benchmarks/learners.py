@@ -1,0 +1,202 @@
+"""Deep-learner suite: PPO throughput against PureJaxRL, Brax wall time, curves.
+
+    python -m benchmarks.learners [--quick] [--out DIR]
+
+1. PPO on gymnax/CartPole-v1 with PureJaxRL's reference settings: compile time,
+   env steps/s for 1 seed and 16 seeds vmapped, final return. Baseline: the
+   reference figures in benchmarks/reference/purejaxrl_ppo_cartpole.json
+   (PureJaxRL cannot be installed beside jaxrl). Target: >= 1.5x its throughput,
+   compile time no longer than its.
+2. PPO on brax/inverted_pendulum: wall time (compile included) to an evaluation
+   return of 950, tuned default and 2,048 envs. Target: <= 1/4 of Brax's own PPO
+   (~160 s to 1,000 here).
+3. Learning curves of every algorithm on CartPole and inverted_pendulum (PNG).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import time
+
+import jax
+import numpy as np
+
+from benchmarks import common
+
+train_mod = importlib.import_module("jaxrl.train")
+REFERENCE = os.path.join(os.path.dirname(__file__), "reference",
+                         "purejaxrl_ppo_cartpole.json")
+
+
+def _compiled(algo, env_name, num_seeds, settings):
+  """(compiled program, args, config) of jaxrl.train's program, compiled apart."""
+  spec = train_mod.ALGORITHMS[algo]
+  _, env, params = train_mod.resolve_env(env_name, None)
+  config, hp = train_mod.split_settings(spec, {**spec.defaults(env_name), **settings})
+  spec.validate(config, hp, env, params)
+  fn = spec.make_train(config, env, params)
+  keys = jax.random.split(jax.random.PRNGKey(0), num_seeds)
+  hp = train_mod.as_leaves(hp)
+  prog = jax.jit(jax.vmap(fn, in_axes=(0, None))) if num_seeds > 1 else jax.jit(fn)
+  args = (keys, hp) if num_seeds > 1 else (keys[0], hp)
+  t0 = time.perf_counter()
+  compiled = prog.lower(*args).compile()
+  return compiled, args, config, time.perf_counter() - t0
+
+
+def ppo_cartpole(reps: int) -> dict:
+  ref = json.load(open(REFERENCE))
+  out = {"reference": ref}
+  # Evaluation kept to one point of one episode so the figure is training throughput.
+  settings = {"num_evals": 1, "eval_episodes": 1}
+  for label, seeds, ref_key in (("one_seed", 1, "one_seed"), ("sixteen_seeds", 16,
+                                                               "sixteen_seeds")):
+    compiled, args, config, compile_s = _compiled("ppo", "gymnax/CartPole-v1", seeds,
+                                                  settings)
+    t = common.timeit(lambda: compiled(*args), reps=reps)
+    _, metrics = compiled(*args)
+    steps = int(np.max(np.asarray(metrics["step"]))) * seeds
+    sps = steps / t["median_s"]
+    out[label] = {"seeds": seeds, "compile_s": compile_s, **t, "env_steps_per_s": sps,
+                  "final_train_return": float(np.mean(np.asarray(metrics["train_return"])[..., -1])),
+                  "ratio_throughput": sps / ref[ref_key]["env_steps_per_s"],
+                  "ratio_compile": compile_s / ref[ref_key]["compile_s"]}
+    print(f"  ppo cartpole {seeds} seed(s): {sps:,.0f} steps/s, compile {compile_s:.1f}s",
+          flush=True)
+  return out
+
+
+def brax_time_to_950(num_envs_list, total_steps: int) -> list[dict]:
+  rows = []
+  for n in num_envs_list:
+    settings = {"total_steps": total_steps, "num_evals": 20}
+    if n is not None:
+      settings["num_envs"] = n
+    t0 = time.perf_counter()
+    compiled, args, config, compile_s = _compiled("ppo", "brax/inverted_pendulum", 1,
+                                                  settings)
+    t1 = time.perf_counter()
+    _, metrics = jax.block_until_ready(compiled(*args))
+    run_s = time.perf_counter() - t1
+    step, ret = np.asarray(metrics["step"]), np.asarray(metrics["eval_return"])
+    hit = np.nonzero(ret >= 950)[0]
+    # The program is one scan, so the time to a curve point is interpolated at the
+    # measured (constant) throughput: compile + run_s * step / total.
+    to_950 = compile_s + run_s * step[hit[0]] / step[-1] if hit.size else None
+    rows.append({"num_envs": config.num_envs, "num_steps": config.num_steps,
+                 "compile_s": compile_s, "run_s": run_s,
+                 "env_steps_per_s": step[-1] / run_s,
+                 "steps_to_950": int(step[hit[0]]) if hit.size else None,
+                 "seconds_to_950": to_950, "final_eval_return": float(ret[-1]),
+                 "curve": {"step": step.tolist(), "eval_return": ret.tolist()},
+                 "total_s": time.perf_counter() - t0})
+    print(f"  ppo inverted_pendulum N={config.num_envs}: to 950 in "
+          f"{to_950 if to_950 is None else round(to_950, 1)} s", flush=True)
+  return rows
+
+
+def curves(quick: bool) -> dict:
+  runs = {"gymnax/CartPole-v1": ["ppo", "a2c", "reinforce", "dqn"],
+          "brax/inverted_pendulum": ["ppo", "a2c", "reinforce"]}
+  budgets = {"gymnax/CartPole-v1": {"ppo": 500_000, "a2c": 500_000, "reinforce": 1_000_000,
+                                    "dqn": 500_000},
+             "brax/inverted_pendulum": {"ppo": 400_000, "a2c": 400_000,
+                                        "reinforce": 400_000}}
+  out = {}
+  for env_name, algos in runs.items():
+    for algo in algos:
+      steps = budgets[env_name][algo] // (4 if quick else 1)
+      extra = {}
+      if env_name.startswith("brax") and algo != "ppo":
+        extra = {"normalize_obs": True, "num_evals": 8}
+      if env_name.startswith("brax") and algo == "reinforce":
+        extra["num_envs"] = 8
+      t0 = time.perf_counter()
+      res = train_mod.train(algo, env_name, seed=0, total_steps=steps, **extra)
+      out[f"{env_name}:{algo}"] = {"step": res.metrics["step"].tolist(),
+                                   "eval_return": res.metrics["eval_return"].tolist(),
+                                   "seconds": time.perf_counter() - t0}
+      print(f"  {algo} on {env_name}: final eval {res.metrics['eval_return'][-1]:.1f} "
+            f"({out[f'{env_name}:{algo}']['seconds']:.0f} s)", flush=True)
+  return out
+
+
+def plot_curves(data: dict, path: str) -> str:
+  import matplotlib  # pylint: disable=import-outside-toplevel
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt  # pylint: disable=import-outside-toplevel
+  env_names = sorted({k.split(":")[0] for k in data})
+  fig, axes = plt.subplots(1, len(env_names), figsize=(5 * len(env_names), 3.6))
+  for ax, env_name in zip(np.atleast_1d(axes), env_names):
+    for key, c in data.items():
+      if key.startswith(env_name + ":"):
+        ax.plot(c["step"], c["eval_return"], "o-", ms=3, label=key.split(":")[1])
+    ax.set_title(env_name, fontsize=9)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("evaluation return")
+    ax.legend(fontsize=7)
+  fig.tight_layout()
+  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+  return path
+
+
+def run(quick: bool = False, out: str = ".") -> dict:
+  res = {"ppo_cartpole": ppo_cartpole(2 if quick else 3)}
+  res["brax_ppo"] = brax_time_to_950([None] if quick else [None, 2048],
+                                     400_000 if quick else 1_000_000)
+  res["curves"] = curves(quick)
+  res["plot"] = plot_curves(res["curves"], os.path.join(out, "learning_curves.png"))
+  return res
+
+
+def report(res: dict) -> str:
+  c = res["ppo_cartpole"]
+  ref = c["reference"]
+  rows = []
+  for key in ("one_seed", "sixteen_seeds"):
+    r = c[key]
+    rows.append({"seeds": r["seeds"], "jaxrl steps/s": r["env_steps_per_s"],
+                 "PureJaxRL steps/s (ref)": ref[key]["env_steps_per_s"],
+                 "ratio": f"{r['ratio_throughput']:.2f}x (target >= 1.5x)",
+                 "jaxrl compile s": r["compile_s"],
+                 "PureJaxRL compile s (ref)": ref[key]["compile_s"],
+                 "final train return": r["final_train_return"],
+                 "spread s": f"{r['min_s']:.2f}-{r['max_s']:.2f} ({r['reps']} reps)"})
+  lines = ["### PPO on gymnax/CartPole-v1, PureJaxRL settings (baseline: reference "
+           f"figures, {ref['date']}, {ref['machine']})",
+           common.table(rows, list(rows[0]))]
+  b = [{"num_envs": r["num_envs"], "compile s": r["compile_s"],
+        "env steps/s": r["env_steps_per_s"], "steps to 950": r["steps_to_950"],
+        "seconds to 950": r["seconds_to_950"],
+        "Brax PPO s to 1000 (ref)": ref["brax_ppo_inverted_pendulum_seconds_to_1000"],
+        "target": "<= 40 s"} for r in res["brax_ppo"]]
+  lines += ["\n### PPO on brax/inverted_pendulum (generalized): wall time to eval return "
+            "950, compile included (interpolated along the one-program run)",
+            common.table(b, list(b[0])),
+            "\n### Learning curves", common.table(
+                [{"run": k, "final eval return": v["eval_return"][-1],
+                  "steps": v["step"][-1], "seconds": v["seconds"]}
+                 for k, v in res["curves"].items()],
+                ["run", "final eval return", "steps", "seconds"]),
+            f"\nPlot: {res['plot']}"]
+  return "\n".join(lines)
+
+
+def main() -> None:
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--quick", action="store_true")
+  p.add_argument("--out", default=os.path.join("benchmarks", "results", "latest"))
+  args = p.parse_args()
+  res = {"suite": "learners", "quick": args.quick, "machine": common.machine(),
+         **run(args.quick, args.out)}
+  print(report(res))
+  print("wrote", common.write_json(os.path.join(args.out, "learners.json"), res))
+
+
+if __name__ == "__main__":
+  main()
