@@ -83,3 +83,16 @@ def table(rows: list[dict], columns: list[str]) -> str:
   out = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
   out += ["| " + " | ".join(fmt(r.get(c, "")) for c in columns) + " |" for r in rows]
   return "\n".join(out)
+
+
+def main(suite: str, doc: str, run, report) -> None:
+  """The command line every suite shares: --quick, --out; prints and writes JSON."""
+  import argparse  # pylint: disable=import-outside-toplevel
+  p = argparse.ArgumentParser(description=doc.splitlines()[0])
+  p.add_argument("--quick", action="store_true")
+  p.add_argument("--out", default=os.path.join("benchmarks", "results", "latest"))
+  args = p.parse_args()
+  res = {"suite": suite, "quick": args.quick, "machine": machine(),
+         **run(args.quick, args.out)}
+  print(report(res))
+  print("wrote", write_json(os.path.join(args.out, f"{suite}.json"), res))

@@ -13,7 +13,6 @@
 
 from __future__ import annotations
 
-import argparse
 import functools
 import os
 import time
@@ -141,7 +140,8 @@ def large_sparse(S: int, A: int, K: int, n_sweeps: int, reps: int) -> dict:
           "peak_rss_gib_before": rss0, "peak_rss_gib": common.peak_rss_gib()}
 
 
-def run(quick: bool = False) -> dict:
+def run(quick: bool = False, out: str = ".") -> dict:
+  del out  # dp writes no plot
   reps = 3 if quick else 5
   return {
       "garnet_batch": garnet_batch(200 if quick else 1000, 50 if quick else 200, reps),
@@ -196,13 +196,7 @@ def report(res: dict) -> str:
 
 
 def main() -> None:
-  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  p.add_argument("--quick", action="store_true")
-  p.add_argument("--out", default=os.path.join("benchmarks", "results", "latest"))
-  args = p.parse_args()
-  res = {"suite": "dp", "quick": args.quick, "machine": common.machine(), **run(args.quick)}
-  print(report(res))
-  print("wrote", common.write_json(os.path.join(args.out, "dp.json"), res))
+  common.main("dp", __doc__, run, report)
 
 
 if __name__ == "__main__":

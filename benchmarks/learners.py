@@ -15,7 +15,6 @@
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import json
 import os
@@ -188,14 +187,7 @@ def report(res: dict) -> str:
 
 
 def main() -> None:
-  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  p.add_argument("--quick", action="store_true")
-  p.add_argument("--out", default=os.path.join("benchmarks", "results", "latest"))
-  args = p.parse_args()
-  res = {"suite": "learners", "quick": args.quick, "machine": common.machine(),
-         **run(args.quick, args.out)}
-  print(report(res))
-  print("wrote", common.write_json(os.path.join(args.out, "learners.json"), res))
+  common.main("learners", __doc__, run, report)
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ import numpy as np
 import envs
 from envs import checks
 from jaxrl.deep import a2c, dqn, ppo, reinforce
+from jaxrl.evaluation import evaluate_policy
 from jaxrl.tabular import online
 
 
@@ -186,29 +187,13 @@ class TrainResult:
     """Mean undiscounted return of the deterministic policy over `episodes` episodes
     (per seed with num_seeds > 1)."""
     episodes = checks.int_at_least(episodes, "episodes", 1)
-    run = jax.jit(functools.partial(_evaluate, self.env, self.env_params, episodes,
-                                    self._policy(),
-                                    envs.episode_limit(self.env, self.env_params)))
+    policy = self._policy()
+    run = jax.jit(lambda state, key: evaluate_policy(
+        self.env, self.env_params, episodes, lambda obs: policy(state, obs), key))
     key = jax.random.PRNGKey(seed)
     if self.num_seeds > 1:
       return np.asarray(jax.vmap(run, in_axes=(0, None))(self.state, key))
     return np.asarray(run(self.state, key))
-
-
-def _evaluate(env, params, episodes, policy, horizon, train_state, key):
-  venv = envs.VecEnv(env, episodes)
-  k_reset, key = jax.random.split(key)
-  obs, state = venv.reset(k_reset, params)
-
-  def step(carry, k):
-    obs, state, alive, ret = carry
-    out = venv.step(k, state, policy(train_state, obs), params)
-    ret = ret + jnp.where(alive, out.reward, 0.0)
-    return (out.obs, out.state, alive & ~(out.terminated | out.truncated), ret), None
-
-  init = (obs, state, jnp.ones(episodes, bool), jnp.zeros(episodes))
-  (_, _, _, ret), _ = jax.lax.scan(step, init, jax.random.split(key, horizon))
-  return ret.mean()
 
 
 def train(algo: str, env: Union[str, tuple], *, seed: int = 0, num_seeds: int = 1,

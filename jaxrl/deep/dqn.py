@@ -23,6 +23,7 @@ from flax import struct
 import envs
 from envs import checks
 from jaxrl import schedules
+from jaxrl.evaluation import evaluate_policy
 from jaxrl.deep import networks as nets
 from jaxrl.deep import ppo
 from jaxrl.planning import greedy
@@ -131,7 +132,6 @@ def make_train(config: Config, env, params):
   venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, N)))
   iters = -(-config.total_steps // (N * config.num_evals))
   evaluate = make_evaluate(env, params, config, net)
-  obs_space = env.observation_space(params)
 
   def train(key, hp: HParams):
     eps_s = _epsilon(config, hp)
@@ -208,29 +208,14 @@ def make_train(config: Config, env, params):
 
     return jax.lax.scan(chunk, state, jnp.arange(config.num_evals))
 
-  del obs_space
   return train
 
 
 def make_evaluate(env, params, config, net):
-  venv = envs.VecEnv(env, config.eval_episodes)
-  horizon = envs.episode_limit(env, params)
-
-  def evaluate(key, p):
-    k0, key = jax.random.split(key)
-    obs, st = venv.reset(k0, params)
-
-    def step(carry, k):
-      obs, st, alive, ret = carry
-      out = venv.step(k, st, greedy(net.apply(p, obs.astype(jnp.float32))), params)
-      ret = ret + jnp.where(alive, out.reward, 0.0)
-      return (out.obs, out.state, alive & ~(out.terminated | out.truncated), ret), None
-
-    init = (obs, st, jnp.ones(config.eval_episodes, bool), jnp.zeros(config.eval_episodes))
-    (_, _, _, ret), _ = jax.lax.scan(step, init, jax.random.split(key, horizon))
-    return ret.mean()
-
-  return evaluate
+  """evaluate(key, net_params) -> mean return of the greedy policy."""
+  return lambda key, p: evaluate_policy(
+      env, params, config.eval_episodes,
+      lambda obs: greedy(net.apply(p, obs.astype(jnp.float32))), key)
 
 
 def make_policy(config: Config, env, params):

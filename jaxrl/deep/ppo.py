@@ -23,6 +23,7 @@ from envs import checks
 from jaxrl.deep import networks as nets
 from jaxrl.deep import policy as pol
 from jaxrl.deep.gae import gae
+from jaxrl.evaluation import evaluate_policy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -232,26 +233,13 @@ def _all_finite(tree) -> chex.Array:
 
 def make_evaluate(env, params, config, spec, net):
   """evaluate(key, net_params, obs_stats) -> mean return of the deterministic policy
-  over `eval_episodes` episodes, each run to its end or the env's time limit."""
-  episodes = config.eval_episodes
-  venv = envs.VecEnv(env, episodes)
-  horizon = envs.episode_limit(env, params)
+  over `eval_episodes` episodes (observations normalised with `obs_stats`)."""
 
   def evaluate(key, p, stats):
-    k0, key = jax.random.split(key)
-    obs, st = venv.reset(k0, params)
-
-    def step(carry, k):
-      obs, st, alive, ret = carry
-      x = obs if stats is None else envs.normalize(obs, stats)
-      pi, _ = net.apply(p, x)
-      out = venv.step(k, st, pol.deterministic(spec, pi), params)
-      ret = ret + jnp.where(alive, out.reward, 0.0)
-      return (out.obs, out.state, alive & ~(out.terminated | out.truncated), ret), None
-
-    init = (obs, st, jnp.ones(episodes, bool), jnp.zeros(episodes))
-    (_, _, _, ret), _ = jax.lax.scan(step, init, jax.random.split(key, horizon))
-    return ret.mean()
+    def act(obs):
+      x = obs.astype(jnp.float32) if stats is None else envs.normalize(obs, stats)
+      return pol.deterministic(spec, net.apply(p, x)[0])
+    return evaluate_policy(env, params, config.eval_episodes, act, key)
 
   return evaluate
 

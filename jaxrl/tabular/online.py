@@ -19,6 +19,7 @@ from flax import struct
 import envs
 from envs import checks
 from jaxrl import schedules
+from jaxrl.evaluation import evaluate_policy
 from jaxrl.planning import greedy
 from jaxrl.tabular.exploration import epsilon_greedy
 
@@ -155,27 +156,9 @@ def make_train(config: Config, env, params, *, sarsa: bool = False):
 
 
 def make_evaluate(env, params, episodes: int):
-  """evaluate(key, q) -> mean undiscounted return of the greedy policy over
-  `episodes` episodes, each run to its end (or the env's time limit)."""
-  venv = envs.VecEnv(env, episodes)
-  horizon = envs.episode_limit(env, params)
-
-  def evaluate(key, q):
-    k_reset, key = jax.random.split(key)
-    obs, state = venv.reset(k_reset, params)
-
-    def step(carry, k):
-      obs, state, alive, ret = carry
-      out = venv.step(k, state, greedy(q[_index(obs)]), params)
-      ret = ret + jnp.where(alive, out.reward, 0.0)
-      alive = alive & ~(out.terminated | out.truncated)
-      return (out.obs, out.state, alive, ret), None
-
-    init = (obs, state, jnp.ones(episodes, bool), jnp.zeros(episodes))
-    (_, _, _, ret), _ = jax.lax.scan(step, init, jax.random.split(key, horizon))
-    return ret.mean()
-
-  return evaluate
+  """evaluate(key, q) -> mean return of the greedy policy over `episodes` episodes."""
+  return lambda key, q: evaluate_policy(env, params, episodes,
+                                        lambda obs: greedy(q[_index(obs)]), key)
 
 
 def make_policy(config: Config, env, params):
