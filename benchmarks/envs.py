@@ -35,7 +35,10 @@ def _raw_loop(brax_env, n, steps, action_size):
       a = jax.random.uniform(k, (n, action_size), minval=-1.0, maxval=1.0)
       s = jax.vmap(brax_env.step)(state, a)
       return s, s.reward.sum()
-    return jax.lax.scan(step, state, jax.random.split(key, steps))[1]
+    final, rewards = jax.lax.scan(step, state, jax.random.split(key, steps))
+    # Return what depends on the physics: inverted_pendulum's reward is a constant 1,
+    # and XLA would otherwise drop the whole simulation as dead code.
+    return rewards.sum() + final.obs.sum()
   return jax.jit(run)
 
 
@@ -48,8 +51,9 @@ def _wrapped_loop(env, params, n, steps, action_size):
     def step(state, k):
       a = jax.random.uniform(k, (n, action_size), minval=-1.0, maxval=1.0)
       out = venv.step(k, state, a, params)
-      return out.state, out.reward.sum()
-    return jax.lax.scan(step, state, jax.random.split(key, steps))[1]
+      return out.state, out.reward.sum() + out.obs.sum()
+    final, rewards = jax.lax.scan(step, state, jax.random.split(key, steps))
+    return rewards.sum() + final.inner.inner.obs.sum()
   return jax.jit(run)
 
 
