@@ -59,16 +59,19 @@ def _wrapped_loop(env, params, n, steps, action_size):
 
 def brax_overhead(quick: bool) -> list[dict]:
   rows = []
-  reps = 2 if quick else 3
+  reps = 3 if quick else 5
   for name, backend in CASES:
     sizes = (64, 256, 1024) if quick or name == "ant" else (64, 256, 1024, 4096)
     if name == "ant" and quick:
       sizes = (64, 256)
-    steps = (5 if quick else 10) if name == "ant" else (20 if quick else 50)
     env, params = envs.make(f"brax/{name}", backend=backend)
     brax_env = env.unwrapped.brax_env
     act = env.action_space(params).shape[0]
     for n in sizes:
+      # Enough env steps per timed call that dispatch and timer noise stay small.
+      budget = (20_000 if quick else 50_000) if name == "ant" else \
+          (100_000 if quick else 400_000)
+      steps = max(5 if name == "ant" else 20, budget // n)
       key = jax.random.PRNGKey(0)
       f_raw = _raw_loop(brax_env, n, steps, act)
       f_wrap = _wrapped_loop(env, params, n, steps, act)
