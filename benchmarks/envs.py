@@ -19,9 +19,10 @@ import jax
 import jax.numpy as jnp
 
 import envs
-import jaxrl
 from benchmarks import common
-from jaxrl import train as train_mod
+
+# jaxrl.train is also the name of the function the package exports.
+train_mod = importlib.import_module("jaxrl.train")
 
 CASES = [("inverted_pendulum", b) for b in ("generalized", "positional", "spring", "mjx")]
 CASES += [("ant", "positional"), ("ant", "mjx")]
