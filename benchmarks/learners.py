@@ -71,9 +71,9 @@ def ppo_cartpole(reps: int) -> dict:
 def brax_time_to_950(num_envs_list, total_steps: int) -> list[dict]:
   rows = []
   for n in num_envs_list:
-    settings = {"total_steps": total_steps, "num_evals": 20}
-    if n is not None:
-      settings["num_envs"] = n
+    settings = {"total_steps": total_steps if n else total_steps // 2, "num_evals": 20}
+    if n is not None:  # many envs: shorter rollouts keep the number of updates up
+      settings.update(num_envs=n, num_steps=8)
     t0 = time.perf_counter()
     compiled, args, config, compile_s = _compiled("ppo", "brax/inverted_pendulum", 1,
                                                   settings)
@@ -147,7 +147,7 @@ def plot_curves(data: dict, path: str) -> str:
 def run(quick: bool = False, out: str = ".") -> dict:
   res = {"ppo_cartpole": ppo_cartpole(2 if quick else 3)}
   res["brax_ppo"] = brax_time_to_950([None] if quick else [None, 2048],
-                                     400_000 if quick else 1_000_000)
+                                     400_000 if quick else 2_000_000)
   res["curves"] = curves(quick)
   res["plot"] = plot_curves(res["curves"], os.path.join(out, "learning_curves.png"))
   return res

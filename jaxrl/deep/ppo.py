@@ -148,9 +148,8 @@ def make_train(config: Config, env, params):
       pi, value = net.apply(p, obs)
       a, logp = pol.sample(spec, k_act, pi)
       out = venv.step(k_env, env_state, pol.env_action(spec, a), params)
-      _, next_value = net.apply(p, out.info["final_obs"])
-      tr = (obs, a, logp, value, out.reward, out.terminated, out.truncated, next_value,
-            out.info["episode_return"], out.info["episode_done"])
+      tr = (obs, a, logp, value, out.reward, out.terminated, out.truncated,
+            out.info["final_obs"], out.info["episode_return"], out.info["episode_done"])
       return (p, out.obs, out.state, key), tr
 
     def loss_fn(p, mb, hp):
@@ -168,7 +167,9 @@ def make_train(config: Config, env, params):
     def update(state: TrainState, _):
       (p, obs, env_state, key), tr = jax.lax.scan(
           env_step, (state.params, state.obs, state.env_state, state.key), None, T)
-      o, a, logp, v, r, term, trunc, v_next, ep_ret, ep_done = tr
+      o, a, logp, v, r, term, trunc, final_obs, ep_ret, ep_done = tr
+      # V of the observation each step really reached, in one batched pass [T, N].
+      _, v_next = net.apply(p, final_obs)
       adv, target = gae(r, v, v_next, term, trunc, hp.gamma, hp.gae_lambda)
       data = jax.tree.map(lambda x: x.reshape((batch,) + x.shape[2:]),
                           (o, a, logp, v, adv, target))
