@@ -183,9 +183,10 @@ def test_one_program_vmapped_over_seeds_and_hyperparameters():
                                         epsilon=jnp.array([0.1, 0.3]))
   keys = jax.random.split(jax.random.PRNGKey(0), 3)
   over_seeds = jax.vmap(train, in_axes=(0, None))
-  state, metrics = jax.jit(jax.vmap(over_seeds, in_axes=(None, 0)))(keys, hps)
+  hp_axes = jax.tree.map(lambda x: 0 if x.ndim else None, hps)  # swept leaves only
+  state, metrics = jax.jit(jax.vmap(over_seeds, in_axes=(None, hp_axes)))(keys, hps)
   assert state.q.shape == (2, 3, 6, 2) and metrics["step"].shape == (2, 3, 2)
-  one_hp = jax.tree.map(lambda x: x[1], hps)
+  one_hp = jax.tree.map(lambda x: x[1] if x.ndim else x, hps)
   single, _ = jax.jit(train)(keys[2], one_hp)
   np.testing.assert_allclose(state.q[1, 2], single.q, rtol=1e-5, atol=1e-6)
   assert not np.allclose(state.q[0, 2], state.q[1, 2])
