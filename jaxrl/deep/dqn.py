@@ -25,7 +25,7 @@ from envs import checks
 from jaxrl import schedules
 from jaxrl.evaluation import evaluate_policy
 from jaxrl.deep import networks as nets
-from jaxrl.deep import ppo
+from jaxrl.deep.guard import guard_update
 from jaxrl.planning import greedy
 from jaxrl.tabular.exploration import epsilon_greedy
 
@@ -181,11 +181,8 @@ def make_train(config: Config, env, params):
       p_new, opt_new, loss = jax.lax.cond(
           do_learn, lambda s: learn(s, k_learn),
           lambda s: (s.params, s.opt_state, jnp.float32(0.0)), state)
-      ok = jnp.isfinite(loss) & ppo._all_finite(p_new)  # pylint: disable=protected-access
-      diverged_at = jnp.where((state.diverged_at < 0) & ~ok, t, state.diverged_at)
-      keep = diverged_at < 0
-      p_next = jax.tree.map(lambda n, o: jnp.where(keep, n, o), p_new, state.params)
-      opt_next = jax.tree.map(lambda n, o: jnp.where(keep, n, o), opt_new, state.opt_state)
+      (p_next, opt_next), diverged_at = guard_update(
+          loss, (p_new, opt_new), (state.params, state.opt_state), t, state.diverged_at)
       sync = (i % config.target_every == 0) & do_learn
       target = jax.tree.map(lambda tg, q: jnp.where(sync, hp.tau * q + (1 - hp.tau) * tg, tg),
                             state.target, p_next)

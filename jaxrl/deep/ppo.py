@@ -23,6 +23,7 @@ from envs import checks
 from jaxrl.deep import networks as nets
 from jaxrl.deep import policy as pol
 from jaxrl.deep.gae import gae
+from jaxrl.deep.guard import guard_update
 from jaxrl.evaluation import evaluate_policy
 
 
@@ -194,13 +195,9 @@ def make_train(config: Config, env, params):
       (p_new, opt_new), losses = jax.lax.scan(
           epoch, (p, state.opt_state), jax.random.split(k_epochs, config.update_epochs))
       loss, pg, vl, ent = (x.mean() for x in losses)
-      ok = jnp.isfinite(loss) & _all_finite(p_new)
-      first_bad = (state.diverged_at < 0) & ~ok
-      steps_now = (state.update + 1) * batch
-      diverged_at = jnp.where(first_bad, steps_now, state.diverged_at)
-      keep = diverged_at < 0  # freeze the last finite parameters once diverged
-      p_next = jax.tree.map(lambda n, o_: jnp.where(keep, n, o_), p_new, state.params)
-      opt_next = jax.tree.map(lambda n, o_: jnp.where(keep, n, o_), opt_new, state.opt_state)
+      (p_next, opt_next), diverged_at = guard_update(
+          loss, (p_new, opt_new), (state.params, state.opt_state),
+          (state.update + 1) * batch, state.diverged_at)
       new = TrainState(p_next, opt_next, env_state, obs, key, state.update + 1,
                        diverged_at)
       n_done = ep_done.sum()
@@ -226,10 +223,6 @@ def make_train(config: Config, env, params):
     return jax.lax.scan(chunk, state, None, config.num_evals)
 
   return train
-
-
-def _all_finite(tree) -> chex.Array:
-  return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(tree)]))
 
 
 def make_evaluate(env, params, config, spec, net):

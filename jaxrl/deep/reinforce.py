@@ -29,6 +29,7 @@ from envs import checks
 from jaxrl.deep import networks as nets
 from jaxrl.deep import policy as pol
 from jaxrl.deep import ppo
+from jaxrl.deep.guard import guard_update
 
 BASELINES = ("none", "mean", "value")
 
@@ -179,12 +180,9 @@ def make_train(config: Config, env, params):
       (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params, traj, hp)
       upd, opt_state = opt.update(grads, state.opt_state, state.params)
       p_new = optax.apply_updates(state.params, upd)
-      ok = jnp.isfinite(loss) & ppo._all_finite(p_new)  # pylint: disable=protected-access
-      first_bad = (state.diverged_at < 0) & ~ok
-      diverged_at = jnp.where(first_bad, (state.update + 1) * N * T, state.diverged_at)
-      keep = diverged_at < 0
-      p_next = jax.tree.map(lambda n, o: jnp.where(keep, n, o), p_new, state.params)
-      o_next = jax.tree.map(lambda n, o: jnp.where(keep, n, o), opt_state, state.opt_state)
+      (p_next, o_next), diverged_at = guard_update(
+          loss, (p_new, opt_state), (state.params, state.opt_state),
+          (state.update + 1) * N * T, state.diverged_at)
       new = TrainState(p_next, o_next, stats, key, state.update + 1, diverged_at)
       return new, (loss, *aux)
 
