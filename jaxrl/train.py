@@ -34,10 +34,14 @@ class AlgoSpec:
   config_cls: type
   hparams_cls: type
   validate: Callable            # (config, hparams, env, params), raises on bad input
-  make_train: Callable          # (config, env, params) -> train(key, hparams)
+  make_program: Callable        # (config, env, params) -> jaxrl.program.Program
   make_policy: Callable         # (config, env, params) -> policy(train_state, raw_obs)
   learned: Callable             # train_state -> what `.params` returns
   defaults: Callable = lambda env_name: {}   # tuned defaults per env family
+
+  def make_train(self, config, env, params) -> Callable:
+    """train(key, hparams) -> (final state, metrics [num_evals]), one pure function."""
+    return self.make_program(config, env, params).train
 
 
 def _ppo_defaults(env_name: str) -> dict:
@@ -51,18 +55,18 @@ def _ppo_defaults(env_name: str) -> dict:
 
 ALGORITHMS: dict[str, AlgoSpec] = {
     "q_learning": AlgoSpec("q_learning", online.Config, online.HParams, online.validate,
-                           online.make_train, online.make_policy, lambda s: s.q),
+                           online.make_program, online.make_policy, lambda s: s.q),
     "sarsa": AlgoSpec("sarsa", online.Config, online.HParams, online.validate,
-                      functools.partial(online.make_train, sarsa=True),
+                      functools.partial(online.make_program, sarsa=True),
                       online.make_policy, lambda s: s.q),
-    "ppo": AlgoSpec("ppo", ppo.Config, ppo.HParams, ppo.validate, ppo.make_train,
+    "ppo": AlgoSpec("ppo", ppo.Config, ppo.HParams, ppo.validate, ppo.make_program,
                     ppo.make_policy, lambda s: s.params, _ppo_defaults),
-    "a2c": AlgoSpec("a2c", a2c.Config, a2c.HParams, a2c.validate, a2c.make_train,
+    "a2c": AlgoSpec("a2c", a2c.Config, a2c.HParams, a2c.validate, a2c.make_program,
                     a2c.make_policy, lambda s: s.params),
-    "dqn": AlgoSpec("dqn", dqn.Config, dqn.HParams, dqn.validate, dqn.make_train,
+    "dqn": AlgoSpec("dqn", dqn.Config, dqn.HParams, dqn.validate, dqn.make_program,
                     dqn.make_policy, lambda s: s.params),
     "reinforce": AlgoSpec("reinforce", reinforce.Config, reinforce.HParams,
-                          reinforce.validate, reinforce.make_train,
+                          reinforce.validate, reinforce.make_program,
                           reinforce.make_policy, lambda s: s.params),
 }
 
@@ -78,18 +82,45 @@ def split_settings(spec: AlgoSpec, settings: dict) -> tuple[Any, Any]:
     if key not in static and key not in traced:
       raise ValueError(f"unknown setting {key!r} for {spec.name}"
                        f"{checks.suggest(key, static + traced)}")
-  config = spec.config_cls(**{k: _static(k, v) for k, v in settings.items() if k in static})
+  defaults = {f.name: f.default for f in dataclasses.fields(spec.config_cls)}
+  config = spec.config_cls(**{k: _static(k, v, defaults[k])
+                              for k, v in settings.items() if k in static})
+  for k, v in settings.items():
+    if k in traced and (isinstance(v, (bool, str)) or not _is_number(v)):
+      raise TypeError(f"{k} must be a number, got {v!r}")
   hparams = spec.hparams_cls(**{k: v for k, v in settings.items() if k in traced})
   return config, hparams
 
 
-def _static(key: str, value: Any) -> Any:
-  # Integers given as floats (total_steps=2e5) are accepted when they are whole;
-  # lists (hidden=[64, 64]) become tuples so the config stays hashable.
-  if isinstance(value, float) and value.is_integer():
+def _is_number(v: Any) -> bool:
+  if isinstance(v, (int, float, np.number)):
+    return True
+  return isinstance(v, (np.ndarray, jax.Array)) and np.issubdtype(v.dtype, np.number)
+
+
+def _static(key: str, value: Any, default: Any) -> Any:
+  """A static setting checked against the type of its default: integers given as
+  whole floats (total_steps=2e5) become ints, lists (hidden=[64, 64]) tuples."""
+  if isinstance(default, bool):
+    if not isinstance(value, (bool, np.bool_)):
+      raise TypeError(f"{key} must be true or false, got {value!r}")
+    return bool(value)
+  if isinstance(default, int):
+    if isinstance(value, float) and value.is_integer():
+      return int(value)
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+      raise TypeError(f"{key} must be an integer, got {value!r}")
     return int(value)
-  if isinstance(value, list):
-    return tuple(value)
+  if isinstance(default, str):
+    if not isinstance(value, str):
+      raise TypeError(f"{key} must be a string, got {value!r}")
+    return value
+  if isinstance(default, tuple):
+    if not isinstance(value, (list, tuple)) or not all(
+        isinstance(x, (int, np.integer)) and not isinstance(x, bool) for x in value):
+      raise TypeError(f"{key} must be a list of integers like {list(default)}, got "
+                      f"{value!r}")
+    return tuple(int(x) for x in value)
   return value
 
 

@@ -1,12 +1,13 @@
-"""The `jaxrl` command line."""
+"""The `jaxrl` command line: solve, train, sweep, eval, envs."""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from typing import Optional, Sequence
 
-from jaxrl.cli import solve
+from jaxrl.cli import runs, solve
 
 
 class CLIError(Exception):
@@ -15,19 +16,52 @@ class CLIError(Exception):
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
   parser = argparse.ArgumentParser(prog="jaxrl", description=__doc__)
+  parser.add_argument("--cpu-devices", default="auto", metavar="N",
+                      help="split the host CPU into N XLA devices, which sweeps shard "
+                      "over (XLA:CPU runs one program on about one core); default "
+                      f"auto = one per core, at most {MAX_AUTO_CPU_DEVICES}. No effect "
+                      "on GPU/TPU runs")
   sub = parser.add_subparsers(dest="command")
   solve.add_parser(sub)
+  runs.add_parsers(sub)
   argv = list(sys.argv[1:] if argv is None else argv)
   args, extra = parser.parse_known_args(argv)
   if args.command is None:
     parser.print_help()
     return 2
   try:
+    _cpu_devices(args.cpu_devices)
     return args.run(args, extra)
-  except (ValueError, TypeError, KeyError) as e:
+  except (ValueError, TypeError, KeyError, CLIError) as e:
     msg = e.args[0] if isinstance(e, KeyError) and e.args else e
     print(f"jaxrl {args.command}: error: {msg}", file=sys.stderr)
     return 2
+
+
+MAX_AUTO_CPU_DEVICES = 8
+
+
+def _cpu_devices(text: str) -> None:
+  import os
+  import jax
+  auto = text == "auto"
+  if auto and "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+    return  # the user's own split
+  if auto:
+    n = min(len(os.sched_getaffinity(0)), MAX_AUTO_CPU_DEVICES)
+  else:
+    try:
+      n = int(text)
+    except ValueError:
+      raise CLIError(f"--cpu-devices must be 'auto' or a number, got {text!r}") from None
+    if n < 1:
+      raise CLIError(f"--cpu-devices must be >= 1, got {n}")
+  try:
+    jax.config.update("jax_num_cpu_devices", n)
+  except RuntimeError as e:  # JAX already started in this process
+    if not auto and len(jax.devices("cpu")) != n:
+      raise CLIError(f"--cpu-devices {n}: JAX is already running with "
+                     f"{len(jax.devices('cpu'))} CPU device(s) ({e})") from None
 
 
 if __name__ == "__main__":

@@ -47,4 +47,5 @@ def validate(config: Config, hp: HParams, env, params) -> None:
 
 
 make_train = ppo.make_train
+make_program = ppo.make_program
 make_policy = ppo.make_policy

@@ -24,6 +24,7 @@ import envs
 from envs import checks
 from jaxrl import schedules
 from jaxrl.evaluation import evaluate_policy
+from jaxrl.program import Program
 from jaxrl.deep import networks as nets
 from jaxrl.deep.guard import guard_update
 from jaxrl.planning import greedy
@@ -126,6 +127,16 @@ def td_targets(q_next_target: chex.Array, q_next_online: chex.Array, reward: che
 
 
 def make_train(config: Config, env, params):
+  """A pure train(key, hparams) -> (TrainState, metrics), whole loop under one scan."""
+  return make_program(config, env, params).train
+
+
+def _optimizer(hp: HParams):
+  return optax.chain(optax.clip_by_global_norm(hp.max_grad_norm), optax.adam(hp.lr))
+
+
+def make_program(config: Config, env, params) -> Program:
+  """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
   A = env.action_space(params).n
   net = nets.QNetwork(A, tuple(config.hidden), config.activation)
   N = config.num_envs
@@ -133,18 +144,20 @@ def make_train(config: Config, env, params):
   iters = -(-config.total_steps // (N * config.num_evals))
   evaluate = make_evaluate(env, params, config, net)
 
-  def train(key, hp: HParams):
-    eps_s = _epsilon(config, hp)
+  def init(key, hp: HParams) -> TrainState:
     key, k_net, k_env = jax.random.split(key, 3)
     obs, env_state = venv.reset(k_env, params)
     p = net.init(k_net, obs.astype(jnp.float32))
-    opt = optax.chain(optax.clip_by_global_norm(hp.max_grad_norm), optax.adam(hp.lr))
     zeros = lambda shape, dtype: jnp.zeros((config.buffer_size,) + shape, dtype)
     buf = Buffer(zeros(obs.shape[1:], jnp.float32), zeros((), jnp.int32),
                  zeros((), jnp.float32), zeros(obs.shape[1:], jnp.float32),
                  zeros((), bool), jnp.int32(0), jnp.int32(0))
-    state = TrainState(p, p, opt.init(p), buf, env_state, obs, key, jnp.int32(0),
-                       jnp.int32(-1))
+    return TrainState(p, p, _optimizer(hp).init(p), buf, env_state, obs, key,
+                      jnp.int32(0), jnp.int32(-1))
+
+  def chunk(state: TrainState, hp: HParams, c):
+    eps_s = _epsilon(config, hp)
+    opt = _optimizer(hp)
 
     def loss_fn(p, target, batch):
       o, a, r, o2, term = batch
@@ -191,21 +204,18 @@ def make_train(config: Config, env, params):
       return state, (loss, do_learn, out.info["episode_return"].sum(),
                      out.info["episode_done"].sum())
 
-    def chunk(state, c):
-      state, (loss, learned, ret, n) = jax.lax.scan(step, state, c * iters + jnp.arange(iters))
-      key, k_eval = jax.random.split(state.key)
-      state = state._replace(key=key)
-      n_tot = n.sum()
-      metrics = {"step": state.t, "eval_return": evaluate(k_eval, state.params),
-                 "train_return": jnp.where(n_tot > 0, ret.sum() / jnp.maximum(n_tot, 1),
-                                           jnp.nan),
-                 "loss": loss.sum() / jnp.maximum(learned.sum(), 1),
-                 "epsilon": eps_s(state.t), "diverged_at": state.diverged_at}
-      return state, metrics
+    state, (loss, learned, ret, n) = jax.lax.scan(step, state, c * iters + jnp.arange(iters))
+    key, k_eval = jax.random.split(state.key)
+    state = state._replace(key=key)
+    n_tot = n.sum()
+    metrics = {"step": state.t, "eval_return": evaluate(k_eval, state.params),
+               "train_return": jnp.where(n_tot > 0, ret.sum() / jnp.maximum(n_tot, 1),
+                                         jnp.nan),
+               "loss": loss.sum() / jnp.maximum(learned.sum(), 1),
+               "epsilon": eps_s(state.t), "diverged_at": state.diverged_at}
+    return state, metrics
 
-    return jax.lax.scan(chunk, state, jnp.arange(config.num_evals))
-
-  return train
+  return Program(init, chunk, config.num_evals)
 
 
 def make_evaluate(env, params, config, net):

@@ -25,6 +25,7 @@ from jaxrl.deep import policy as pol
 from jaxrl.deep.gae import gae
 from jaxrl.deep.guard import guard_update
 from jaxrl.evaluation import evaluate_policy
+from jaxrl.program import Program
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,6 +125,17 @@ def observation_stats(env_state, config):
 
 
 def make_train(config: Config, env, params):
+  """A pure train(key, hparams) -> (TrainState, metrics), whole loop under one scan."""
+  return make_program(config, env, params).train
+
+
+def _optimizer(hp: HParams):
+  return optax.chain(optax.clip_by_global_norm(hp.max_grad_norm),
+                     optax.scale_by_adam(eps=1e-5))
+
+
+def make_program(config: Config, env, params) -> Program:
+  """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
   spec = pol.policy_spec(env, params)
   net = pol.make_network(spec, config.hidden, config.activation)
   venv = training_env(env, config)
@@ -134,14 +146,16 @@ def make_train(config: Config, env, params):
   mb_size = batch // config.num_minibatches
   evaluate = make_evaluate(env, params, config, spec, net)
 
-  def train(key, hp: HParams):
+  def init(key, hp: HParams) -> TrainState:
     key, k_net, k_env = jax.random.split(key, 3)
     obs, env_state = venv.reset(k_env, params)
     net_params = net.init(k_net, obs)
-    opt = optax.chain(optax.clip_by_global_norm(hp.max_grad_norm),
-                      optax.scale_by_adam(eps=1e-5))
-    state = TrainState(net_params, opt.init(net_params), env_state, obs, key,
-                       jnp.int32(0), jnp.int32(-1))
+    return TrainState(net_params, _optimizer(hp).init(net_params), env_state, obs, key,
+                      jnp.int32(0), jnp.int32(-1))
+
+  def chunk(state: TrainState, hp: HParams, c):
+    del c
+    opt = _optimizer(hp)
 
     def env_step(carry, _):
       p, obs, env_state, key = carry
@@ -205,24 +219,21 @@ def make_train(config: Config, env, params):
                "return_sum": ep_ret.sum(), "episodes": n_done}
       return new, stats
 
-    def chunk(state: TrainState, _):
-      state, stats = jax.lax.scan(update, state, None, updates_per_eval)
-      key, k_eval = jax.random.split(state.key)
-      state = state._replace(key=key)
-      n = stats["episodes"].sum()
-      metrics = {"step": state.update * batch,
-                 "eval_return": evaluate(k_eval, state.params,
-                                         observation_stats(state.env_state, config)),
-                 "train_return": jnp.where(n > 0, stats["return_sum"].sum() /
-                                           jnp.maximum(n, 1), jnp.nan),
-                 "episodes": n, "diverged_at": state.diverged_at,
-                 **{k: stats[k].mean() for k in ("loss", "policy_loss", "value_loss",
-                                                 "entropy")}}
-      return state, metrics
+    state, stats = jax.lax.scan(update, state, None, updates_per_eval)
+    key, k_eval = jax.random.split(state.key)
+    state = state._replace(key=key)
+    n = stats["episodes"].sum()
+    metrics = {"step": state.update * batch,
+               "eval_return": evaluate(k_eval, state.params,
+                                       observation_stats(state.env_state, config)),
+               "train_return": jnp.where(n > 0, stats["return_sum"].sum() /
+                                         jnp.maximum(n, 1), jnp.nan),
+               "episodes": n, "diverged_at": state.diverged_at,
+               **{k: stats[k].mean() for k in ("loss", "policy_loss", "value_loss",
+                                               "entropy")}}
+    return state, metrics
 
-    return jax.lax.scan(chunk, state, None, config.num_evals)
-
-  return train
+  return Program(init, chunk, config.num_evals)
 
 
 def make_evaluate(env, params, config, spec, net):

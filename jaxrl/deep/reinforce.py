@@ -30,6 +30,7 @@ from jaxrl.deep import networks as nets
 from jaxrl.deep import policy as pol
 from jaxrl.deep import ppo
 from jaxrl.deep.guard import guard_update
+from jaxrl.program import Program
 
 BASELINES = ("none", "mean", "value")
 
@@ -109,6 +110,16 @@ def reinforce_loss(logp: chex.Array, weight: chex.Array, baseline: chex.Array,
 
 
 def make_train(config: Config, env, params):
+  """A pure train(key, hparams) -> (TrainState, metrics), whole loop under one scan."""
+  return make_program(config, env, params).train
+
+
+def _optimizer(hp: HParams):
+  return optax.chain(optax.clip_by_global_norm(hp.max_grad_norm), optax.adam(hp.lr))
+
+
+def make_program(config: Config, env, params) -> Program:
+  """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
   spec = pol.policy_spec(env, params)
   net = pol.make_network(spec, config.hidden, config.activation)
   N = config.num_envs
@@ -145,13 +156,16 @@ def make_train(config: Config, env, params):
     (_, _, _, stats), traj = jax.lax.scan(step, init, jax.random.split(key, T))
     return traj, stats
 
-  def train(key, hp: HParams):
+  def init(key, hp: HParams) -> TrainState:
     key, k_net, k_env = jax.random.split(key, 3)
     obs, env_state = (norm or base).reset(k_env, params)
     p = net.init(k_net, obs if norm is None else envs.normalize(obs, env_state.stats))
-    opt = optax.chain(optax.clip_by_global_norm(hp.max_grad_norm), optax.adam(hp.lr))
     stats0 = env_state.stats if norm is not None else None
-    state = TrainState(p, opt.init(p), stats0, key, jnp.int32(0), jnp.int32(-1))
+    return TrainState(p, _optimizer(hp).init(p), stats0, key, jnp.int32(0), jnp.int32(-1))
+
+  def chunk(state: TrainState, hp: HParams, c):
+    del c
+    opt = _optimizer(hp)
 
     def loss_fn(p, traj, hp):
       x, a, r, alive, boot = traj
@@ -186,21 +200,18 @@ def make_train(config: Config, env, params):
       new = TrainState(p_next, o_next, stats, key, state.update + 1, diverged_at)
       return new, (loss, *aux)
 
-    def chunk(state, _):
-      state, (loss, pg, vl, ent, ep_ret) = jax.lax.scan(update, state, None,
-                                                        updates_per_eval)
-      key, k_eval = jax.random.split(state.key)
-      state = state._replace(key=key)
-      metrics = {"step": state.update * N * T,
-                 "eval_return": evaluate(k_eval, state.params, state.env_state),
-                 "train_return": ep_ret.mean(), "loss": loss.mean(),
-                 "policy_loss": pg.mean(), "value_loss": jnp.mean(vl),
-                 "entropy": ent.mean(), "diverged_at": state.diverged_at}
-      return state, metrics
+    state, (loss, pg, vl, ent, ep_ret) = jax.lax.scan(update, state, None,
+                                                      updates_per_eval)
+    key, k_eval = jax.random.split(state.key)
+    state = state._replace(key=key)
+    metrics = {"step": state.update * N * T,
+               "eval_return": evaluate(k_eval, state.params, state.env_state),
+               "train_return": ep_ret.mean(), "loss": loss.mean(),
+               "policy_loss": pg.mean(), "value_loss": jnp.mean(vl),
+               "entropy": ent.mean(), "diverged_at": state.diverged_at}
+    return state, metrics
 
-    return jax.lax.scan(chunk, state, None, config.num_evals)
-
-  return train
+  return Program(init, chunk, config.num_evals)
 
 
 def make_policy(config: Config, env, params):

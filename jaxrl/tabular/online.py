@@ -20,6 +20,7 @@ import envs
 from envs import checks
 from jaxrl import schedules
 from jaxrl.evaluation import evaluate_policy
+from jaxrl.program import Program
 from jaxrl.planning import greedy
 from jaxrl.tabular.exploration import epsilon_greedy
 
@@ -97,6 +98,11 @@ def _index(obs):
 
 def make_train(config: Config, env, params, *, sarsa: bool = False):
   """A pure train(key, hparams) -> (State, metrics), whole loop under one scan."""
+  return make_program(config, env, params, sarsa=sarsa).train
+
+
+def make_program(config: Config, env, params, *, sarsa: bool = False) -> Program:
+  """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
   S = num_states(env, params)
   A = env.action_space(params).n
   N = config.num_envs
@@ -105,13 +111,17 @@ def make_train(config: Config, env, params, *, sarsa: bool = False):
   iters = -(-config.total_steps // (N * config.num_evals))
   evaluate = make_evaluate(env, params, config.eval_episodes)
 
-  def train(key, hp: HParams):
-    alpha_s, eps_s = _schedules(config, hp)
+  def init(key, hp: HParams) -> State:
+    _, eps_s = _schedules(config, hp)
     key, k_reset, k_act = jax.random.split(key, 3)
     obs, env_state = venv.reset(k_reset, params)
     q = jnp.full((S, A), hp.q_init, jnp.float32)
     action = epsilon_greedy(k_act, q[_index(obs)], eps_s(0))
-    state = State(q, env_state, obs, action, key, jnp.int32(0))
+    return State(q, env_state, obs, action, key, jnp.int32(0))
+
+  def chunk(state: State, hp: HParams, c):
+    del c
+    alpha_s, eps_s = _schedules(config, hp)
 
     def step(state: State, _):
       key, k_step, k_next = jax.random.split(state.key, 3)
@@ -137,22 +147,19 @@ def make_train(config: Config, env, params, *, sarsa: bool = False):
                jnp.abs(delta).mean())
       return new, stats
 
-    def chunk(state: State, _):
-      state, (ret_sum, n_done, td) = jax.lax.scan(step, state, None, iters)
-      key, k_eval = jax.random.split(state.key)
-      state = state._replace(key=key)
-      n = n_done.sum()
-      metrics = {"step": state.t,
-                 "train_return": jnp.where(n > 0, ret_sum.sum() / jnp.maximum(n, 1),
-                                           jnp.nan),
-                 "episodes": n, "eval_return": evaluate(k_eval, state.q),
-                 "td_error": td.mean(), "epsilon": eps_s(state.t),
-                 "alpha": alpha_s(state.t)}
-      return state, metrics
+    state, (ret_sum, n_done, td) = jax.lax.scan(step, state, None, iters)
+    key, k_eval = jax.random.split(state.key)
+    state = state._replace(key=key)
+    n = n_done.sum()
+    metrics = {"step": state.t,
+               "train_return": jnp.where(n > 0, ret_sum.sum() / jnp.maximum(n, 1),
+                                         jnp.nan),
+               "episodes": n, "eval_return": evaluate(k_eval, state.q),
+               "td_error": td.mean(), "epsilon": eps_s(state.t),
+               "alpha": alpha_s(state.t)}
+    return state, metrics
 
-    return jax.lax.scan(chunk, state, None, config.num_evals)
-
-  return train
+  return Program(init, chunk, config.num_evals)
 
 
 def make_evaluate(env, params, episodes: int):

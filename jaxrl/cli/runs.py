@@ -1,0 +1,205 @@
+"""`jaxrl train`, `jaxrl sweep`, `jaxrl eval` and `jaxrl envs`.
+
+A run directory holds config.json (the resolved sweep), metrics.jsonl,
+summary.json/md, curves.png and sensitivity.png, checkpoints/ and best/ (the best
+config's final states, all seeds). `jaxrl train` is a sweep of one config.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import sys
+
+from jaxrl.cli import solve
+
+DEFAULT_OUT = "runs"
+
+
+def add_parsers(sub) -> None:
+  t = sub.add_parser("train", help="train one config over seeds (a one-config sweep)",
+                     description="Train ALGO on ENV for --seeds seeds in one vmapped "
+                     "program; settings go as --set key=value.")
+  t.add_argument("--algo", required=True)
+  t.add_argument("--env", required=True)
+  t.add_argument("--seeds", type=int, default=1, help="number of seeds (0..N-1)")
+  t.add_argument("--total-steps", type=float, default=None)
+  t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                 help="a static or traced setting, e.g. --set lr=1e-3 --set "
+                 "hidden=[64,64]; env arguments as --set env.backend=spring")
+  _run_options(t)
+  t.set_defaults(run=run_train)
+
+  s = sub.add_parser("sweep", help="a hyperparameter sweep (configs x seeds) in one "
+                     "compiled program per static setting",
+                     description="Run the sweep of a TOML/YAML config file. With no "
+                     "--config: the bundled default (PPO on brax/inverted_pendulum, "
+                     "3 learning rates x 3 seeds).")
+  s.add_argument("--config", default=None, help="a .toml or .yaml sweep file")
+  _run_options(s)
+  s.set_defaults(run=run_sweep)
+
+  e = sub.add_parser("eval", help="evaluate a saved run (the best config of a sweep)")
+  e.add_argument("dir")
+  e.add_argument("--episodes", type=int, default=100)
+  e.add_argument("--seed", type=int, default=0)
+  e.set_defaults(run=run_eval)
+
+  n = sub.add_parser("envs", help="list environment names and Brax backends")
+  n.add_argument("--prefix", default="", help="e.g. brax/ or gymnax/")
+  n.set_defaults(run=run_envs)
+
+
+def _run_options(p) -> None:
+  p.add_argument("--out", default=None, help="run directory (default: "
+                 f"{DEFAULT_OUT}/<algo>-<env>-<time>)")
+  p.add_argument("--resume", action="store_true", help="continue the run in --out")
+  p.add_argument("--devices", default=None, help="'all' (default), a count, or ids "
+                 "like 0,1")
+  p.add_argument("--max-parallel", type=int, default=None,
+                 help="most runs in one program (more run in batches)")
+  p.add_argument("--checkpoint-every", type=int, default=None,
+                 help="learning-curve points between checkpoints (default 1)")
+  p.add_argument("--tensorboard", action="store_true",
+                 help="also write TensorBoard event files, one run per (config, seed)")
+  p.add_argument("--metrics-via", choices=("return", "callback"), default=None)
+  p.add_argument("--no-progress", action="store_true")
+  p.add_argument("--compile-cache", default=None, help="persistent compilation cache "
+                 "folder (default: $JAXRL_CACHE_DIR or ~/.cache/jaxrl/xla)")
+  p.add_argument("--no-compile-cache", action="store_true")
+
+
+def _devices(text):
+  if text is None or text == "all":
+    return None
+  try:
+    if "," in text:
+      return [int(x) for x in text.split(",") if x]
+    return int(text)
+  except ValueError:
+    raise ValueError(f"--devices must be 'all', a count or ids like 0,1; got {text!r}") \
+        from None
+
+
+def _options(args, doc: dict) -> dict:
+  from jaxrl import cache
+  opts = {}
+  for name in ("max_parallel", "checkpoint_every", "metrics_via"):
+    v = getattr(args, name)
+    if v is not None:
+      opts[name] = v
+  if args.tensorboard:
+    opts["tensorboard"] = True
+  opts["devices"] = _devices(args.devices)
+  opts["progress"] = not args.no_progress
+  opts["resume"] = args.resume
+  opts["compile_cache"] = None if args.no_compile_cache else (
+      args.compile_cache or cache.DEFAULT)
+  out = args.out
+  if out is None:
+    if args.resume:
+      raise ValueError("--resume needs --out DIR (the run to continue)")
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    env = str(doc.get("env", "env")).replace("/", "_")
+    out = os.path.join(DEFAULT_OUT, f"{doc.get('algo', 'run')}-{env}-{stamp}")
+  opts["out"] = out
+  return opts
+
+
+def _launch(kwargs: dict) -> int:
+  """Validates everything eagerly, runs the sweep, prints the summary."""
+  import jaxrl
+  from jaxrl.sweeps.sweep import make_plan
+  plan_kwargs = {k: v for k, v in kwargs.items() if k not in _RUN_KEYS}
+  make_plan(**plan_kwargs)  # every config checked before anything compiles
+  result = jaxrl.sweep(**kwargs)
+  out = result.out
+  print(result.table())
+  best = result.ranking[0]
+  print(f"\nbest: config {best['config']} {best['settings'] or ''}  IQM "
+        f"{best['iqm']:.4g}" if best["iqm"] is not None else "\nbest: none finite")
+  print(f"compile {result.compile_s:.1f} s, run {result.run_s:.1f} s on "
+        f"{result.devices} device(s)")
+  print(f"run directory: {out}\n  summary: {os.path.join(out, 'summary.md')}\n  plots: "
+        + ", ".join(os.path.join(out, p) for p in result.plots))
+  return 0
+
+
+_RUN_KEYS = ("out", "resume", "devices", "max_parallel", "checkpoint_every",
+             "tensorboard", "progress", "metrics_via", "compile_cache")
+
+
+def run_sweep(args, extra) -> int:
+  from jaxrl.sweeps import config as cfg
+  _no_extra(args, extra)
+  path = args.config or cfg.DEFAULT_FILE
+  doc = cfg.load(path)
+  kwargs = cfg.parse(doc, os.path.basename(path))
+  run_opts = _options(args, doc)
+  for k in ("max_parallel", "checkpoint_every", "tensorboard", "metrics_via"):
+    if k in kwargs and k in run_opts:
+      kwargs.pop(k)  # the command line wins over the file
+  kwargs.update(run_opts)
+  try:
+    from jaxrl.sweeps.sweep import make_plan
+    make_plan(**{k: v for k, v in kwargs.items() if k not in _RUN_KEYS})
+  except (ValueError, TypeError) as e:
+    raise type(e)(f"{os.path.basename(path)}: {e}") from None
+  return _launch(kwargs)
+
+
+def run_train(args, extra) -> int:
+  _no_extra(args, extra)
+  settings, env_kwargs = {}, {}
+  for pair in args.set:
+    if "=" not in pair:
+      raise ValueError(f"--set expects KEY=VALUE, got {pair!r}")
+    key, value = pair.split("=", 1)
+    value = solve._parse_value(value)
+    if key.startswith("env."):
+      env_kwargs[key[4:]] = value
+    else:
+      settings[key] = value
+  doc = {"algo": args.algo, "env": args.env}
+  kwargs = {"algo": args.algo, "env": args.env, "seeds": args.seeds,
+            "env_kwargs": env_kwargs or None, "space": {}, **settings}
+  if args.total_steps is not None:
+    if not float(args.total_steps).is_integer():
+      raise ValueError(f"--total-steps must be a whole number, got {args.total_steps}")
+    kwargs["total_steps"] = int(args.total_steps)
+  kwargs.update(_options(args, doc))
+  return _launch(kwargs)
+
+
+def run_eval(args, extra) -> int:
+  _no_extra(args, extra)
+  from jaxrl.sweeps import evaluate_run
+  res = evaluate_run(args.dir, episodes=args.episodes, seed=args.seed)
+  print(f"{res['algo']} on {res['env']}, config {res['config']} "
+        f"{res['settings_swept'] or ''}: mean return over {args.episodes} episodes")
+  for s, v in zip(res["seeds"], res["returns"]):
+    print(f"  seed {s}: {v:.4g}")
+  print(f"  mean over seeds: {res['mean']:.4g}")
+  return 0
+
+
+def run_envs(args, extra) -> int:
+  _no_extra(args, extra)
+  import envs
+  names = [n for n in envs.names() if n.startswith(args.prefix)]
+  if not names:
+    raise ValueError(f"no env name starts with {args.prefix!r}")
+  backends = envs.brax_backends()
+  for n in names:
+    if n.startswith("brax/"):
+      print(f"{n:32s} backend={'|'.join(backends[n[5:]])}")
+    else:
+      print(n)
+  return 0
+
+
+def _no_extra(args, extra) -> None:
+  if extra:
+    raise ValueError(f"unrecognized arguments: {' '.join(extra)}")

@@ -1,0 +1,35 @@
+"""A learner as a program: `init` and one learning-curve `chunk`, both pure.
+
+Every learner in jaxrl splits its training loop at evaluation points:
+
+    state = program.init(key, hparams)
+    for c in range(program.num_evals):
+      state, metrics = program.chunk(state, hparams, c)
+
+`program.train(key, hparams)` runs exactly that loop under one `lax.scan`, so a
+whole run is one jitted function. The sweep driver (`jaxrl.sweep`) instead runs a
+few chunks per call, vmapped and sharded, streaming `metrics` out after each chunk
+and checkpointing `state` between calls; since both paths apply the same `chunk`
+to the same state, a resumed run continues bit for bit.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+
+class Program(NamedTuple):
+  """init(key, hp) -> state; chunk(state, hp, c) -> (state, metrics) where c is
+  the index (int32) of the learning-curve point the chunk ends at."""
+  init: Callable[[Any, Any], Any]
+  chunk: Callable[[Any, Any, Any], tuple]
+  num_evals: int
+
+  def train(self, key, hp):
+    """The whole run: (final state, metrics stacked over [num_evals])."""
+    state = self.init(key, hp)
+    return jax.lax.scan(lambda s, c: self.chunk(s, hp, c), state,
+                        jnp.arange(self.num_evals, dtype=jnp.int32))

@@ -1,0 +1,198 @@
+"""Host side of a sweep's metrics: JSONL lines, TensorBoard runs and progress.
+
+Every evaluation point of every (config, seed) becomes one JSON line,
+
+    {"config": 2, "seed": 1, "eval": 4, "step": 51200, "eval_return": 812.5, ...}
+
+appended (and flushed) as it arrives, so a killed run keeps what it logged and
+memory does not grow with the number of steps. Only the latest point of each run
+and the final returns stay in memory for the progress line and the summary.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+METRICS_FILE = "metrics.jsonl"
+
+
+def _clean(v: float) -> Optional[float]:
+  v = float(v)
+  return v if math.isfinite(v) else None
+
+
+class MetricsLog:
+  """Appends metric lines to `<out>/metrics.jsonl` and optional TensorBoard runs."""
+
+  def __init__(self, out: Optional[str], *, tensorboard: bool = False,
+               labels: Sequence[str] = ()):
+    self.out = out
+    self.file = None
+    self.labels = list(labels)
+    self.tensorboard = tensorboard and out is not None
+    self.writers: dict = {}
+    if out is not None:
+      self.file = open(os.path.join(out, METRICS_FILE), "a", encoding="utf-8")
+
+  def write(self, config: int, seed: int, c: int, values: dict) -> None:
+    line = {"config": config, "seed": seed, "eval": c,
+            **{k: (int(v) if k in ("step", "episodes", "diverged_at") else _clean(v))
+               for k, v in values.items()}}
+    if self.file is not None:
+      self.file.write(json.dumps(line) + "\n")
+    if self.tensorboard:
+      w = self._writer(config, seed)
+      for k, v in values.items():
+        if k not in ("step", "diverged_at") and math.isfinite(float(v)):
+          w.add_scalar(k, float(v), int(values["step"]))
+
+  def flush(self) -> None:
+    if self.file is not None:
+      self.file.flush()
+      os.fsync(self.file.fileno())
+    for w in self.writers.values():
+      w.flush()
+
+  def _writer(self, config: int, seed: int):
+    key = (config, seed)
+    if key not in self.writers:
+      from tensorboardX import SummaryWriter  # comes with brax
+      name = f"config-{config}-seed-{seed}"
+      self.writers[key] = SummaryWriter(os.path.join(self.out, "tensorboard", name))
+    return self.writers[key]
+
+  def close(self) -> None:
+    self.flush()
+    if self.file is not None:
+      self.file.close()
+      self.file = None
+    for w in self.writers.values():
+      w.close()
+    self.writers.clear()
+
+
+def read_lines(out: str) -> list[dict]:
+  """Every metric line of `<out>/metrics.jsonl` (a torn last line is dropped)."""
+  path = os.path.join(out, METRICS_FILE)
+  if not os.path.exists(path):
+    return []
+  lines = []
+  with open(path, encoding="utf-8") as f:
+    for raw in f:
+      try:
+        lines.append(json.loads(raw))
+      except json.JSONDecodeError:
+        break  # a process killed mid-line
+  return lines
+
+
+def truncate(out: str, keep) -> list[dict]:
+  """Rewrites metrics.jsonl with only the lines `keep(line)` accepts (atomically)."""
+  lines = [l for l in read_lines(out) if keep(l)]
+  path = os.path.join(out, METRICS_FILE)
+  tmp = path + ".tmp"
+  with open(tmp, "w", encoding="utf-8") as f:
+    for l in lines:
+      f.write(json.dumps(l) + "\n")
+    f.flush()
+    os.fsync(f.fileno())
+  os.replace(tmp, path)
+  return lines
+
+
+class Progress:
+  """Steps done, steps/s, ETA and the best config so far; tqdm on a terminal,
+  plain lines (at most one per `every_s` seconds, and the last) elsewhere."""
+
+  def __init__(self, total_steps: int, labels: Sequence[str], *, enabled: bool = True,
+               stream=None, every_s: float = 10.0):
+    self.total = int(total_steps)
+    self.labels = list(labels)
+    self.stream = stream or sys.stderr
+    self.enabled = enabled
+    self.every_s = every_s
+    self.done = 0
+    self.t0 = None
+    self.last_print = 0.0
+    self.bar = None
+    if enabled and getattr(self.stream, "isatty", lambda: False)():
+      from tqdm import tqdm
+      self.bar = tqdm(total=self.total, unit="step", unit_scale=True, file=self.stream,
+                      dynamic_ncols=True, smoothing=0.1)
+
+  def start(self, done: int = 0) -> None:
+    """Starts the clock (after compilation, so steps/s is run time only)."""
+    if self.t0 is None:
+      self.t0 = time.perf_counter()
+      self.done0 = done
+    self.done = done
+    if self.bar is not None:
+      self.bar.n = done
+      self.bar.refresh()
+
+  def message(self, text: str) -> None:
+    if not self.enabled:
+      return
+    if self.bar is not None:
+      self.bar.write(text)
+    else:
+      print(text, file=self.stream, flush=True)
+
+  def update(self, done: int, best: Optional[tuple[int, float]]) -> None:
+    if not self.enabled:
+      return
+    self.done = done
+    best_s = (f"best {self.labels[best[0]]}: {best[1]:.1f}" if best is not None
+              and math.isfinite(best[1]) else "")
+    if self.bar is not None:
+      self.bar.n = done
+      self.bar.set_postfix_str(best_s, refresh=True)
+      return
+    now = time.perf_counter()
+    if now - self.last_print < self.every_s and done < self.total:
+      return
+    self.last_print = now
+    elapsed = max(now - (self.t0 or now), 1e-9)
+    rate = (done - getattr(self, "done0", 0)) / elapsed
+    eta = (self.total - done) / rate if rate > 0 else float("nan")
+    print(f"[jaxrl] {100 * done / max(self.total, 1):5.1f}% {_si(done)}/{_si(self.total)} "
+          f"steps  {_si(rate)} steps/s  ETA {_duration(eta)}  {best_s}".rstrip(),
+          file=self.stream, flush=True)
+
+  def close(self) -> None:
+    if self.bar is not None:
+      self.bar.close()
+
+
+def _si(x: float) -> str:
+  for unit, div in (("G", 1e9), ("M", 1e6), ("k", 1e3)):
+    if abs(x) >= div:
+      return f"{x / div:.2f}{unit}"
+  return f"{x:.0f}"
+
+
+def _duration(s: float) -> str:
+  if not math.isfinite(s):
+    return "?"
+  s = int(round(s))
+  return f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s"
+
+
+def best_so_far(latest: dict) -> Optional[tuple[int, float]]:
+  """(config, mean over seeds of the latest eval_return), the best config so far.
+  `latest` maps (config, seed) -> last eval_return."""
+  per: dict[int, list] = {}
+  for (c, _), v in latest.items():
+    if v is not None and np.isfinite(v):
+      per.setdefault(c, []).append(v)
+  if not per:
+    return None
+  c = max(per, key=lambda k: np.mean(per[k]))
+  return c, float(np.mean(per[c]))
