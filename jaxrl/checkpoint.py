@@ -27,6 +27,10 @@ class Checkpoints:
     self.manager = ocp.CheckpointManager(self.directory, options=options)
 
   def save(self, step: int, state: Any, meta: dict) -> None:
+    """Writes checkpoint `step` (replacing one of that number, e.g. best/ on a
+    resumed sweep) and waits until it is complete on disk."""
+    if step in self.manager.all_steps():
+      self.manager.delete(step)
     self.manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state),
                                                     meta=ocp.args.JsonSave(meta)),
                       force=True)

@@ -191,10 +191,10 @@ def run_envs(args, extra) -> int:
   names = [n for n in envs.names() if n.startswith(args.prefix)]
   if not names:
     raise ValueError(f"no env name starts with {args.prefix!r}")
-  backends = envs.brax_backends()
+  from envs.registry import brax_backends
   for n in names:
     if n.startswith("brax/"):
-      print(f"{n:32s} backend={'|'.join(backends[n[5:]])}")
+      print(f"{n:32s} backend={'|'.join(brax_backends(n[5:]))}")
     else:
       print(n)
   return 0

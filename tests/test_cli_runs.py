@@ -1,0 +1,124 @@
+"""`jaxrl train | sweep | eval | envs` and sweep config files, in process."""
+
+import json
+import os
+
+import pytest
+
+from jaxrl.cli import main
+from jaxrl.sweeps import config as cfg
+from jaxrl.sweeps import make_plan
+
+SMALL_TOML = """
+algo = "q_learning"
+env = "tabular/frozen_lake"
+seeds = 2
+total_steps = 4000
+
+[space]
+alpha = [0.1, 0.5]
+
+[fixed]
+num_envs = 4
+num_evals = 4
+eval_episodes = 8
+"""
+
+
+def _write(tmp_path, name, text):
+  p = tmp_path / name
+  p.write_text(text)
+  return str(p)
+
+
+def test_sweep_from_a_toml_file_then_eval(tmp_path, capsys):
+  path = _write(tmp_path, "s.toml", SMALL_TOML)
+  out = str(tmp_path / "run")
+  assert main(["sweep", "--config", path, "--out", out, "--no-progress",
+               "--no-compile-cache"]) == 0
+  text = capsys.readouterr().out
+  assert "| rank | config | alpha |" in text and "run directory: " + out in text
+  assert "curves.png" in text and "sensitivity.png" in text
+  rec = json.load(open(os.path.join(out, "config.json")))
+  assert rec["configs"] == [{"alpha": 0.1}, {"alpha": 0.5}] and rec["seeds"] == [0, 1]
+  assert main(["eval", out, "--episodes", "10"]) == 0
+  text = capsys.readouterr().out
+  assert "seed 0:" in text and "seed 1:" in text and "mean over seeds" in text
+  # --resume of a finished sweep recomputes nothing and reprints the table.
+  assert main(["sweep", "--config", path, "--out", out, "--resume", "--no-progress",
+               "--no-compile-cache"]) == 0
+  assert "| rank |" in capsys.readouterr().out
+
+
+def test_yaml_files_parse_like_toml(tmp_path):
+  yaml_text = ("algo: q_learning\nenv: tabular/frozen_lake\nseeds: [3, 4]\n"
+               "space:\n  alpha: {dist: loguniform, low: 0.01, high: 0.5}\n"
+               "num_samples: 3\nfixed:\n  num_envs: 4\n")
+  kw = cfg.parse(cfg.load(_write(tmp_path, "s.yaml", yaml_text)), "s.yaml")
+  plan = make_plan(**kw)
+  assert plan.seeds == [3, 4] and len(plan.configs) == 3
+  assert all(0.01 <= c["alpha"] <= 0.5 for c in plan.configs)
+
+
+@pytest.mark.parametrize("patch, match", [
+    ("lr_schedule = 1\n", "unknown key 'lr_schedule'"),
+    ("seeds = \"three\"\n", "seeds must be a number of seeds or a list"),
+    ("[env_kwargs]\nmap_nam = \"8x8\"\n", "map_nam"),
+    ("[fixed]\nnum_envs = -4\n", "num_envs must be >= 1"),
+    ("[fixed]\nalpah = 0.1\n", "unknown setting 'alpah'.*did you mean 'alpha'"),
+    ("[fixed]\nnum_evals = \"4\"\n", "num_evals must be an integer"),
+    ("[space]\ngamma = [0.9, 1.5]\n", r"config 1 \(gamma=1.5\): gamma must lie in"),
+    ("[space]\nepsilon = {dist = \"normal\", low = 0, high = 1}\n", "'dist' must be one of"),
+])
+def test_bad_config_files_are_rejected_naming_the_key(tmp_path, capsys, monkeypatch, patch,
+                                                      match):
+  import jaxrl.sweeps.execute as execute
+  monkeypatch.setattr(execute, "build", lambda *a, **k: pytest.fail("compiled"))
+  base = SMALL_TOML.replace("[space]\nalpha = [0.1, 0.5]\n", "")
+  base = base.replace("[fixed]\nnum_envs = 4\nnum_evals = 4\neval_episodes = 8\n", "")
+  if patch.startswith("seeds"):
+    base = base.replace("seeds = 2\n", "")
+  path = _write(tmp_path, "bad.toml", base + patch)
+  assert main(["sweep", "--config", path, "--out", str(tmp_path / "r"), "--no-progress"]) == 2
+  err = capsys.readouterr().err
+  assert err.startswith("jaxrl sweep: error: bad.toml") or "bad.toml" in err
+  import re
+  assert re.search(match, err), err
+
+
+def test_the_bundled_default_is_the_pendulum_ppo_sweep():
+  kw = cfg.parse(cfg.load(cfg.DEFAULT_FILE), "default.toml")
+  plan = make_plan(**kw)
+  assert plan.algo == "ppo" and plan.env_name == "brax/inverted_pendulum"
+  assert len(plan.configs) == 3 and plan.seeds == [0, 1, 2] and len(plan.groups) == 1
+  assert plan.swept == ["lr"]
+
+
+def test_train_command_with_settings(tmp_path, capsys):
+  out = str(tmp_path / "t")
+  assert main(["train", "--algo", "q_learning", "--env", "tabular/frozen_lake",
+               "--seeds", "2", "--total-steps", "4e3", "--set", "num_envs=4",
+               "--set", "num_evals=4", "--set", "alpha=0.3", "--set", "env.map_name=4x4",
+               "--out", out, "--no-progress", "--no-compile-cache"]) == 0
+  rec = json.load(open(os.path.join(out, "config.json")))
+  assert rec["fixed"]["alpha"] == 0.3 and rec["env_kwargs"] == {"map_name": "4x4"}
+  assert rec["total_steps"] == 4000
+  assert len(open(os.path.join(out, "metrics.jsonl")).readlines()) == 2 * 4
+  capsys.readouterr()
+  assert main(["train", "--algo", "q_learning", "--env", "tabular/frozen_lake",
+               "--set", "alpha=-1", "--out", str(tmp_path / "u")]) == 2
+  assert "alpha must lie in" in capsys.readouterr().err
+  assert not os.path.exists(tmp_path / "u")  # rejected before anything was written
+
+
+def test_envs_lists_names_and_backends(capsys):
+  assert main(["envs", "--prefix", "brax/"]) == 0
+  out = capsys.readouterr().out
+  assert "brax/inverted_pendulum" in out and "generalized|positional|spring|mjx" in out
+  assert "brax/swimmer" in out and "backend=generalized\n" in out
+  assert main(["envs", "--prefix", "nope/"]) == 2
+
+
+def test_eval_of_a_folder_that_is_no_run(tmp_path, capsys):
+  assert main(["eval", str(tmp_path)]) == 2
+  assert "not a jaxrl run directory" in capsys.readouterr().err
