@@ -144,9 +144,10 @@ def run(quick: bool = False, out: str = ".") -> dict:
   del out  # dp writes no plot
   reps = 3 if quick else 5
   return {
-      "garnet_batch": garnet_batch(200 if quick else 1000, 50 if quick else 200, reps),
+      "garnet_batch": garnet_batch(200 if quick else 1000, 30 if quick else 200, reps),
       "large_dense": large_dense(2000, 8, 5 if quick else 20, reps),
-      "large_sparse": large_sparse(10**6, 4, 8, 3 if quick else 10, reps),
+      "large_sparse": large_sparse(10**5 if quick else 10**6, 4, 8,
+                                   3 if quick else 10, reps),
   }
 
 

@@ -5,7 +5,7 @@
 1. Env steps/s of the wrapped, vmapped env (EpisodeStats(AutoReset(VecEnv(
    TimeLimit(brax))))) against the raw ``lax.scan(vmap(brax_env.step))`` loop, for
    N = 64, 256, 1024, 4096 envs: brax/inverted_pendulum on all four backends and
-   brax/ant on positional and mjx. Random actions in both. Target: overhead <= 10%.
+   brax/ant on positional and mjx (--quick: inverted_pendulum on spring, N = 1024). Random actions in both. Target: overhead <= 10%.
    Writes envs_steps.png (steps/s against N).
 2. Tabular Q-learning env steps/s on tabular/frozen_lake vmapped over 1,024 seeds.
 """
@@ -27,6 +27,8 @@ train_mod = importlib.import_module("jaxrl.train")
 
 CASES = [("inverted_pendulum", b) for b in ("generalized", "positional", "spring", "mjx")]
 CASES += [("ant", "positional"), ("ant", "mjx")]
+# --quick: every compile of a Brax program costs 20-50 s here, so one case.
+QUICK_CASES = [("inverted_pendulum", "spring")]
 
 
 def _raw_loop(brax_env, n, steps, action_size):
@@ -62,17 +64,15 @@ def _wrapped_loop(env, params, n, steps, action_size):
 def brax_overhead(quick: bool) -> list[dict]:
   rows = []
   reps = 3 if quick else 5
-  for name, backend in CASES:
-    sizes = (64, 256, 1024) if quick or name == "ant" else (64, 256, 1024, 4096)
-    if name == "ant" and quick:
-      sizes = (64, 256)
+  for name, backend in (QUICK_CASES if quick else CASES):
+    sizes = (1024,) if quick else (64, 256, 1024) if name == "ant" else \
+        (64, 256, 1024, 4096)
     env, params = envs.make(f"brax/{name}", backend=backend)
     brax_env = env.unwrapped.brax_env
     act = env.action_space(params).shape[0]
     for n in sizes:
       # Enough env steps per timed call that dispatch and timer noise stay small.
-      budget = (20_000 if quick else 50_000) if name == "ant" else \
-          (100_000 if quick else 400_000)
+      budget = 50_000 if name == "ant" else (100_000 if quick else 400_000)
       steps = max(5 if name == "ant" else 20, budget // n)
       key = jax.random.PRNGKey(0)
       f_raw = _raw_loop(brax_env, n, steps, act)
@@ -141,7 +141,7 @@ def plot(rows: list[dict], path: str) -> str:
 def run(quick: bool = False, out: str = ".") -> dict:
   rows = brax_overhead(quick)
   return {"brax": rows, "plot": plot(rows, os.path.join(out, "envs_steps.png")),
-          "q_learning": q_learning_throughput(1024, 2_000 if quick else 10_000)}
+          "q_learning": q_learning_throughput(1024, 1_000 if quick else 10_000)}
 
 
 def report(res: dict) -> str:

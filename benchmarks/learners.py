@@ -46,13 +46,17 @@ def _compiled(algo, env_name, num_seeds, settings):
   return compiled, args, config, time.perf_counter() - t0
 
 
-def ppo_cartpole(reps: int) -> dict:
+def ppo_cartpole(reps: int, total_steps=None, total_steps_16=None) -> dict:
   ref = json.load(open(REFERENCE))
   out = {"reference": ref}
   # Evaluation kept to one point of one episode so the figure is training throughput.
   settings = {"num_evals": 1, "eval_episodes": 1}
+  if total_steps:  # --quick: fewer steps, same per-step work (steady-state steps/s)
+    settings["total_steps"] = total_steps
   for label, seeds, ref_key in (("one_seed", 1, "one_seed"), ("sixteen_seeds", 16,
                                                                "sixteen_seeds")):
+    if seeds > 1 and total_steps_16:
+      settings = {**settings, "total_steps": total_steps_16}
     compiled, args, config, compile_s = _compiled("ppo", "gymnax/CartPole-v1", seeds,
                                                   settings)
     t = common.timeit(lambda: compiled(*args), reps=reps)
@@ -100,6 +104,8 @@ def brax_time_to_950(num_envs_list, total_steps: int) -> list[dict]:
 def curves(quick: bool) -> dict:
   runs = {"gymnax/CartPole-v1": ["ppo", "a2c", "reinforce", "dqn"],
           "brax/inverted_pendulum": ["ppo", "a2c", "reinforce"]}
+  if quick:  # every Brax compile costs 20-50 s here
+    runs = {"gymnax/CartPole-v1": ["ppo", "dqn"]}
   budgets = {"gymnax/CartPole-v1": {"ppo": 500_000, "a2c": 500_000, "reinforce": 1_000_000,
                                     "dqn": 500_000},
              "brax/inverted_pendulum": {"ppo": 400_000, "a2c": 400_000,
@@ -107,7 +113,7 @@ def curves(quick: bool) -> dict:
   out = {}
   for env_name, algos in runs.items():
     for algo in algos:
-      steps = budgets[env_name][algo] // (4 if quick else 1)
+      steps = budgets[env_name][algo] // (8 if quick else 1)
       extra = {}
       if env_name.startswith("brax") and algo != "ppo":
         extra = {"normalize_obs": True, "num_evals": 8}
@@ -145,9 +151,10 @@ def plot_curves(data: dict, path: str) -> str:
 
 
 def run(quick: bool = False, out: str = ".") -> dict:
-  res = {"ppo_cartpole": ppo_cartpole(2 if quick else 3)}
-  res["brax_ppo"] = brax_time_to_950([None] if quick else [None, 2048],
-                                     400_000 if quick else 2_000_000)
+  res = {"ppo_cartpole": ppo_cartpole(2 if quick else 3, 131_072 if quick else None,
+                                      32_768 if quick else None)}
+  # One Brax PPO compile costs ~50 s here: full mode only.
+  res["brax_ppo"] = [] if quick else brax_time_to_950([None, 2048], 2_000_000)
   res["curves"] = curves(quick)
   res["plot"] = plot_curves(res["curves"], os.path.join(out, "learning_curves.png"))
   return res
@@ -174,9 +181,11 @@ def report(res: dict) -> str:
         "seconds to 950": r["seconds_to_950"],
         "Brax PPO s to 1000 (ref)": ref["brax_ppo_inverted_pendulum_seconds_to_1000"],
         "target": "<= 40 s"} for r in res["brax_ppo"]]
+  brax = [common.table(b, list(b[0]))] if b else [
+      "Skipped in --quick mode (one Brax PPO compile alone takes ~50 s here); run the "
+      "full mode for this figure."]
   lines += ["\n### PPO on brax/inverted_pendulum (generalized): wall time to eval return "
-            "950, compile included (interpolated along the one-program run)",
-            common.table(b, list(b[0])),
+            "950, compile included (interpolated along the one-program run)", *brax,
             "\n### Learning curves", common.table(
                 [{"run": k, "final eval return": v["eval_return"][-1],
                   "steps": v["step"][-1], "seconds": v["seconds"]}

@@ -51,6 +51,8 @@ class Executables:
   compile_s: float
   memory_bytes: Optional[int]     # XLA's estimate for one step call (args + temps)
   state_shapes: Any               # ShapeDtypeStructs (with sharding) of the states
+  lower_s: float = 0.0            # tracing + lowering (not cached across processes)
+  xla_s: float = 0.0              # XLA compilation (or loading from the disk cache)
 
 
 def build(program, hparams_example, mesh: Mesh, batch_size: int, *,
@@ -88,14 +90,17 @@ def build(program, hparams_example, mesh: Mesh, batch_size: int, *,
   keys = jax.ShapeDtypeStruct((batch_size, 2), jnp.uint32, sharding=runs)
   hps = jax.tree.map(spec, hparams_example)
   t0 = time.perf_counter()
-  init_c = jax.jit(init, out_shardings=runs).lower(keys, hps).compile()
+  init_l = jax.jit(init, out_shardings=runs).lower(keys, hps)
   states = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=runs),
                         jax.eval_shape(init, keys, hps))
   scalar = jax.ShapeDtypeStruct((), jnp.int32)
-  step_c = jax.jit(step, donate_argnums=0, out_shardings=(runs, repl)).lower(states, hps, scalar, scalar).compile()
-  compile_s = time.perf_counter() - t0
-  return Executables(init_c, step_c, batch_size, evals_per_call, compile_s,
-                     _memory_bytes(step_c), states)
+  step_l = jax.jit(step, donate_argnums=0, out_shardings=(runs, repl)).lower(
+      states, hps, scalar, scalar)
+  t1 = time.perf_counter()
+  init_c, step_c = init_l.compile(), step_l.compile()
+  t2 = time.perf_counter()
+  return Executables(init_c, step_c, batch_size, evals_per_call, t2 - t0,
+                     _memory_bytes(step_c), states, lower_s=t1 - t0, xla_s=t2 - t1)
 
 
 def _memory_bytes(compiled) -> Optional[int]:

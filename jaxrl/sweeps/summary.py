@@ -159,7 +159,7 @@ def plot(out: str, steps: np.ndarray, curves: np.ndarray, rows: list[dict],
           ax.errorbar([x], [r["mean"]], yerr=[[r["mean"] - r["mean_ci"][0]],
                                               [r["mean_ci"][1] - r["mean"]]],
                       fmt="o", color="C0", capsize=3)
-      if xs.min() > 0 and xs.max() / xs.min() > 20:
+      if xs.min() > 0 and xs.max() / xs.min() > 5:
         ax.set_xscale("log")
       ax.set_xlabel(name)
       ax.set_ylabel("final evaluation return")

@@ -422,7 +422,8 @@ class _Runner:
                             f"GiB > budget {budget / 2**30:.1f} GiB: halving the batch")
       size = max(n_dev, (size // 2 // n_dev) * n_dev)
     self.progress.message(f"[jaxrl] compiled {size} runs per program in "
-                          f"{exe.compile_s:.1f} s")
+                          f"{exe.compile_s:.1f} s (tracing and lowering {exe.lower_s:.1f} "
+                          f"s, XLA {exe.xla_s:.1f} s)")
     return exe
 
   def _inputs(self, batch, size):
