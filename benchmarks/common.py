@@ -37,6 +37,25 @@ def timeit(fn: Callable[[], Any], *, reps: int = 5, warmup: int = 1) -> dict:
           "max_s": max(times), "reps": reps, "first_s": first}
 
 
+def timeit_interleaved(fns: dict, *, reps: int = 5, warmup: int = 1) -> dict:
+  """`timeit` for several functions measured in turns (A B A B ...), so drift in
+  a shared machine's speed hits each alike; name -> the same fields as timeit."""
+  first, times = {}, {k: [] for k in fns}
+  for k, fn in fns.items():
+    for i in range(warmup):
+      t = time.perf_counter()
+      jax.block_until_ready(fn())
+      if i == 0:
+        first[k] = time.perf_counter() - t
+  for _ in range(reps):
+    for k, fn in fns.items():
+      t = time.perf_counter()
+      jax.block_until_ready(fn())
+      times[k].append(time.perf_counter() - t)
+  return {k: {"median_s": statistics.median(v), "min_s": min(v), "max_s": max(v),
+              "reps": reps, "first_s": first.get(k)} for k, v in times.items()}
+
+
 def machine() -> dict:
   """What the figures were measured on."""
   cpu = platform.processor()

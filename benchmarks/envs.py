@@ -57,13 +57,14 @@ def _wrapped_loop(env, params, n, steps, action_size):
       out = venv.step(k, state, a, params)
       return out.state, out.reward.sum() + out.obs.sum()
     final, rewards = jax.lax.scan(step, state, jax.random.split(key, steps))
-    return rewards.sum() + final.inner.inner.obs.sum()
+    # EpisodeStats > AutoReset > TimeLimit > the brax state
+    return rewards.sum() + final.inner.inner.inner.obs.sum()
   return jax.jit(run)
 
 
 def brax_overhead(quick: bool) -> list[dict]:
   rows = []
-  reps = 3 if quick else 5
+  reps = 3 if quick else 7
   for name, backend in (QUICK_CASES if quick else CASES):
     sizes = (1024,) if quick else (64, 256, 1024) if name == "ant" else \
         (64, 256, 1024, 4096)
@@ -77,8 +78,9 @@ def brax_overhead(quick: bool) -> list[dict]:
       key = jax.random.PRNGKey(0)
       f_raw = _raw_loop(brax_env, n, steps, act)
       f_wrap = _wrapped_loop(env, params, n, steps, act)
-      t_raw = common.timeit(lambda: f_raw(key), reps=reps)
-      t_wrap = common.timeit(lambda: f_wrap(key), reps=reps)
+      t = common.timeit_interleaved({"raw": lambda: f_raw(key),
+                                     "wrapped": lambda: f_wrap(key)}, reps=reps)
+      t_raw, t_wrap = t["raw"], t["wrapped"]
       raw_sps = n * steps / t_raw["median_s"]
       wrap_sps = n * steps / t_wrap["median_s"]
       rows.append({"env": name, "backend": backend, "num_envs": n, "steps": steps,
@@ -146,11 +148,13 @@ def run(quick: bool = False, out: str = ".") -> dict:
 
 def report(res: dict) -> str:
   lines = [f"### Wrapper overhead on Brax (median of {res['brax'][0]['reps']} after "
-           "warm-up; random actions)"]
+           "warm-up, raw and wrapped timed in turns; random actions)"]
   lines.append(common.table(
-      [{**r, "overhead": f"{r['overhead']:+.1%}", "target": "<= +10%"} for r in res["brax"]],
+      [{**r, "overhead": f"{r['overhead']:+.1%}", "target": "<= +10%",
+        "spread s (raw; wrapped)": "{:.3f}-{:.3f}; {:.3f}-{:.3f}".format(
+            *r["raw_spread_s"], *r["wrapped_spread_s"])} for r in res["brax"]],
       ["env", "backend", "num_envs", "raw_steps_per_s", "wrapped_steps_per_s",
-       "overhead", "target"]))
+       "overhead", "target", "spread s (raw; wrapped)"]))
   q = res["q_learning"]
   lines += [f"\n### Tabular Q-learning on tabular/frozen_lake, {q['num_seeds']} seeds "
             f"vmapped ({q['steps_per_seed']:,} steps each, median of {q['reps']})",

@@ -3,8 +3,8 @@
     env = NormalizeObservation(EpisodeStats(AutoReset(VecEnv(TimeLimit(base, 1000), 256))))
 
 `VecEnv` vmaps N copies; `AutoReset` and `NormalizeObservation` act on the whole
-batch (one `lax.cond` for resets, one set of normaliser statistics merged across
-the batch).
+batch (a pool of fresh initial states redrawn by one batched reset, one set of
+normaliser statistics merged across the batch).
 """
 
 from __future__ import annotations
@@ -103,30 +103,64 @@ class TimeLimit(Wrapper):
     return out._replace(state=TimeLimitState(out.state, t), truncated=truncated)
 
 
+class AutoResetState(NamedTuple):
+  """The env's state and, on a batch, a pool of fresh initial states [N, ...]."""
+  inner: Any
+  pool_obs: Any
+  pool_state: Any
+  pool_used: chex.Array   # how many pool states have been handed out
+
+
 class AutoReset(Wrapper):
   """Starts a new episode when one ends, from a freshly drawn initial state.
 
   The observation returned at the step that ends an episode is the first of the
   next one; the last observation of the finished episode is in
   ``info["final_obs"]`` (bootstrap from it on truncation). ``terminated`` and
-  ``truncated`` describe the finished episode. On a batch, the reset runs only on
-  steps where some environment finished (one `lax.cond`), with a new key each
-  time: never a cached first state.
+  ``truncated`` describe the finished episode.
+
+  On a batch of N envs, new episodes start from a pool of N initial states drawn
+  by one batched reset, each handed out once, in order, and the pool is redrawn
+  (with a new key) when the next step's finished episodes would exhaust it. So
+  every episode starts from its own independent draw, never a cached state, and
+  the batched reset runs once per ~N finished episodes instead of on every step
+  where any env finished (which, with many envs, is nearly every step). Unbatched,
+  a finished episode is reset under one `lax.cond`.
   """
+
+  def _reset(self, key, params):
+    obs, inner = self.env.reset(key, params)
+    if not self.batch_shape:
+      return obs, AutoResetState(inner, None, None, jnp.int32(0))
+    pool_obs, pool_state = self.env.reset(jax.random.fold_in(key, 1), params)
+    return obs, AutoResetState(inner, pool_obs, pool_state, jnp.int32(0))
 
   def _step(self, key, state, action, params):
     k_step, k_reset = jax.random.split(key)
-    out = self.env.step(k_step, state, action, params)
+    out = self.env.step(k_step, state.inner, action, params)
     done = out.terminated | out.truncated
-
-    def reset(_):
-      obs0, state0 = self.env.reset(k_reset, params)
-      return _where(done, obs0, out.obs), _where(done, state0, out.state)
-
-    obs, new_state = jax.lax.cond(jnp.any(done), reset, lambda _: (out.obs, out.state),
-                                  None)
     info = {**out.info, "final_obs": out.obs}
-    return out._replace(obs=obs, state=new_state, info=info)
+    if not self.batch_shape:
+      obs, inner = jax.lax.cond(done, lambda _: self.env.reset(k_reset, params),
+                                lambda _: (out.obs, out.state), None)
+      return out._replace(obs=obs, state=state._replace(inner=inner), info=info)
+    flat = done.reshape(-1)
+    n = flat.shape[0]
+    finished = flat.sum(dtype=jnp.int32)
+
+    def refill(_):
+      return self.env.reset(k_reset, params) + (jnp.int32(0),)
+
+    pool_obs, pool_state, used = jax.lax.cond(
+        state.pool_used + finished > n, refill,
+        lambda _: (state.pool_obs, state.pool_state, state.pool_used), None)
+    # The k-th finished env (in batch order) takes pool entry used + k.
+    take = jnp.clip(used + jnp.cumsum(flat) - 1, 0, n - 1)
+    pick = lambda x: x.reshape((n,) + x.shape[len(self.batch_shape):])[take].reshape(x.shape)
+    obs = _where(done, jax.tree.map(pick, pool_obs), out.obs)
+    inner = _where(done, jax.tree.map(pick, pool_state), out.state)
+    new = AutoResetState(inner, pool_obs, pool_state, used + finished)
+    return out._replace(obs=obs, state=new, info=info)
 
 
 class EpisodeStatsState(NamedTuple):

@@ -311,3 +311,27 @@ def test_aggregate_known_answers():
 def test_ranking_by_iqm():
   rows = [{"config": 0, "iqm": 1.0}, {"config": 1, "iqm": None}, {"config": 2, "iqm": 3.0}]
   assert [r["config"] for r in summary.rank(rows)] == [2, 0, 1]
+
+
+def test_a_sweep_that_does_not_fit_in_memory_is_run_in_batches(monkeypatch):
+  # XLA's memory estimate of the per-chunk program against the budget: with a
+  # budget below the estimate for 6 runs, the batch is halved until it fits.
+  import jaxrl.sweeps.execute as execute
+  real = execute.build
+  seen = []
+
+  def build(program, example, mesh, size, **kw):
+    exe = real(program, example, mesh, size, **kw)
+    seen.append((size, exe.memory_bytes))
+    return exe
+  monkeypatch.setattr(execute, "build", build)
+  full = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.3]}, seeds=3,
+                     **QL)
+  per_run = seen[0][1] / 6
+  monkeypatch.setattr(execute, "memory_budget", lambda devices: int(per_run * 2.5))
+  seen.clear()
+  res = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.3]}, seeds=3,
+                    **QL)
+  assert [s for s, _ in seen] == [6, 3, 1] or [s for s, _ in seen][:2] == [6, 3]
+  assert len(res.batches) > 1
+  np.testing.assert_array_equal(res.metrics["eval_return"], full.metrics["eval_return"])

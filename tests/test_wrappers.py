@@ -31,6 +31,25 @@ def test_auto_reset_draws_fresh_initial_states():
   assert len(np.unique(firsts[:, 0])) > 20
 
 
+def test_pooled_resets_hand_out_every_fresh_draw_once():
+  # CartPole's initial state is uniform in [-0.05, 0.05]^4: two equal first
+  # observations would mean a state was reused. 8 envs, random actions, 400 steps:
+  # ~100 episodes, so the pool of 8 is redrawn many times.
+  env, params = envs.make("gymnax/CartPole-v1")
+  venv = envs.AutoReset(envs.VecEnv(env, 8))
+  policy = lambda k, o: jax.random.randint(k, (8,), 0, 2)
+  obs0, outs = jax.jit(lambda: _rollout(venv, params, policy, 400))()
+  done = np.asarray(outs.terminated | outs.truncated)
+  firsts = np.asarray(outs.obs)[done]               # first obs of each new episode
+  assert done.sum() > 60
+  everything = np.concatenate([np.asarray(obs0), firsts])
+  assert len(np.unique(everything, axis=0)) == len(everything)
+  assert np.abs(firsts).max() <= 0.05
+  # Continuing episodes are untouched: where no env finished, obs follows the step.
+  np.testing.assert_array_equal(np.asarray(outs.info["final_obs"])[~done],
+                                np.asarray(outs.obs)[~done])
+
+
 def test_final_obs_at_episode_end_and_truncation_not_termination():
   # Deterministic lake, 2-step limit, always RIGHT: 0 -> 1 -> 2, truncated at 2.
   env, params = envs.make("tabular/frozen_lake", slippery=False, max_steps=2)
