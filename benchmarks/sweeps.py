@@ -99,7 +99,7 @@ def run(quick: bool = False, out: str = ".") -> dict:
 def report(res: dict) -> str:
   rows = [{**r, "sequential_s": r.get("sequential_s", "-"), "speedup": r.get("speedup", "-")}
           for r in res["rows"]]
-  lines = [f"## Sweeps: PPO on {ENV}, K configs x 1 seed, {res['total_steps']} steps "
+  lines = [f"### Sweeps: PPO on {ENV}, K configs x 1 seed, {res['total_steps']} steps "
            "per run (one repetition each: wall times of whole programs, compile included)",
            "", common.table(rows, ["K", "sweep_s", "sweep_compile_s", "sweep_run_s",
                                    "steps_per_s", "sequential_s", "speedup"]), ""]

@@ -335,3 +335,46 @@ def test_a_sweep_that_does_not_fit_in_memory_is_run_in_batches(monkeypatch):
   assert [s for s, _ in seen] == [6, 3, 1] or [s for s, _ in seen][:2] == [6, 3]
   assert len(res.batches) > 1
   np.testing.assert_array_equal(res.metrics["eval_return"], full.metrics["eval_return"])
+
+
+TWO_PROCESSES = textwrap.dedent("""
+    import json, sys
+    pid, port, out = int(sys.argv[1]), sys.argv[2], sys.argv[3]
+    import jax
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(f"localhost:{port}", num_processes=2, process_id=pid)
+    import jaxrl
+    r = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.05, 0.2, 0.5]},
+                    seeds=3, total_steps=4000, num_envs=4, num_evals=5, eval_episodes=8,
+                    progress=False, compile_cache=None, out=out)
+    print("RESULT" + json.dumps({"td": r.metrics["td_error"].tolist(), "best": r.best,
+                                 "devices": r.devices, "procs": jax.process_count()}))
+""")
+
+
+def test_two_processes_under_jax_distributed_share_one_sweep(tmp_path):
+  # The multi-host path for real: two processes on this host, one CPU device each,
+  # jax.distributed over localhost (gloo collectives); same results as one process.
+  import socket
+  with socket.socket() as s:
+    s.bind(("localhost", 0))
+    port = str(s.getsockname()[1])
+  out = str(tmp_path / "run")
+  env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+  procs = [subprocess.Popen([sys.executable, "-c", TWO_PROCESSES, str(i), port, out],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env) for i in range(2)]
+  results = []
+  for p in procs:
+    stdout, stderr = p.communicate(timeout=400)
+    assert p.returncode == 0, stderr[-3000:]
+    results.append(json.loads(stdout.split("RESULT", 1)[1]))
+  assert all(r["procs"] == 2 and r["devices"] == 2 for r in results)
+  one = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.05, 0.2, 0.5]},
+                    seeds=3, devices=1, **QL)
+  for r in results:
+    np.testing.assert_allclose(r["td"], one.metrics["td_error"], rtol=1e-5, atol=1e-7)
+    assert r["best"] == one.best
+  assert len(read_lines(out)) == 9 * 5  # written once, by process 0
+  loaded, best, _ = load_best(out)
+  np.testing.assert_array_equal(loaded.q, one.best_result.q)

@@ -347,7 +347,9 @@ class _Runner:
     record = {**self.plan.resolved(), "devices": len(self.devices),
               "max_parallel": self.max_parallel, "metrics_via": self.metrics_via,
               "checkpoint_every": self.checkpoint_every}
-    if os.path.exists(path):
+    exists = os.path.exists(path)
+    _barrier("jaxrl-sweep-looked")  # every process looks before process 0 writes
+    if exists:
       with open(path, encoding="utf-8") as f:
         old = json.load(f)
       if not self.resume:
@@ -368,6 +370,7 @@ class _Runner:
       os.replace(tmp, path)
     if self.resume:
       self._restore_positions()
+    _barrier("jaxrl-sweep-prepared")
 
   def _restore_positions(self):
     """Where each batch stopped (its latest checkpoint), and the metrics before it."""
@@ -567,7 +570,9 @@ class _Runner:
       summary["plots"] = summ.plot(self.out, steps, arrays["eval_return"], rows,
                                    plan.configs, plan.swept, self.labels)
       summ.write(self.out, summary)
+    if self.out is not None:  # orbax: every process takes part in a save
       self._save_best(best, best_result)
+    _barrier("jaxrl-sweep-finished")
     n_div = sum(r["diverged"] for r in rows)
     if n_div:
       warnings.warn(_train.DivergenceWarning(
@@ -600,10 +605,18 @@ class _Runner:
     if result is None:
       return
     ck = Checkpoints(os.path.join(self.out, "best"), max_to_keep=1)
-    ck.save(int(result.config.num_evals), result.state,
+    # numpy (host) values: in a multi-host run orbax writes them from process 0.
+    ck.save(int(result.config.num_evals), jax.tree.map(np.asarray, result.state),
             {"config": best, "settings": _jsonable(self.plan.settings[best]),
              "seeds": self.plan.seeds})
     ck.close()
+
+
+def _barrier(name: str) -> None:
+  """All processes of a multi-host run meet here (a no-op in one process)."""
+  if jax.process_count() > 1:
+    from jax.experimental import multihost_utils
+    multihost_utils.sync_global_devices(name)
 
 
 def _divisor_at_most(n: int, k: int) -> int:
