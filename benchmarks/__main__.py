@@ -47,6 +47,9 @@ def parse(argv=None):
                  help="smaller problems and fewer repetitions (< 5 min on 2 cores)")
   p.add_argument("--out", default=None, help="output folder (default: "
                  "benchmarks/results/<date>-<host>)")
+  p.add_argument("--report-only", action="store_true",
+                 help="run nothing: rebuild report.md and results.json from the "
+                 "<suite>.json files already in --out (e.g. suites run apart)")
   args = p.parse_args(argv)
   names = [n.strip() for n in args.only.split(",") if n.strip()]
   unknown = [n for n in names if n not in SUITES]
@@ -71,6 +74,7 @@ def run_suite(name: str, quick: bool, out: str) -> dict:
   with open(path) as f:
     res = json.load(f)
   res["wall_s"] = wall
+  common.write_json(path, res)  # so --report-only can rebuild the report later
   return res
 
 
@@ -118,8 +122,33 @@ _PLOTS = {"envs": ("envs_",), "learners": ("learning_curves",), "sweeps": ("swee
           "dp": ("dp_",)}
 
 
+def rebuild(args) -> int:
+  """report.md + results.json from the suites' JSON files in args.out."""
+  results = {"quick": None, "machine": common.machine(), "suites": [], "results": {}}
+  for name in args.names:
+    path = os.path.join(args.out, f"{name}.json")
+    if not os.path.exists(path):
+      continue
+    with open(path) as f:
+      res = json.load(f)
+    res.setdefault("wall_s", float("nan"))
+    results["suites"].append(name)
+    results["results"][name] = res
+    results["machine"] = res.get("machine", results["machine"])
+    results["quick"] = bool(res.get("quick"))
+  if not results["suites"]:
+    print(f"no <suite>.json in {args.out}", file=sys.stderr)
+    return 2
+  common.write_json(os.path.join(args.out, "results.json"), results)
+  total = sum(r["wall_s"] for r in results["results"].values())
+  print("report:", write_report(args.out, results, results["quick"], total))
+  return 0
+
+
 def main(argv=None) -> int:
   args = parse(argv)
+  if args.report_only:
+    return rebuild(args)
   os.makedirs(args.out, exist_ok=True)
   t0 = time.perf_counter()
   results = {"quick": args.quick, "machine": common.machine(), "suites": args.names,

@@ -4,8 +4,8 @@
 
 1. Env steps/s of the wrapped, vmapped env (EpisodeStats(AutoReset(VecEnv(
    TimeLimit(brax))))) against the raw ``lax.scan(vmap(brax_env.step))`` loop, for
-   N = 64, 256, 1024, 4096 envs: brax/inverted_pendulum on all four backends and
-   brax/ant on positional and mjx (--quick: inverted_pendulum on spring, N = 1024). Random actions in both. Target: overhead <= 10%.
+   N = 64, 256, 1024, 4096 envs: brax/inverted_pendulum on all four backends, and
+   brax/ant on positional and mjx at N = 64 and 256 (ant steps at ~1k/s here) (--quick: inverted_pendulum on spring, N = 1024). Random actions in both. Target: overhead <= 10%.
    Writes envs_steps.png (steps/s against N).
 2. Tabular Q-learning env steps/s on tabular/frozen_lake vmapped over 1,024 seeds.
 """
@@ -64,17 +64,18 @@ def _wrapped_loop(env, params, n, steps, action_size):
 
 def brax_overhead(quick: bool) -> list[dict]:
   rows = []
-  reps = 3 if quick else 7
   for name, backend in (QUICK_CASES if quick else CASES):
-    sizes = (1024,) if quick else (64, 256, 1024) if name == "ant" else \
+    # ant steps at ~1k/s here: fewer sizes, steps and repetitions.
+    reps = 3 if quick or name == "ant" else 7
+    sizes = (1024,) if quick else (64, 256) if name == "ant" else \
         (64, 256, 1024, 4096)
     env, params = envs.make(f"brax/{name}", backend=backend)
     brax_env = env.unwrapped.brax_env
     act = env.action_space(params).shape[0]
     for n in sizes:
       # Enough env steps per timed call that dispatch and timer noise stay small.
-      budget = 50_000 if name == "ant" else (100_000 if quick else 400_000)
-      steps = max(5 if name == "ant" else 20, budget // n)
+      budget = 8_000 if name == "ant" else (100_000 if quick else 400_000)
+      steps = max(10 if name == "ant" else 20, budget // n)
       key = jax.random.PRNGKey(0)
       f_raw = _raw_loop(brax_env, n, steps, act)
       f_wrap = _wrapped_loop(env, params, n, steps, act)
@@ -147,14 +148,14 @@ def run(quick: bool = False, out: str = ".") -> dict:
 
 
 def report(res: dict) -> str:
-  lines = [f"### Wrapper overhead on Brax (median of {res['brax'][0]['reps']} after "
-           "warm-up, raw and wrapped timed in turns; random actions)"]
+  lines = ["### Wrapper overhead on Brax (median of `reps` timed calls after a warm-up, "
+           "raw and wrapped timed in turns; random actions)"]
   lines.append(common.table(
       [{**r, "overhead": f"{r['overhead']:+.1%}", "target": "<= +10%",
         "spread s (raw; wrapped)": "{:.3f}-{:.3f}; {:.3f}-{:.3f}".format(
             *r["raw_spread_s"], *r["wrapped_spread_s"])} for r in res["brax"]],
       ["env", "backend", "num_envs", "raw_steps_per_s", "wrapped_steps_per_s",
-       "overhead", "target", "spread s (raw; wrapped)"]))
+       "overhead", "target", "reps", "spread s (raw; wrapped)"]))
   q = res["q_learning"]
   lines += [f"\n### Tabular Q-learning on tabular/frozen_lake, {q['num_seeds']} seeds "
             f"vmapped ({q['steps_per_seed']:,} steps each, median of {q['reps']})",

@@ -18,3 +18,18 @@ def test_envs_exports():
     assert callable(getattr(envs.tabular, name))
   assert callable(envs.TabularMDP.from_dense)
   assert callable(envs.TabularMDP.from_sparse)
+
+
+def test_sweep_surface():
+  import inspect
+  for name in ["sweep", "SweepResult", "Uniform", "LogUniform", "Choice", "train",
+               "TrainResult", "ALGORITHMS"]:
+    assert name in jaxrl.__all__ and hasattr(jaxrl, name)
+  params = inspect.signature(jaxrl.sweep).parameters
+  assert list(params)[:3] == ["algo", "env", "space"]
+  for kw in ("seeds", "total_steps", "out", "resume", "devices"):
+    assert params[kw].kind is inspect.Parameter.KEYWORD_ONLY
+  assert any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+  from jaxrl.program import Program
+  for algo, spec in jaxrl.ALGORITHMS.items():
+    assert callable(spec.make_program) and callable(spec.make_train), algo

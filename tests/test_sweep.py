@@ -332,9 +332,31 @@ def test_a_sweep_that_does_not_fit_in_memory_is_run_in_batches(monkeypatch):
   seen.clear()
   res = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.3]}, seeds=3,
                     **QL)
-  assert [s for s, _ in seen] == [6, 3, 1] or [s for s, _ in seen][:2] == [6, 3]
-  assert len(res.batches) > 1
+  sizes = [s for s, _ in seen]
+  assert sizes[:2] == [6, 3] and len(res.batches) == 6 // sizes[-1]
   np.testing.assert_array_equal(res.metrics["eval_return"], full.metrics["eval_return"])
+
+
+def test_resume_after_the_batch_was_halved(tmp_path, monkeypatch):
+  # The batch size a sweep ran with (after halving) is kept in layout.json, so a
+  # resumed run splits its runs the same way, whatever the memory then.
+  import jaxrl.sweeps.execute as execute
+  monkeypatch.setattr(execute, "memory_budget", lambda devices: 1)  # nothing fits
+  kw = dict(QL, seeds=2)
+  full = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.3]},
+                     out=str(tmp_path / "full"), **kw)
+  assert [len(b) for _, b, _ in full.batches] == [1, 1, 1, 1]
+  out = str(tmp_path / "cut")
+  with monkeypatch.context() as m:
+    _interrupt_after(m, 7)  # batch 0 done (5 saves), batch 1 stopped at point 2 of 5
+    with pytest.raises(_Stop):
+      jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.3]}, out=out, **kw)
+  monkeypatch.setattr(execute, "memory_budget", lambda devices: None)  # all would fit
+  resumed = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.3]},
+                        out=out, resume=True, **kw)
+  assert [len(b) for _, b, _ in resumed.batches] == [1, 1, 1, 1]
+  assert open(os.path.join(out, "metrics.jsonl")).read() == \
+      open(str(tmp_path / "full" / "metrics.jsonl")).read()
 
 
 TWO_PROCESSES = textwrap.dedent("""

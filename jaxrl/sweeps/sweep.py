@@ -34,6 +34,7 @@ from jaxrl.sweeps import execute, metrics as mlog, space as space_mod, summary a
 _train = importlib.import_module("jaxrl.train")
 
 METRICS_VIA = ("return", "callback")
+LAYOUT_FILE = "layout.json"
 
 
 @dataclasses.dataclass
@@ -292,6 +293,7 @@ class _Runner:
     self.best_states: dict = {}     # candidate config -> {seed_index: state}
     self.best_score = (-math.inf, None)
     self.positions: dict = {}       # (group, batch) -> learning-curve points done
+    self.batch_sizes: dict = {}     # group -> runs per program, as run
     self.K = K
 
   # ----------------------------------------------------------------- layout
@@ -304,8 +306,17 @@ class _Runner:
       cap = min(self.max_parallel or len(runs), len(runs))
       nb = -(-len(runs) // cap)
       size = -(-(-(-len(runs) // nb)) // n_dev) * n_dev
-      layout.append((g, runs, size))
+      layout.append((g, runs, self.batch_sizes.get(g, size)))
     return layout
+
+  def _record_batch_size(self, g: int, size: int) -> None:
+    """Batch sizes as run (after any halving), so a resume splits runs alike."""
+    self.batch_sizes[g] = size
+    if self.writer:
+      path = os.path.join(self.out, LAYOUT_FILE)
+      with open(path + ".tmp", "w", encoding="utf-8") as f:
+        json.dump({str(k): v for k, v in self.batch_sizes.items()}, f)
+      os.replace(path + ".tmp", path)
 
   def _split(self, runs, size):
     return [runs[i:i + size] for i in range(0, len(runs), size)]
@@ -369,6 +380,10 @@ class _Runner:
         json.dump(record, f, indent=2)
       os.replace(tmp, path)
     if self.resume:
+      layout = os.path.join(self.out, LAYOUT_FILE)
+      if os.path.exists(layout):
+        with open(layout, encoding="utf-8") as f:
+          self.batch_sizes = {int(k): v for k, v in json.load(f).items()}
       self._restore_positions()
     _barrier("jaxrl-sweep-prepared")
 
@@ -405,7 +420,10 @@ class _Runner:
         if self.metrics_via == "callback" else 1
     sink = self._sink if self.metrics_via == "callback" else None
     example = _train.as_leaves(plan.hparams[plan.groups[g][1][0]])
-    exe = self._compile(program, example, size, per_call, sink, fixed=self.resume)
+    exe = self._compile(program, example, size, per_call, sink,
+                        fixed=g in self.batch_sizes)
+    if self.out is not None:
+      self._record_batch_size(g, exe.batch_size)
     for b, batch in enumerate(self._split(runs, exe.batch_size)):
       tag = len(self.batches)
       self.batches.append((g, batch, exe.batch_size))
