@@ -140,9 +140,38 @@ def large_sparse(S: int, A: int, K: int, n_sweeps: int, reps: int) -> dict:
           "peak_rss_gib_before": rss0, "peak_rss_gib": common.peak_rss_gib()}
 
 
+def plot(res: dict, path: str) -> str:
+  """Bar chart of value-iteration throughput (MDP-sweeps/s, log scale)."""
+  import matplotlib  # pylint: disable=import-outside-toplevel
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt  # pylint: disable=import-outside-toplevel
+  g = res["garnet_batch"]
+  bars = [("jaxrl dense", g["jaxrl_dense"]["sweeps_per_s"]),
+          ("jaxrl sparse", g["jaxrl_sparse"]["sweeps_per_s"])]
+  if "sweeps_per_s" in g["baseline"]:
+    bars.append(("pymdptoolbox", g["baseline"]["sweeps_per_s"]))
+  fig, ax = plt.subplots(figsize=(5.5, 3.6))
+  ax.bar([b[0] for b in bars], [b[1] for b in bars], color=["C0", "C1", "C7"][:len(bars)])
+  ax.set_yscale("log")
+  ax.set_ylabel("MDP-sweeps / s")
+  ax.set_title(f"Value iteration, {g['num_mdps']} Garnet MDPs (S=50, A=4)", fontsize=9)
+  for i, (_, v) in enumerate(bars):
+    ax.text(i, v, f"{v:,.0f}", ha="center", va="bottom", fontsize=8)
+  fig.tight_layout()
+  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+  return path
+
+
 def run(quick: bool = False, out: str = ".") -> dict:
-  del out  # dp writes no plot
   reps = 3 if quick else 5
+  res = _run(quick, reps)
+  res["plot"] = plot(res, os.path.join(out, "dp_vi_throughput.png"))
+  return res
+
+
+def _run(quick: bool, reps: int) -> dict:
   return {
       "garnet_batch": garnet_batch(200 if quick else 1000, 30 if quick else 200, reps),
       "large_dense": large_dense(2000, 8, 5 if quick else 20, reps),
@@ -193,6 +222,8 @@ def report(res: dict) -> str:
                    ["time/sweep ms", "model MiB", "dense would be GiB",
                     "peak RSS GiB"]),
   ]
+  if res.get("plot"):
+    lines.append(f"\nPlot: {res['plot']}")
   return "\n".join(lines)
 
 
