@@ -108,12 +108,15 @@ def _options(args, doc: dict) -> dict:
   return opts
 
 
-def _launch(kwargs: dict) -> int:
+def _launch(kwargs: dict, source: str = "") -> int:
   """Validates everything eagerly, runs the sweep, prints the summary."""
   import jaxrl
   from jaxrl.sweeps.sweep import make_plan
   plan_kwargs = {k: v for k, v in kwargs.items() if k not in _RUN_KEYS}
-  make_plan(**plan_kwargs)  # every config checked before anything compiles
+  try:
+    make_plan(**plan_kwargs)  # every config checked before anything is written
+  except (ValueError, TypeError) as e:
+    raise type(e)(f"{source}: {e}" if source else str(e)) from None
   result = jaxrl.sweep(**kwargs)
   out = result.out
   print(result.table())
@@ -142,12 +145,7 @@ def run_sweep(args, extra) -> int:
     if k in kwargs and k in run_opts:
       kwargs.pop(k)  # the command line wins over the file
   kwargs.update(run_opts)
-  try:
-    from jaxrl.sweeps.sweep import make_plan
-    make_plan(**{k: v for k, v in kwargs.items() if k not in _RUN_KEYS})
-  except (ValueError, TypeError) as e:
-    raise type(e)(f"{os.path.basename(path)}: {e}") from None
-  return _launch(kwargs)
+  return _launch(kwargs, os.path.basename(path))
 
 
 def run_train(args, extra) -> int:

@@ -285,6 +285,7 @@ class _Runner:
     self.progress_on = progress and jax.process_index() == 0
     self.lines: dict = {}           # (config, seed_index, eval) -> metrics dict
     self.latest: dict = {}          # (config, seed_index) -> latest eval_return
+    self.latest_step: dict = {}     # (config, seed_index) -> env steps done
     self.diverged: set = set()
     self.done_steps = 0
     self.compile_s = 0.0
@@ -486,10 +487,7 @@ class _Runner:
     self._keep_best(batch, execute.host_copy(states))
 
   def _steps_done(self) -> int:
-    per = {}
-    for (c, s, e), l in self.lines.items():
-      per[(c, s)] = max(per.get((c, s), 0), int(l["step"]))
-    return sum(per.values())
+    return sum(self.latest_step.values())
 
   # --------------------------------------------------------------- metrics
   def _sink(self, tag, c, m):
@@ -519,7 +517,9 @@ class _Runner:
     values = {k: v for k, v in values.items() if k not in ("config", "seed", "eval")}
     self.lines[(config, s, c)] = values
     v = values.get("eval_return")
+    # Points of a run arrive in order, so the latest is also the final one.
     self.latest[(config, s)] = None if v is None else float(v)
+    self.latest_step[(config, s)] = int(values["step"])
     if int(values.get("diverged_at", -1) if values.get("diverged_at") is not None
            else -1) >= 0:
       self.diverged.add((config, s))
@@ -547,11 +547,7 @@ class _Runner:
     return row["iqm"] if row["iqm"] is not None else -math.inf
 
   def _final(self, c, s):
-    evals = [e for (cc, ss, e) in self.lines if cc == c and ss == s]
-    if not evals:
-      return None
-    v = self.lines[(c, s, max(evals))].get("eval_return")
-    return None if v is None else float(v)
+    return self.latest.get((c, s))
 
   # ---------------------------------------------------------------- finish
   def _finish(self) -> SweepResult:
