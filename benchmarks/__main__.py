@@ -22,6 +22,7 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 
 from benchmarks import common
@@ -65,12 +66,19 @@ def run_suite(name: str, quick: bool, out: str) -> dict:
   cmd = [sys.executable, "-m", f"benchmarks.{name}", "--out", out] + (
       ["--quick"] if quick else [])
   t0 = time.perf_counter()
-  proc = subprocess.run(cmd, capture_output=True, text=True)
+  # The suite's stdout (its progress lines) is shown as it comes; stderr is kept
+  # for the report if the suite fails.
+  with tempfile.TemporaryFile("w+") as err:
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True) as proc:
+      for line in proc.stdout:
+        print(f"  [{name}] {line}", end="", flush=True)
+    err.seek(0)
+    stderr = err.read()
   wall = time.perf_counter() - t0
   path = os.path.join(out, f"{name}.json")
   if proc.returncode != 0 or not os.path.exists(path):
     return {"suite": name, "failed": True, "returncode": proc.returncode,
-            "wall_s": wall, "stderr_tail": proc.stderr[-3000:]}
+            "wall_s": wall, "stderr_tail": stderr[-3000:]}
   with open(path) as f:
     res = json.load(f)
   res["wall_s"] = wall

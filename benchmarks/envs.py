@@ -5,7 +5,10 @@
 1. Env steps/s of the wrapped, vmapped env (EpisodeStats(AutoReset(VecEnv(
    TimeLimit(brax))))) against the raw ``lax.scan(vmap(brax_env.step))`` loop, for
    N = 64, 256, 1024, 4096 envs: brax/inverted_pendulum on all four backends, and
-   brax/ant on positional and mjx at N = 64 and 256 (ant steps at ~1k/s here) (--quick: inverted_pendulum on spring, N = 1024). Random actions in both. Target: overhead <= 10%.
+   brax/ant on positional and mjx at N = 64 and 256 (ant steps at ~1k/s here)
+   (--quick: inverted_pendulum on spring, N = 1024). Random actions in all. Brax's
+   own training wrappers (brax.envs.wrappers.training.wrap) are timed beside them
+   for context. Target: overhead <= 10%.
    Writes envs_steps.png (steps/s against N).
 2. Tabular Q-learning env steps/s on tabular/frozen_lake vmapped over 1,024 seeds.
 """
@@ -43,7 +46,25 @@ def _raw_loop(brax_env, n, steps, action_size):
     # Return what depends on the physics: inverted_pendulum's reward is a constant 1,
     # and XLA would otherwise drop the whole simulation as dead code.
     return rewards.sum() + final.obs.sum()
-  return jax.jit(run)
+  return run
+
+
+def _brax_wrapped_loop(brax_env, n, steps, action_size):
+  """Brax's own training wrappers (Vmap, Episode(1000), AutoReset): the physics
+  regime of ours (episodes restart), but a cached initial state per env."""
+  from brax.envs.wrappers import training  # pylint: disable=import-outside-toplevel
+  wenv = training.wrap(brax_env, episode_length=1000)
+
+  def run(key):
+    state = wenv.reset(jax.random.split(key, n))
+
+    def step(state, k):
+      a = jax.random.uniform(k, (n, action_size), minval=-1.0, maxval=1.0)
+      s = wenv.step(state, a)
+      return s, s.reward.sum() + s.obs.sum()
+    final, rewards = jax.lax.scan(step, state, jax.random.split(key, steps))
+    return rewards.sum() + final.obs.sum()
+  return run
 
 
 def _wrapped_loop(env, params, n, steps, action_size):
@@ -59,39 +80,62 @@ def _wrapped_loop(env, params, n, steps, action_size):
     final, rewards = jax.lax.scan(step, state, jax.random.split(key, steps))
     # EpisodeStats > AutoReset > TimeLimit > the brax state
     return rewards.sum() + final.inner.inner.inner.obs.sum()
-  return jax.jit(run)
+  return run
+
+
+def _repeated(compiled, key, times):
+  def call():
+    out = None
+    for _ in range(times):
+      out = compiled(key)
+    return out
+  return call
 
 
 def brax_overhead(quick: bool) -> list[dict]:
+  """One row per (env, backend, N). Each timed sample is `calls` back-to-back calls
+  of a compiled scan of `steps` steps, with `calls` set from a warm-up so a sample
+  lasts ~target_s; the three loops are timed in turns (A B C A B C ...)."""
   rows = []
+  target_s = 1.0
   for name, backend in (QUICK_CASES if quick else CASES):
-    # ant steps at ~1k/s here: fewer sizes, steps and repetitions.
-    reps = 3 if quick or name == "ant" else 7
+    reps = 5 if quick else 7
     sizes = (1024,) if quick else (64, 256) if name == "ant" else \
         (64, 256, 1024, 4096)
     env, params = envs.make(f"brax/{name}", backend=backend)
     brax_env = env.unwrapped.brax_env
     act = env.action_space(params).shape[0]
     for n in sizes:
-      # Enough env steps per timed call that dispatch and timer noise stay small.
-      budget = 8_000 if name == "ant" else (100_000 if quick else 400_000)
-      steps = max(10 if name == "ant" else 20, budget // n)
+      # ant steps at ~1k/s here: a shorter scan per call.
+      steps = max(10 if name == "ant" else 20, (8_000 if name == "ant" else 100_000) // n)
       key = jax.random.PRNGKey(0)
-      f_raw = _raw_loop(brax_env, n, steps, act)
-      f_wrap = _wrapped_loop(env, params, n, steps, act)
-      t = common.timeit_interleaved({"raw": lambda: f_raw(key),
-                                     "wrapped": lambda: f_wrap(key)}, reps=reps)
-      t_raw, t_wrap = t["raw"], t["wrapped"]
-      raw_sps = n * steps / t_raw["median_s"]
-      wrap_sps = n * steps / t_wrap["median_s"]
+      loops = {"raw": _raw_loop(brax_env, n, steps, act),
+               "wrapped": _wrapped_loop(env, params, n, steps, act),
+               "brax_wrappers": _brax_wrapped_loop(brax_env, n, steps, act)}
+      compiled, compile_s = {}, {}
+      for k, fn in loops.items():
+        t0 = time.perf_counter()
+        compiled[k] = jax.jit(fn).lower(key).compile()
+        compile_s[k] = time.perf_counter() - t0
+      t0 = time.perf_counter()
+      jax.block_until_ready(compiled["raw"](key))
+      calls = max(1, round(target_s / (time.perf_counter() - t0)))
+      t = common.timeit_interleaved(
+          {k: _repeated(c, key, calls) for k, c in compiled.items()}, reps=reps)
+      sps = {k: n * steps * calls / v["median_s"] for k, v in t.items()}
       rows.append({"env": name, "backend": backend, "num_envs": n, "steps": steps,
-                   "reps": reps, "raw_steps_per_s": raw_sps,
-                   "wrapped_steps_per_s": wrap_sps,
-                   "overhead": raw_sps / wrap_sps - 1.0,
-                   "raw_spread_s": [t_raw["min_s"], t_raw["max_s"]],
-                   "wrapped_spread_s": [t_wrap["min_s"], t_wrap["max_s"]]})
-      print(f"  {name}/{backend} N={n}: raw {raw_sps:,.0f}/s wrapped {wrap_sps:,.0f}/s "
-            f"overhead {rows[-1]['overhead']:+.1%}", flush=True)
+                   "calls": calls, "reps": reps, "raw_steps_per_s": sps["raw"],
+                   "wrapped_steps_per_s": sps["wrapped"],
+                   "brax_wrappers_steps_per_s": sps["brax_wrappers"],
+                   "overhead": sps["raw"] / sps["wrapped"] - 1.0,
+                   "vs_brax_wrappers": sps["brax_wrappers"] / sps["wrapped"] - 1.0,
+                   "compile_s": compile_s,
+                   "raw_spread_s": [t["raw"]["min_s"], t["raw"]["max_s"]],
+                   "wrapped_spread_s": [t["wrapped"]["min_s"], t["wrapped"]["max_s"]]})
+      print(f"  {name}/{backend} N={n}: raw {sps['raw']:,.0f}/s wrapped "
+            f"{sps['wrapped']:,.0f}/s brax wrappers {sps['brax_wrappers']:,.0f}/s "
+            f"overhead {rows[-1]['overhead']:+.1%} (calls {calls} x {steps} steps)",
+            flush=True)
   return rows
 
 
@@ -127,11 +171,15 @@ def plot(rows: list[dict], path: str) -> str:
                     label=f"{name}/{backend} wrapped")
     ax.plot(ns, [r["raw_steps_per_s"] for r in sel], "x--", color=line.get_color(),
             alpha=0.6, label=f"{name}/{backend} raw")
+    if "brax_wrappers_steps_per_s" in sel[0]:
+      ax.plot(ns, [r["brax_wrappers_steps_per_s"] for r in sel], "+:",
+              color=line.get_color(), alpha=0.6, label=f"{name}/{backend} brax wrappers")
   ax.set_xscale("log", base=2)
   ax.set_yscale("log")
   ax.set_xlabel("number of envs N")
   ax.set_ylabel("env steps / s")
-  ax.set_title("Brax stepping: wrapped (solid) vs raw lax.scan(vmap(step)) (dashed)",
+  ax.set_title("Brax stepping: ours (solid), raw lax.scan(vmap(step)) (dashed), "
+               "Brax's training wrappers (dotted)",
                fontsize=9)
   ax.legend(fontsize=6, ncol=2)
   fig.tight_layout()
@@ -148,14 +196,21 @@ def run(quick: bool = False, out: str = ".") -> dict:
 
 
 def report(res: dict) -> str:
-  lines = ["### Wrapper overhead on Brax (median of `reps` timed calls after a warm-up, "
-           "raw and wrapped timed in turns; random actions)"]
+  lines = ["### Wrapper overhead on Brax (random actions; median of `reps` samples, "
+           "each `calls` calls of a `steps`-step scan, the loops timed in turns)",
+           "overhead = raw / wrapped - 1 (the target); `vs brax wrappers` = Brax's "
+           "own training wrappers (Vmap, Episode, AutoReset with a cached first "
+           "state) / ours - 1. The raw loop never resets, so its episodes run on "
+           "past their end (a fallen pendulum) and its physics can cost more or "
+           "less than in a wrapped loop; Brax's wrappers share our physics regime."]
   lines.append(common.table(
       [{**r, "overhead": f"{r['overhead']:+.1%}", "target": "<= +10%",
+        "vs brax wrappers": f"{r.get('vs_brax_wrappers', float('nan')):+.1%}",
         "spread s (raw; wrapped)": "{:.3f}-{:.3f}; {:.3f}-{:.3f}".format(
             *r["raw_spread_s"], *r["wrapped_spread_s"])} for r in res["brax"]],
       ["env", "backend", "num_envs", "raw_steps_per_s", "wrapped_steps_per_s",
-       "overhead", "target", "reps", "spread s (raw; wrapped)"]))
+       "brax_wrappers_steps_per_s", "overhead", "target", "vs brax wrappers",
+       "steps", "calls", "reps", "spread s (raw; wrapped)"]))
   q = res["q_learning"]
   lines += [f"\n### Tabular Q-learning on tabular/frozen_lake, {q['num_seeds']} seeds "
             f"vmapped ({q['steps_per_seed']:,} steps each, median of {q['reps']})",
