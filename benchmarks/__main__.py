@@ -97,15 +97,20 @@ def machine_section(m: dict) -> str:
   return "## Machine\n\n" + common.table(rows, ["field", "value"])
 
 
-def write_report(out: str, results: dict, quick: bool, total_s: float) -> str:
+def write_report(out: str, results: dict, quick: bool, total_s: float,
+                 rebuilt: bool = False) -> str:
   lines = [f"# jaxrl benchmark report ({'quick' if quick else 'full'} mode)", "",
            f"Command: `python -m benchmarks{' --quick' if quick else ''} --only "
-           f"{','.join(results['suites'])}`; {total_s / 60:.1f} minutes in all.", "",
-           "Every figure below is measured in this invocation unless marked "
+           f"{','.join(results['suites'])}`; {total_s / 60:.1f} minutes in all.", ""]
+  if rebuilt:
+    lines += ["Rebuilt with `--report-only` from the suites' JSON files: each suite's "
+              "figures come from its own run (the dates are in each <suite>.json).",
+              ""]
+  lines += ["Every figure below is measured in this invocation unless marked "
            "*reference* (read from benchmarks/reference/, with its date, machine and "
            "command). Timings are medians of the stated repetitions after a warm-up "
-           "call, compile time apart, unless a table says otherwise.", "",
-           machine_section(results["machine"]), ""]
+            "call, compile time apart, unless a table says otherwise.", "",
+            machine_section(results["machine"]), ""]
   for name in results["suites"]:
     res = results["results"][name]
     lines += [f"## {name}: {SUITES[name]}", ""]
@@ -149,7 +154,8 @@ def rebuild(args) -> int:
     return 2
   common.write_json(os.path.join(args.out, "results.json"), results)
   total = sum(r["wall_s"] for r in results["results"].values())
-  print("report:", write_report(args.out, results, results["quick"], total))
+  print("report:", write_report(args.out, results, results["quick"], total,
+                                rebuilt=True))
   return 0
 
 
