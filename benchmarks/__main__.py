@@ -106,9 +106,10 @@ def write_report(out: str, results: dict, quick: bool, total_s: float,
     lines += ["Rebuilt with `--report-only` from the suites' JSON files: each suite's "
               "figures come from its own run (the dates are in each <suite>.json).",
               ""]
-  lines += ["Every figure below is measured in this invocation unless marked "
-           "*reference* (read from benchmarks/reference/, with its date, machine and "
-           "command). Timings are medians of the stated repetitions after a warm-up "
+  where = "in its suite's run" if rebuilt else "in this invocation"
+  lines += [f"Every figure below is measured {where} unless marked "
+            "*reference* (read from benchmarks/reference/, with its date, machine and "
+            "command). Timings are medians of the stated repetitions after a warm-up "
             "call, compile time apart, unless a table says otherwise.", "",
             machine_section(results["machine"]), ""]
   for name in results["suites"]:
