@@ -17,7 +17,13 @@ import functools
 import os
 import time
 
-import jax
+# One XLA CPU device per core (at most 8), set before JAX starts, so batched VI can
+# also be timed spread over the cores (`devices="all"`); single-device rows run on
+# device 0 as before. Left alone when the caller set XLA_FLAGS.
+os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count="
+                      f"{min(8, os.cpu_count() or 1)}")
+
+import jax  # pylint: disable=wrong-import-position
 import jax.numpy as jnp
 import numpy as np
 
@@ -33,20 +39,29 @@ def garnet_batch(num_mdps: int, num_baseline: int, reps: int) -> dict:
   dense = envs.tabular.garnet(key, num_mdps, 50, 4, 10, gamma=GAMMA)
   sparse = dense.to_sparse()
   out = {"num_mdps": num_mdps, "S": 50, "A": 4, "K": 10, "gamma": GAMMA, "tol": TOL}
-  for name, mdp in (("dense", dense), ("sparse", sparse)):
-    t = common.timeit(lambda: jaxrl.value_iteration(mdp, tol=TOL).V, reps=reps)
-    res = jaxrl.value_iteration(mdp, tol=TOL)
+  solvers = [("dense", dense, None), ("sparse", sparse, None)]
+  if len(jax.local_devices()) > 1:
+    solvers.append(("dense_all_devices", dense, "all"))
+  for name, mdp, devices in solvers:
+    t = common.timeit(lambda: jaxrl.value_iteration(mdp, tol=TOL, devices=devices).V,
+                      reps=reps)
+    res = jaxrl.value_iteration(mdp, tol=TOL, devices=devices)
     sweeps = int(np.asarray(res.iterations).sum())
     out[f"jaxrl_{name}"] = {**t, "sweeps": sweeps,
                             "sweeps_per_s": sweeps / t["median_s"],
                             "mdps_per_s": num_mdps / t["median_s"]}
     out[f"jaxrl_{name}_V"] = (np.asarray(res.V), np.asarray(res.iterations))
   out["baseline"] = _pymdptoolbox(dense, num_baseline, *out.pop("jaxrl_dense_V"))
-  out.pop("jaxrl_sparse_V")
+  for name, _, _ in solvers[1:]:
+    out.pop(f"jaxrl_{name}_V")
+  out["devices"] = len(jax.local_devices())
   base = out["baseline"]
   if base.get("sweeps_per_s"):
     out["ratio_sweeps"] = out["jaxrl_dense"]["sweeps_per_s"] / base["sweeps_per_s"]
     out["ratio_mdps"] = out["jaxrl_dense"]["mdps_per_s"] / base["mdps_per_s"]
+    if "jaxrl_dense_all_devices" in out:
+      out["ratio_sweeps_all_devices"] = (out["jaxrl_dense_all_devices"]["sweeps_per_s"]
+                                         / base["sweeps_per_s"])
   return out
 
 
@@ -148,10 +163,15 @@ def plot(res: dict, path: str) -> str:
   g = res["garnet_batch"]
   bars = [("jaxrl dense", g["jaxrl_dense"]["sweeps_per_s"]),
           ("jaxrl sparse", g["jaxrl_sparse"]["sweeps_per_s"])]
+  if "jaxrl_dense_all_devices" in g:
+    bars.append((f"jaxrl dense\n{g['devices']} devices",
+                 g["jaxrl_dense_all_devices"]["sweeps_per_s"]))
   if "sweeps_per_s" in g["baseline"]:
     bars.append(("pymdptoolbox", g["baseline"]["sweeps_per_s"]))
   fig, ax = plt.subplots(figsize=(5.5, 3.6))
-  ax.bar([b[0] for b in bars], [b[1] for b in bars], color=["C0", "C1", "C7"][:len(bars)])
+  ax.bar([b[0] for b in bars], [b[1] for b in bars],
+         color=["C0", "C1", "C2", "C7"][:len(bars)] if len(bars) == 4 else
+         ["C0", "C1", "C7"][:len(bars)])
   ax.set_yscale("log")
   ax.set_ylabel("MDP-sweeps / s")
   ax.set_title(f"Value iteration, {g['num_mdps']} Garnet MDPs (S=50, A=4)", fontsize=9)
@@ -187,9 +207,13 @@ def report(res: dict) -> str:
            f"K=10, gamma={g['gamma']}, tol={g['tol']}), median of "
            f"{g['jaxrl_dense']['reps']} after warm-up"]
   rows = []
-  for name in ("jaxrl_dense", "jaxrl_sparse"):
+  for name in ("jaxrl_dense", "jaxrl_sparse", "jaxrl_dense_all_devices"):
+    if name not in g:
+      continue
     r = g[name]
-    rows.append({"solver": name.replace("_", " "), "MDP-sweeps/s": r["sweeps_per_s"],
+    label = name.replace("_", " ") if name != "jaxrl_dense_all_devices" else \
+        f"jaxrl dense, devices='all' ({g['devices']} CPU devices)"
+    rows.append({"solver": label, "MDP-sweeps/s": r["sweeps_per_s"],
                  "MDPs/s": r["mdps_per_s"], "median s": r["median_s"],
                  "spread s": f"{r['min_s']:.3f}-{r['max_s']:.3f}",
                  "compile+run s": r["first_s"]})
@@ -203,6 +227,10 @@ def report(res: dict) -> str:
     lines.append(f"\nRatio (dense, sweeps/s): **{g['ratio_sweeps']:.1f}x** pymdptoolbox "
                  f"(target >= 50x); MDPs solved/s: {g['ratio_mdps']:.1f}x; "
                  f"max |V_jaxrl - V_pymdptoolbox| = {b['max_abs_diff_V']:.2e}.")
+    if "ratio_sweeps_all_devices" in g:
+      lines.append(f"Spread over {g['devices']} CPU devices (one per core): "
+                   f"**{g['ratio_sweeps_all_devices']:.1f}x** pymdptoolbox (which runs "
+                   "on one core).")
   else:
     lines.append(f"\nBaseline skipped: {b.get('skipped')}")
   lines += [

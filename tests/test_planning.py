@@ -1,5 +1,12 @@
 """Exact dynamic programming: known answers, agreement, batching, jit, bad input."""
 
+import importlib
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -7,7 +14,6 @@ import pytest
 
 import envs
 import jaxrl
-import importlib
 
 # The package re-exports functions named like their modules; fetch the modules.
 vi_mod = importlib.import_module("jaxrl.planning.value_iteration")
@@ -246,3 +252,62 @@ def test_bad_policies():
     jaxrl.policy_evaluation(m, np.zeros(3, int))
   with pytest.raises(ValueError, match=r"policy\[x=1\] sums to 1.5"):
     jaxrl.policy_evaluation(m, np.array([[1, 0], [0.75, 0.75], [1, 0], [1, 0]]))
+
+
+# ------------------------------------------------------------------ devices
+MULTI_DEVICE = textwrap.dedent("""
+    import os, json
+    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4"
+    import jax, numpy as np, envs, jaxrl
+    dense = envs.tabular.garnet(jax.random.PRNGKey(0), 7, 20, 3, 5, gamma=0.9)
+    pol = np.asarray(jax.random.randint(jax.random.PRNGKey(1), (7, 20), 0, 3))
+    out = {}
+    for mdp_name, mdp in (("dense", dense), ("sparse", dense.to_sparse())):
+      solvers = {
+          "vi": lambda **k: jaxrl.value_iteration(mdp, **k),
+          "qvi": lambda **k: jaxrl.q_value_iteration(mdp, **k),
+          "pe": lambda **k: jaxrl.policy_evaluation(mdp, pol, method="iterative", **k),
+          "pi": lambda **k: jaxrl.policy_iteration(mdp, **k),
+          "fh": lambda **k: jaxrl.finite_horizon(mdp, 6, **k)}
+      for name, f in solvers.items():
+        for devices in (None, "all", 3, [2, 0]):
+          r = f(devices=devices)
+          out[f"{mdp_name}/{name}/{devices}"] = {
+              "V": np.asarray(r.V).tolist(), "policy": np.asarray(r.policy).tolist(),
+              "iterations": np.asarray(r.iterations).tolist(),
+              "devices": len(r.V.sharding.device_set)}
+    print("RESULT" + json.dumps(out))
+""")
+
+
+def test_batched_solvers_spread_over_devices_give_the_same_answers():
+  # 7 MDPs over 4, 3 and 2 devices (padded to 8, 9, 8): every solver, dense and
+  # sparse, agrees with the one-device solve, and the work was placed on the mesh.
+  env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+  proc = subprocess.run([sys.executable, "-c", MULTI_DEVICE], timeout=300,
+                        capture_output=True, text=True, env=env)
+  assert proc.returncode == 0, proc.stderr[-3000:]
+  res = json.loads(proc.stdout.split("RESULT", 1)[1])
+  for key, r in res.items():
+    base = res[key.rsplit("/", 1)[0] + "/None"]
+    assert r["devices"] == {"None": 1, "all": 4, "3": 3, "[2, 0]": 2}[key.rsplit("/", 1)[1]]
+    np.testing.assert_allclose(r["V"], base["V"], rtol=1e-6, atol=1e-6, err_msg=key)
+    np.testing.assert_array_equal(r["policy"], base["policy"], err_msg=key)
+    np.testing.assert_array_equal(r["iterations"], base["iterations"], err_msg=key)
+
+
+def test_bad_devices_rejected_before_tracing():
+  mdp = envs.tabular.garnet(jax.random.PRNGKey(0), 3, 10, 2, 3, gamma=0.9)
+  n = len(jax.local_devices())
+  for bad, err, match in [(0, ValueError, "devices=0"), (n + 1, ValueError, "device"),
+                          ("gpu", TypeError, "devices must be"),
+                          ([n + 7], ValueError, "no device with id"),
+                          ([0, 0], ValueError, "distinct"), (True, TypeError, "devices")]:
+    with pytest.raises(err, match=match):
+      jaxrl.value_iteration(mdp, devices=bad)
+  # One device, or an unbatched MDP, is the plain solve.
+  one = jaxrl.value_iteration(mdp, devices=1)
+  np.testing.assert_array_equal(one.V, jaxrl.value_iteration(mdp).V)
+  single = envs.tabular.garnet(jax.random.PRNGKey(0), None, 10, 2, 3, gamma=0.9)
+  np.testing.assert_array_equal(jaxrl.value_iteration(single, devices="all").V,
+                                jaxrl.value_iteration(single).V)

@@ -8,12 +8,16 @@ from typing import Any, Callable, Optional
 import chex
 import jax
 import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, PartitionSpec
 
 from envs import TabularMDP
+from jaxrl.devices import select_devices
 
 # Bytes of model one chunk of vmapped MDPs may hold: well inside one core's L2, so a
 # chunk stays in cache while it iterates to convergence (see `map_mdps`).
 CHUNK_BYTES = 3 << 18  # 768 KiB; measured best for S=50, A=4 garnets here
+MDPS = "mdps"  # the mesh axis batched solves are split along
 
 
 def greedy(q: chex.Array, tie_tol: Optional[float] = None) -> chex.Array:
@@ -52,7 +56,20 @@ def default_chunk(mdp: TabularMDP) -> int:
   return max(1, CHUNK_BYTES // per_mdp)
 
 
-def map_mdps(fn: Callable, mdp: TabularMDP, *per_mdp: Any, chunk_size: int) -> Any:
+def mdp_mesh(devices: Any, mdp: TabularMDP) -> Optional[Mesh]:
+  """The 1-D mesh ("mdps") a batched MDP's solves are spread over, or None for one
+  device. `devices`: None (the default device), "all" (every local device), a
+  count, or a list of local devices or ids."""
+  if devices is None:
+    return None
+  devs = select_devices(devices, jax.local_devices())
+  if len(devs) == 1 or not mdp.batch_shape:
+    return None
+  return Mesh(np.array(devs), (MDPS,))
+
+
+def map_mdps(fn: Callable, mdp: TabularMDP, *per_mdp: Any, chunk_size: int,
+             mesh: Optional[Mesh] = None) -> Any:
   """Applies ``fn(mdp_i, *per_mdp_i)`` to every MDP of a (batched) TabularMDP.
 
   `fn` is written for one unbatched MDP. Chunks of `chunk_size` MDPs are vmapped
@@ -60,6 +77,11 @@ def map_mdps(fn: Callable, mdp: TabularMDP, *per_mdp: Any, chunk_size: int) -> A
   ``batch_size``): each chunk iterates to its own convergence while its model is
   still in cache, instead of every sweep streaming all B models from memory.
   `per_mdp` leaves carry the MDP's batch axes in front.
+
+  With a `mesh` (see `mdp_mesh`), the flattened batch is split into equal parts
+  along the mesh's "mdps" axis (padded with copies of the last MDP, whose results
+  are dropped), and each device solves its part as above: the MDPs are
+  independent, so this needs no communication.
   """
   batch = mdp.batch_shape
   if not batch:
@@ -67,5 +89,20 @@ def map_mdps(fn: Callable, mdp: TabularMDP, *per_mdp: Any, chunk_size: int) -> A
   n = math.prod(batch)
   nb = len(batch)
   flat = jax.tree.map(lambda x: x.reshape((n,) + x.shape[nb:]), (mdp, per_mdp))
-  out = jax.lax.map(lambda a: fn(a[0], *a[1]), flat, batch_size=min(chunk_size, n))
+
+  def solve(part):
+    m = jax.tree.leaves(part)[0].shape[0]
+    return jax.lax.map(lambda a: fn(a[0], *a[1]), part, batch_size=min(chunk_size, m))
+
+  if mesh is None:
+    out = solve(flat)
+  else:
+    d = mesh.devices.size
+    pad = -n % d
+    if pad:
+      flat = jax.tree.map(
+          lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]), flat)
+    out = jax.shard_map(solve, mesh=mesh, in_specs=PartitionSpec(MDPS),
+                        out_specs=PartitionSpec(MDPS), check_vma=False)(flat)
+    out = jax.tree.map(lambda x: x[:n], out)
   return jax.tree.map(lambda x: x.reshape(batch + x.shape[1:]), out)

@@ -10,12 +10,12 @@ import jax.numpy as jnp
 
 from envs import TabularMDP, checks
 from jaxrl.planning import _checks
-from jaxrl.planning.bellman import default_chunk, greedy, map_mdps
+from jaxrl.planning.bellman import default_chunk, greedy, map_mdps, mdp_mesh
 from jaxrl.planning.result import DPResult
 
 
 def finite_horizon(mdp: TabularMDP, horizon: int, *, terminal_values: Any = None,
-                   chunk_size: Optional[int] = None) -> DPResult:
+                   chunk_size: Optional[int] = None, devices: Any = None) -> DPResult:
   """Backward induction: J_N = g_N, J_k(x) = max_u [R(x,u) + gamma E J_{k+1}(x')].
 
   The DP algorithm of the lecture (previous chapter, and the inventory example of
@@ -27,7 +27,7 @@ def finite_horizon(mdp: TabularMDP, horizon: int, *, terminal_values: Any = None
     mdp: single or batched TabularMDP (any gamma in [0, 1]).
     horizon: N >= 1, the number of decisions k = 0..N-1.
     terminal_values: g_N(x), [..., S] or [S]; default 0.
-    chunk_size: as in `value_iteration`.
+    chunk_size, devices: as in `value_iteration`.
   Returns:
     DPResult with V [..., N+1, S] (V[..., k, :] = J_k, V[..., N, :] = g_N),
     Q [..., N, S, A], policy [..., N, S] (mu_k, lowest index on ties),
@@ -44,11 +44,11 @@ def finite_horizon(mdp: TabularMDP, horizon: int, *, terminal_values: Any = None
       raise ValueError("terminal_values must be finite numbers")
     g = jnp.asarray(g, mdp.R.dtype)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
-  return _finite_horizon(mdp, g, horizon, chunk)
+  return _finite_horizon(mdp, g, horizon, chunk, mdp_mesh(devices, mdp))
 
 
-@functools.partial(jax.jit, static_argnames=("horizon", "chunk"))
-def _finite_horizon(mdp, terminal_values, horizon, chunk):
+@functools.partial(jax.jit, static_argnames=("horizon", "chunk", "mesh"))
+def _finite_horizon(mdp, terminal_values, horizon, chunk, mesh):
   def solve(m, g):
     def stage(V_next, _):
       Q = m.q_values(V_next)
@@ -59,4 +59,4 @@ def _finite_horizon(mdp, terminal_values, horizon, chunk):
     V = jnp.concatenate([V, g[None]], axis=0)
     n = jnp.int32(horizon)
     return DPResult(V, Q, pol, n, jnp.zeros((), m.R.dtype), jnp.bool_(True))
-  return map_mdps(solve, mdp, terminal_values, chunk_size=chunk)
+  return map_mdps(solve, mdp, terminal_values, chunk_size=chunk, mesh=mesh)

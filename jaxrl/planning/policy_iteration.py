@@ -10,7 +10,7 @@ import jax.numpy as jnp
 
 from envs import TabularMDP, checks
 from jaxrl.planning import _checks
-from jaxrl.planning.bellman import default_chunk, greedy, map_mdps, policy_table
+from jaxrl.planning.bellman import default_chunk, greedy, map_mdps, mdp_mesh, policy_table
 from jaxrl.planning.result import DPResult
 from jaxrl.planning.value_iteration import _iterate
 
@@ -21,7 +21,7 @@ EXACT_MAX_STATES = 8192
 
 def policy_evaluation(mdp: TabularMDP, policy: Any, *, method: str = "exact",
                       tol: float = 1e-6, max_iters: int = 10_000,
-                      chunk_size: Optional[int] = None) -> DPResult:
+                      chunk_size: Optional[int] = None, devices: Any = None) -> DPResult:
   """V^pi of a fixed policy: V(x) = sum_u pi(u|x) [R(x,u) + gamma sum p(x'|x,u) V(x')].
 
   Lecture notes, eq. (3.7) and Algorithm 2 (policy evaluation).
@@ -35,7 +35,7 @@ def policy_evaluation(mdp: TabularMDP, policy: Any, *, method: str = "exact",
     method: "exact" solves (I - gamma P_pi) V = R_pi (S <= 8192, dense S x S);
       "iterative" sweeps V <- T_pi V from V = 0 until the change is <= tol.
     tol, max_iters: stopping rule of the iterative method.
-    chunk_size: as in `value_iteration`.
+    chunk_size, devices: as in `value_iteration`.
   Returns:
     DPResult with V^pi [..., S], Q^pi [..., S, A], the policy as given
     (broadcast to the batch), iterations (1 for exact), residual (exact: the
@@ -50,13 +50,13 @@ def policy_evaluation(mdp: TabularMDP, policy: Any, *, method: str = "exact",
   pol = jnp.asarray(_checks.policy(policy, mdp))
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
   return _policy_evaluation(mdp, pol, jnp.asarray(tol, mdp.R.dtype), max_iters,
-                            method, chunk)
+                            method, chunk, mdp_mesh(devices, mdp))
 
 
 def policy_iteration(mdp: TabularMDP, *, max_iters: int = 1_000,
                      evaluation: str = "auto", eval_tol: float = 1e-6,
                      eval_max_iters: int = 10_000,
-                     chunk_size: Optional[int] = None) -> DPResult:
+                     chunk_size: Optional[int] = None, devices: Any = None) -> DPResult:
   """Policy iteration: evaluate, then improve greedily, until the policy is stable.
 
   Lecture notes, Algorithm 3. Starts from the policy "always action 0". The
@@ -69,7 +69,7 @@ def policy_iteration(mdp: TabularMDP, *, max_iters: int = 1_000,
     max_iters: most improvement steps.
     evaluation: "exact", "iterative", or "auto" (exact when S <= 8192).
     eval_tol, eval_max_iters: stopping rule of iterative evaluation.
-    chunk_size: as in `value_iteration`.
+    chunk_size, devices: as in `value_iteration`.
   Returns:
     DPResult; iterations counts improvement steps, residual the number of states
     whose action could still improve (0 when converged).
@@ -82,7 +82,7 @@ def policy_iteration(mdp: TabularMDP, *, max_iters: int = 1_000,
   eval_tol, eval_max_iters = _checks.tol_iters(eval_tol, eval_max_iters)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
   return _policy_iteration(mdp, max_iters, jnp.asarray(eval_tol, mdp.R.dtype),
-                           eval_max_iters, evaluation, chunk)
+                           eval_max_iters, evaluation, chunk, mdp_mesh(devices, mdp))
 
 
 def _evaluate(m: TabularMDP, pi, tol, max_iters, method):
@@ -108,17 +108,17 @@ def _evaluate(m: TabularMDP, pi, tol, max_iters, method):
   return jnp.int32(1), V, res, jnp.isfinite(res)
 
 
-@functools.partial(jax.jit, static_argnames=("method", "chunk"))
-def _policy_evaluation(mdp, policy, tol, max_iters, method, chunk):
+@functools.partial(jax.jit, static_argnames=("method", "chunk", "mesh"))
+def _policy_evaluation(mdp, policy, tol, max_iters, method, chunk, mesh):
   def solve(m, pol):
     pi = policy_table(pol, m.num_actions, m.R.dtype)
     i, V, res, ok = _evaluate(m, pi, tol, max_iters, method)
     return DPResult(V, m.q_values(V), pol, i, res, ok)
-  return map_mdps(solve, mdp, policy, chunk_size=chunk)
+  return map_mdps(solve, mdp, policy, chunk_size=chunk, mesh=mesh)
 
 
-@functools.partial(jax.jit, static_argnames=("method", "chunk"))
-def _policy_iteration(mdp, max_iters, eval_tol, eval_max_iters, method, chunk):
+@functools.partial(jax.jit, static_argnames=("method", "chunk", "mesh"))
+def _policy_iteration(mdp, max_iters, eval_tol, eval_max_iters, method, chunk, mesh):
   def solve(m):
     A = m.num_actions
 
@@ -150,4 +150,4 @@ def _policy_iteration(mdp, max_iters, eval_tol, eval_max_iters, method, chunk):
     i, pol, V, _ = jax.lax.while_loop(cond, body, init)
     _, changes, Q = improve(pol, V)
     return DPResult(V, Q, greedy(Q), i, changes.astype(m.R.dtype), changes == 0)
-  return map_mdps(solve, mdp, chunk_size=chunk)
+  return map_mdps(solve, mdp, chunk_size=chunk, mesh=mesh)

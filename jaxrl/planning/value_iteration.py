@@ -3,19 +3,19 @@
 from __future__ import annotations
 
 import functools
-from typing import Optional
+from typing import Any, Optional
 
 import jax
 import jax.numpy as jnp
 
 from envs import TabularMDP
 from jaxrl.planning import _checks
-from jaxrl.planning.bellman import default_chunk, greedy, map_mdps
+from jaxrl.planning.bellman import default_chunk, greedy, map_mdps, mdp_mesh
 from jaxrl.planning.result import DPResult
 
 
 def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_000,
-                    chunk_size: Optional[int] = None) -> DPResult:
+                    chunk_size: Optional[int] = None, devices: Any = None) -> DPResult:
   """Value iteration: V_{k+1}(x) = max_u [R(x,u) + gamma sum_x' p(x'|x,u) V_k(x')].
 
   Lecture notes, Bellman equation (3.8) iterated from V_0 = 0 until
@@ -31,6 +31,9 @@ def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_0
     max_iters: most sweeps.
     chunk_size: MDPs of a batch vmapped together (default: as many as fit in
       about 768 KiB, see `bellman.map_mdps`). Results do not depend on it.
+    devices: spread a batch of MDPs over devices: None (one device), "all" (every
+      local device), a count, or a list of devices or ids; each device solves
+      its share of the MDPs (results are the same, up to float rounding).
   Returns:
     DPResult: V [..., S] (the last iterate), Q [..., S, A] (one backup of V),
     greedy policy [..., S] (lowest index on ties), iterations, residual, converged.
@@ -38,11 +41,12 @@ def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_0
   _checks.mdp(mdp, discounted=True)
   tol, max_iters = _checks.tol_iters(tol, max_iters)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
-  return _value_iteration(mdp, jnp.asarray(tol, mdp.R.dtype), max_iters, chunk)
+  return _value_iteration(mdp, jnp.asarray(tol, mdp.R.dtype), max_iters, chunk,
+                          mdp_mesh(devices, mdp))
 
 
 def q_value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_000,
-                      chunk_size: Optional[int] = None) -> DPResult:
+                      chunk_size: Optional[int] = None, devices: Any = None) -> DPResult:
   """Q-value iteration: Q_{k+1}(x,u) = R(x,u) + gamma sum p(x'|x,u) max_u' Q_k(x',u').
 
   The Q form of the Bellman optimality equation in the lecture notes (3.1.2),
@@ -52,7 +56,8 @@ def q_value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10
   _checks.mdp(mdp, discounted=True)
   tol, max_iters = _checks.tol_iters(tol, max_iters)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
-  return _q_value_iteration(mdp, jnp.asarray(tol, mdp.R.dtype), max_iters, chunk)
+  return _q_value_iteration(mdp, jnp.asarray(tol, mdp.R.dtype), max_iters, chunk,
+                            mdp_mesh(devices, mdp))
 
 
 def rounding_floor(x):
@@ -82,22 +87,22 @@ def _iterate(backup, x0, tol, max_iters):
   return i, x, res, res <= jnp.maximum(tol, rounding_floor(x))
 
 
-@functools.partial(jax.jit, static_argnames=("chunk",))
-def _value_iteration(mdp, tol, max_iters, chunk):
+@functools.partial(jax.jit, static_argnames=("chunk", "mesh"))
+def _value_iteration(mdp, tol, max_iters, chunk, mesh):
   def solve(m):
     V0 = jnp.zeros(m.num_states, m.R.dtype)
     i, V, res, ok = _iterate(lambda V: jnp.max(m.q_values(V), axis=-1), V0, tol,
                              max_iters)
     Q = m.q_values(V)
     return DPResult(V, Q, greedy(Q), i, res, ok)
-  return map_mdps(solve, mdp, chunk_size=chunk)
+  return map_mdps(solve, mdp, chunk_size=chunk, mesh=mesh)
 
 
-@functools.partial(jax.jit, static_argnames=("chunk",))
-def _q_value_iteration(mdp, tol, max_iters, chunk):
+@functools.partial(jax.jit, static_argnames=("chunk", "mesh"))
+def _q_value_iteration(mdp, tol, max_iters, chunk, mesh):
   def solve(m):
     Q0 = jnp.zeros(m.R.shape, m.R.dtype)
     i, Q, res, ok = _iterate(lambda Q: m.q_values(jnp.max(Q, axis=-1)), Q0, tol,
                              max_iters)
     return DPResult(jnp.max(Q, axis=-1), Q, greedy(Q), i, res, ok)
-  return map_mdps(solve, mdp, chunk_size=chunk)
+  return map_mdps(solve, mdp, chunk_size=chunk, mesh=mesh)

@@ -29,6 +29,7 @@ from jax.sharding import NamedSharding, PartitionSpec
 from envs import checks
 from jaxrl import cache as compile_cache_mod
 from jaxrl.checkpoint import Checkpoints
+from jaxrl.devices import select_devices
 from jaxrl.sweeps import execute, metrics as mlog, space as space_mod, summary as summ
 
 _train = importlib.import_module("jaxrl.train")
@@ -238,33 +239,6 @@ def sweep(algo: str, env: Union[str, tuple], space: Optional[dict] = None, *,
   runner = _Runner(plan, out, resume, devs, max_parallel, checkpoint_every, tensorboard,
                    progress, metrics_via)
   return runner.run()
-
-
-def select_devices(devices: Any) -> list:
-  """All devices (None), the first n (int) or the listed ones (ids or devices)."""
-  avail = jax.devices()
-  if devices is None or devices == "all":
-    return avail
-  if isinstance(devices, bool):
-    raise TypeError(f"devices must be None, 'all', a count or a list, got {devices!r}")
-  if isinstance(devices, int):
-    if not 1 <= devices <= len(avail):
-      raise ValueError(f"devices={devices}: there are {len(avail)} device(s) "
-                       f"({avail[0].platform}); on CPU, `jaxrl --cpu-devices N` or "
-                       "XLA_FLAGS=--xla_force_host_platform_device_count=N makes N")
-    return avail[:devices]
-  by_id = {d.id: d for d in avail}
-  out = []
-  for d in devices:
-    if isinstance(d, int):
-      if d not in by_id:
-        raise ValueError(f"no device with id {d}; ids are {sorted(by_id)}")
-      out.append(by_id[d])
-    else:
-      out.append(d)
-  if not out or len(set(out)) != len(out):
-    raise ValueError(f"devices must be distinct and non-empty, got {devices!r}")
-  return out
 
 
 class _Runner:
