@@ -435,9 +435,19 @@ class _Runner:
   def _run_batch(self, g, b, tag, batch, exe, num_evals):
     keys, hps = self._inputs(batch, exe.batch_size)
     ck = Checkpoints(self._ckpt_dir(g, b)) if self.out is not None else None
-    start = self.positions.get((g, b), 0) if self.resume else 0
+    try:
+      states = self._train_batch(tag, batch, exe, num_evals, keys, hps, ck,
+                                 self.positions.get((g, b), 0) if self.resume else 0)
+    finally:
+      # Also when a run stops early (an error, an interrupt): the manager's
+      # threads and files are released now, not whenever it is collected.
+      if ck is not None:
+        ck.close()
+    self._keep_best(batch, execute.host_copy(states))
+
+  def _train_batch(self, tag, batch, exe, num_evals, keys, hps, ck, start):
     if start:
-      states, meta = ck.restore(start, exe.state_shapes)
+      states, _ = ck.restore(start, exe.state_shapes)
       self.progress.message(f"[jaxrl] batch {tag}: resumed at learning-curve point "
                             f"{start}/{num_evals}")
     else:
@@ -456,9 +466,7 @@ class _Runner:
         ck.save(done, states, {"batch": tag, "next_eval": done,
                                "runs": [list(r) for r in batch]})
     self.run_s += time.perf_counter() - t0
-    if ck is not None:
-      ck.close()
-    self._keep_best(batch, execute.host_copy(states))
+    return states
 
   def _steps_done(self) -> int:
     return sum(self.latest_step.values())
