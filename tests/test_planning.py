@@ -276,6 +276,12 @@ MULTI_DEVICE = textwrap.dedent("""
               "V": np.asarray(r.V).tolist(), "policy": np.asarray(r.policy).tolist(),
               "iterations": np.asarray(r.iterations).tolist(),
               "devices": len(r.V.sharding.device_set)}
+    # A new call with the same devices builds an equal mesh: no retrace.
+    import importlib
+    vi_mod = importlib.import_module("jaxrl.planning.value_iteration")
+    n0 = vi_mod._value_iteration._cache_size()
+    jaxrl.value_iteration(dense, devices="all")
+    out["retraced"] = vi_mod._value_iteration._cache_size() - n0
     print("RESULT" + json.dumps(out))
 """)
 
@@ -288,6 +294,7 @@ def test_batched_solvers_spread_over_devices_give_the_same_answers():
                         capture_output=True, text=True, env=env)
   assert proc.returncode == 0, proc.stderr[-3000:]
   res = json.loads(proc.stdout.split("RESULT", 1)[1])
+  assert res.pop("retraced") == 0
   for key, r in res.items():
     base = res[key.rsplit("/", 1)[0] + "/None"]
     assert r["devices"] == {"None": 1, "all": 4, "3": 3, "[2, 0]": 2}[key.rsplit("/", 1)[1]]
