@@ -161,21 +161,19 @@ def plot(res: dict, path: str) -> str:
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt  # pylint: disable=import-outside-toplevel
   g = res["garnet_batch"]
-  bars = [("jaxrl dense", g["jaxrl_dense"]["sweeps_per_s"]),
-          ("jaxrl sparse", g["jaxrl_sparse"]["sweeps_per_s"])]
+  bars = [("jaxrl dense", g["jaxrl_dense"]["sweeps_per_s"], "C0"),
+          ("jaxrl sparse", g["jaxrl_sparse"]["sweeps_per_s"], "C1")]
   if "jaxrl_dense_all_devices" in g:
     bars.append((f"jaxrl dense\n{g['devices']} devices",
-                 g["jaxrl_dense_all_devices"]["sweeps_per_s"]))
+                 g["jaxrl_dense_all_devices"]["sweeps_per_s"], "C2"))
   if "sweeps_per_s" in g["baseline"]:
-    bars.append(("pymdptoolbox", g["baseline"]["sweeps_per_s"]))
+    bars.append(("pymdptoolbox", g["baseline"]["sweeps_per_s"], "C7"))
   fig, ax = plt.subplots(figsize=(5.5, 3.6))
-  ax.bar([b[0] for b in bars], [b[1] for b in bars],
-         color=["C0", "C1", "C2", "C7"][:len(bars)] if len(bars) == 4 else
-         ["C0", "C1", "C7"][:len(bars)])
+  ax.bar([b[0] for b in bars], [b[1] for b in bars], color=[b[2] for b in bars])
   ax.set_yscale("log")
   ax.set_ylabel("MDP-sweeps / s")
   ax.set_title(f"Value iteration, {g['num_mdps']} Garnet MDPs (S=50, A=4)", fontsize=9)
-  for i, (_, v) in enumerate(bars):
+  for i, (_, v, _) in enumerate(bars):
     ax.text(i, v, f"{v:,.0f}", ha="center", va="bottom", fontsize=8)
   fig.tight_layout()
   os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)

@@ -34,19 +34,28 @@ CASES += [("ant", "positional"), ("ant", "mjx")]
 QUICK_CASES = [("inverted_pendulum", "spring")]
 
 
-def _raw_loop(brax_env, n, steps, action_size):
-  def run(key):
-    state = jax.vmap(brax_env.reset)(jax.random.split(key, n))
+def _random_action_loop(reset, step, final_obs, n, steps, action_size):
+  """run(key): `steps` steps of N envs under uniform random actions in [-1, 1].
 
-    def step(state, k):
+  reset(key) -> state; step(state, key, action) -> (state, scalar of the step's
+  outputs); final_obs(state) -> the physics observation. The returned sum depends
+  on the physics (inverted_pendulum's reward is a constant 1, and XLA would
+  otherwise drop the whole simulation as dead code)."""
+  def run(key):
+    def body(state, k):
       a = jax.random.uniform(k, (n, action_size), minval=-1.0, maxval=1.0)
-      s = jax.vmap(brax_env.step)(state, a)
-      return s, s.reward.sum()
-    final, rewards = jax.lax.scan(step, state, jax.random.split(key, steps))
-    # Return what depends on the physics: inverted_pendulum's reward is a constant 1,
-    # and XLA would otherwise drop the whole simulation as dead code.
-    return rewards.sum() + final.obs.sum()
+      return step(state, k, a)
+    final, outs = jax.lax.scan(body, reset(key), jax.random.split(key, steps))
+    return outs.sum() + final_obs(final).sum()
   return run
+
+
+def _raw_loop(brax_env, n, steps, action_size):
+  def step(state, _, a):
+    s = jax.vmap(brax_env.step)(state, a)
+    return s, s.reward.sum()
+  return _random_action_loop(lambda key: jax.vmap(brax_env.reset)(jax.random.split(key, n)),
+                             step, lambda s: s.obs, n, steps, action_size)
 
 
 def _brax_wrapped_loop(brax_env, n, steps, action_size):
@@ -55,32 +64,22 @@ def _brax_wrapped_loop(brax_env, n, steps, action_size):
   from brax.envs.wrappers import training  # pylint: disable=import-outside-toplevel
   wenv = training.wrap(brax_env, episode_length=1000)
 
-  def run(key):
-    state = wenv.reset(jax.random.split(key, n))
-
-    def step(state, k):
-      a = jax.random.uniform(k, (n, action_size), minval=-1.0, maxval=1.0)
-      s = wenv.step(state, a)
-      return s, s.reward.sum() + s.obs.sum()
-    final, rewards = jax.lax.scan(step, state, jax.random.split(key, steps))
-    return rewards.sum() + final.obs.sum()
-  return run
+  def step(state, _, a):
+    s = wenv.step(state, a)
+    return s, s.reward.sum() + s.obs.sum()
+  return _random_action_loop(lambda key: wenv.reset(jax.random.split(key, n)), step,
+                             lambda s: s.obs, n, steps, action_size)
 
 
 def _wrapped_loop(env, params, n, steps, action_size):
   venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, n)))
 
-  def run(key):
-    _, state = venv.reset(key, params)
-
-    def step(state, k):
-      a = jax.random.uniform(k, (n, action_size), minval=-1.0, maxval=1.0)
-      out = venv.step(k, state, a, params)
-      return out.state, out.reward.sum() + out.obs.sum()
-    final, rewards = jax.lax.scan(step, state, jax.random.split(key, steps))
-    # EpisodeStats > AutoReset > TimeLimit > the brax state
-    return rewards.sum() + final.inner.inner.inner.obs.sum()
-  return run
+  def step(state, k, a):
+    out = venv.step(k, state, a, params)
+    return out.state, out.reward.sum() + out.obs.sum()
+  # EpisodeStats > AutoReset > TimeLimit > the brax state
+  return _random_action_loop(lambda key: venv.reset(key, params)[1], step,
+                             lambda s: s.inner.inner.inner.obs, n, steps, action_size)
 
 
 def _repeated(compiled, key, times):

@@ -13,7 +13,7 @@ def select_devices(devices: Any, avail: Optional[Sequence] = None) -> list:
   avail = list(jax.devices() if avail is None else avail)
   if devices is None or (isinstance(devices, str) and devices == "all"):
     return avail
-  if isinstance(devices, bool) or isinstance(devices, str):
+  if isinstance(devices, (bool, str)):
     raise TypeError(f"devices must be None, 'all', a count or a list, got {devices!r}")
   if isinstance(devices, int):
     if not 1 <= devices <= len(avail):

@@ -1,10 +1,6 @@
 """Exact dynamic programming: known answers, agreement, batching, jit, bad input."""
 
 import importlib
-import json
-import os
-import subprocess
-import sys
 import textwrap
 
 import jax
@@ -14,6 +10,7 @@ import pytest
 
 import envs
 import jaxrl
+from _scripts import run_result
 
 # The package re-exports functions named like their modules; fetch the modules.
 vi_mod = importlib.import_module("jaxrl.planning.value_iteration")
@@ -289,11 +286,7 @@ MULTI_DEVICE = textwrap.dedent("""
 def test_batched_solvers_spread_over_devices_give_the_same_answers():
   # 7 MDPs over 4, 3 and 2 devices (padded to 8, 9, 8): every solver, dense and
   # sparse, agrees with the one-device solve, and the work was placed on the mesh.
-  env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-  proc = subprocess.run([sys.executable, "-c", MULTI_DEVICE], timeout=300,
-                        capture_output=True, text=True, env=env)
-  assert proc.returncode == 0, proc.stderr[-3000:]
-  res = json.loads(proc.stdout.split("RESULT", 1)[1])
+  res = run_result(MULTI_DEVICE, timeout=300)
   assert res.pop("retraced") == 0
   for key, r in res.items():
     base = res[key.rsplit("/", 1)[0] + "/None"]

@@ -15,6 +15,7 @@ import jaxrl
 from jaxrl.checkpoint import Checkpoints
 from jaxrl.sweeps import expand, load_best, evaluate_run, make_plan, summary
 from jaxrl.sweeps.metrics import read_lines
+from _scripts import run_result
 
 # Small, fast programs: tabular Q-learning compiles in about a second.
 QL = dict(total_steps=4_000, num_envs=4, num_evals=5, eval_episodes=8, progress=False,
@@ -276,11 +277,7 @@ MULTI_DEVICE = textwrap.dedent("""
 
 
 def test_same_results_on_one_or_four_devices_chunked_or_not():
-  env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-  proc = subprocess.run([sys.executable, "-c", MULTI_DEVICE], timeout=500,
-                        capture_output=True, text=True, env=env)
-  assert proc.returncode == 0, proc.stderr[-3000:]
-  res = json.loads(proc.stdout.split("RESULT", 1)[1])
+  res = run_result(MULTI_DEVICE, timeout=500)
   assert res["one"]["devices"] == 1 and res["four"]["devices"] == 4
   assert res["four"]["sizes"] == [12] and res["chunked"]["batches"] == [4, 4, 1]
   assert res["chunked"]["sizes"] == [4, 4, 4]  # the last batch padded to the mesh
