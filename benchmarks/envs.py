@@ -15,7 +15,6 @@
 
 from __future__ import annotations
 
-import importlib
 import os
 import time
 
@@ -24,9 +23,8 @@ import jax.numpy as jnp
 
 import envs
 from benchmarks import common
+from jaxrl import algorithms
 
-# jaxrl.train is also the name of the function the package exports.
-train_mod = importlib.import_module("jaxrl.train")
 
 CASES = [("inverted_pendulum", b) for b in ("generalized", "positional", "spring", "mjx")]
 CASES += [("ant", "positional"), ("ant", "mjx")]
@@ -139,14 +137,14 @@ def brax_overhead(quick: bool) -> list[dict]:
 
 
 def q_learning_throughput(num_seeds: int, total_steps: int) -> dict:
-  spec = train_mod.ALGORITHMS["q_learning"]
+  spec = algorithms.ALGORITHMS["q_learning"]
   env, params = envs.make("tabular/frozen_lake")
-  config, hparams = train_mod.split_settings(spec, {"total_steps": total_steps,
+  config, hparams = algorithms.split_settings(spec, {"total_steps": total_steps,
                                                     "num_envs": 1, "num_evals": 4,
                                                     "eval_episodes": 10})
   fn = jax.jit(jax.vmap(spec.make_train(config, env, params), in_axes=(0, None)))
   keys = jax.random.split(jax.random.PRNGKey(0), num_seeds)
-  hp = train_mod.as_leaves(hparams)
+  hp = algorithms.as_leaves(hparams)
   t0 = time.perf_counter()
   compiled = fn.lower(keys, hp).compile()
   compile_s = time.perf_counter() - t0

@@ -15,7 +15,6 @@
 
 from __future__ import annotations
 
-import importlib
 import json
 import os
 import time
@@ -24,21 +23,21 @@ import jax
 import numpy as np
 
 from benchmarks import common
+from jaxrl import algorithms
 
-train_mod = importlib.import_module("jaxrl.train")
 REFERENCE = os.path.join(os.path.dirname(__file__), "reference",
                          "purejaxrl_ppo_cartpole.json")
 
 
 def _compiled(algo, env_name, num_seeds, settings):
   """(compiled program, args, config) of jaxrl.train's program, compiled apart."""
-  spec = train_mod.ALGORITHMS[algo]
-  _, env, params = train_mod.resolve_env(env_name, None)
-  config, hp = train_mod.split_settings(spec, {**spec.defaults(env_name), **settings})
+  spec = algorithms.ALGORITHMS[algo]
+  _, env, params = algorithms.resolve_env(env_name, None)
+  config, hp = algorithms.split_settings(spec, {**spec.defaults(env_name), **settings})
   spec.validate(config, hp, env, params)
   fn = spec.make_train(config, env, params)
   keys = jax.random.split(jax.random.PRNGKey(0), num_seeds)
-  hp = train_mod.as_leaves(hp)
+  hp = algorithms.as_leaves(hp)
   prog = jax.jit(jax.vmap(fn, in_axes=(0, None))) if num_seeds > 1 else jax.jit(fn)
   args = (keys, hp) if num_seeds > 1 else (keys[0], hp)
   t0 = time.perf_counter()
@@ -120,7 +119,7 @@ def curves(quick: bool) -> dict:
       if env_name.startswith("brax") and algo == "reinforce":
         extra["num_envs"] = 8
       t0 = time.perf_counter()
-      res = train_mod.train(algo, env_name, seed=0, total_steps=steps, **extra)
+      res = algorithms.train(algo, env_name, seed=0, total_steps=steps, **extra)
       out[f"{env_name}:{algo}"] = {"step": res.metrics["step"].tolist(),
                                    "eval_return": res.metrics["eval_return"].tolist(),
                                    "seconds": time.perf_counter() - t0}

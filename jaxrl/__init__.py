@@ -22,7 +22,8 @@ from jaxrl.schedules import Schedule
 from jaxrl.tabular.exploration import epsilon_greedy, epsilon_greedy_probs
 from jaxrl.tabular.q_learning import (Transitions, q_learning_from_samples,
                                       q_learning_update, sample_transitions)
-from jaxrl.train import ALGORITHMS, DivergenceWarning, TrainResult, train
+from jaxrl.algorithms import ALGORITHMS
+from jaxrl.training import DivergenceWarning, TrainResult, train
 from jaxrl.sweeps import Choice, LogUniform, SweepResult, Uniform, sweep
 
 __version__ = "0.1.0"

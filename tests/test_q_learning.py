@@ -170,9 +170,8 @@ def test_bad_algorithm_and_continuous_actions():
 def test_one_program_vmapped_over_seeds_and_hyperparameters():
   # make_train's train(key, hparams) is pure: vmap it over (alpha, gamma, epsilon)
   # configurations and seeds at once; each lane equals its own separate run.
-  import importlib
   import jax
-  train_mod = importlib.import_module("jaxrl.train")
+  from jaxrl import algorithms as train_mod
   spec = train_mod.ALGORITHMS["q_learning"]
   env, params = envs.make("tabular/chain")
   config, hp = train_mod.split_settings(spec, {"total_steps": 8_000, "num_envs": 4,

@@ -49,3 +49,10 @@ def validate(config: Config, hp: HParams, env, params) -> None:
 make_train = ppo.make_train
 make_program = ppo.make_program
 make_policy = ppo.make_policy
+learned = ppo.learned
+
+
+def defaults(env_name: str) -> dict:
+  """Tuned settings per env family (none beyond the Config/HParams defaults)."""
+  del env_name
+  return {}

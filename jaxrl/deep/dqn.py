@@ -85,6 +85,17 @@ class TrainState(NamedTuple):
   diverged_at: chex.Array
 
 
+def defaults(env_name: str) -> dict:
+  """Tuned settings per env family (none beyond the Config/HParams defaults)."""
+  del env_name
+  return {}
+
+
+def learned(state: TrainState) -> Any:
+  """What `TrainResult.params` returns: the network parameters."""
+  return state.params
+
+
 def validate(config: Config, hp: HParams, env, params) -> None:
   for name in ("total_steps", "num_envs", "buffer_size", "batch_size", "train_every",
                "target_every", "num_evals", "eval_episodes"):

@@ -69,6 +69,21 @@ class TrainState(NamedTuple):
   diverged_at: chex.Array   # env step of the first non-finite update, -1 if none
 
 
+def defaults(env_name: str) -> dict:
+  """Tuned settings per env family: PureJaxRL's CartPole settings (the Config and
+  HParams defaults) for gymnax; a Brax-tuned set for `brax/*`."""
+  if env_name.startswith("brax/"):
+    return {"total_steps": 1_000_000, "num_envs": 64, "num_steps": 32,
+            "update_epochs": 4, "num_minibatches": 4, "normalize_obs": True,
+            "lr": 1e-3, "ent_coef": 0.0, "gae_lambda": 0.95, "num_evals": 10}
+  return {}
+
+
+def learned(state: TrainState) -> Any:
+  """What `TrainResult.params` returns: the network parameters."""
+  return state.params
+
+
 def validate(config: Config, hp: HParams, env, params) -> None:
   for name in ("total_steps", "num_envs", "num_steps", "update_epochs",
                "num_minibatches", "num_evals", "eval_episodes"):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import json
 import os
 
@@ -10,11 +9,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxrl import algorithms, training
 from jaxrl.checkpoint import Checkpoints
 from jaxrl.sweeps import metrics as mlog, space as space_mod
 from jaxrl.sweeps.sweep import make_plan
 
-_train = importlib.import_module("jaxrl.train")
 
 
 def load_plan(out: str):
@@ -44,7 +43,7 @@ def load_best(out: str):
   program = plan.spec.make_program(config, plan.env, plan.env_params)
   S = len(plan.seeds)
   keys = jnp.zeros((S, 2), jnp.uint32)
-  hps = jax.tree.map(lambda x: jnp.broadcast_to(x, (S,)), _train.as_leaves(hp))
+  hps = jax.tree.map(lambda x: jnp.broadcast_to(x, (S,)), algorithms.as_leaves(hp))
   like = jax.eval_shape(jax.vmap(program.init), keys, hps)
   if S == 1:
     like = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape[1:], s.dtype), like)
@@ -59,7 +58,7 @@ def load_best(out: str):
       metrics[k][index[l["seed"]], l["eval"]] = np.nan if l[k] is None else l[k]
   if S == 1:
     metrics = {k: v[0] for k, v in metrics.items()}
-  result = _train.TrainResult(plan.algo, plan.env_name, config, hp, state, metrics, S,
+  result = training.TrainResult(plan.algo, plan.env_name, config, hp, state, metrics, S,
                               plan.env, plan.env_params, plan.spec)
   return result, best, plan
 

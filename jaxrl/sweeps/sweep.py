@@ -13,7 +13,6 @@ from its config and seed alone: seed s gets `PRNGKey(s)` in every config.
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import json
 import math
 import os
@@ -28,11 +27,11 @@ from jax.sharding import NamedSharding, PartitionSpec
 
 from envs import checks
 from jaxrl import cache as compile_cache_mod
+from jaxrl import algorithms, training
 from jaxrl.checkpoint import Checkpoints
 from jaxrl.devices import select_devices
 from jaxrl.sweeps import execute, metrics as mlog, space as space_mod, summary as summ
 
-_train = importlib.import_module("jaxrl.train")
 
 METRICS_VIA = ("return", "callback")
 LAYOUT_FILE = "layout.json"
@@ -65,7 +64,7 @@ class Plan:
 
   @property
   def static_swept(self) -> list:
-    names = set(_train.field_names(self.spec.config_cls))
+    names = set(algorithms.field_names(self.spec.config_cls))
     return [k for k in self.space if k in names]
 
   def labels(self) -> list:
@@ -101,12 +100,12 @@ def make_plan(algo: str, env: Union[str, tuple], space: Optional[dict] = None, *
               num_samples: Optional[int] = None, sample_seed: int = 0,
               env_kwargs: Optional[dict] = None, **fixed: Any) -> Plan:
   """Validates a sweep eagerly (names, types, ranges of every config) -> Plan."""
-  checks.one_of(algo, "algorithm", _train.ALGORITHMS)
-  spec = _train.ALGORITHMS[algo]
+  checks.one_of(algo, "algorithm", algorithms.ALGORITHMS)
+  spec = algorithms.ALGORITHMS[algo]
   space = dict(space or {})
   seeds = _seed_list(seeds)
   checks.int_at_least(sample_seed, "sample_seed", 0)
-  known = _train.field_names(spec.config_cls) + _train.field_names(spec.hparams_cls)
+  known = algorithms.field_names(spec.config_cls) + algorithms.field_names(spec.hparams_cls)
   for name in list(space) + list(fixed):
     if name not in known:
       where = "space" if name in space else "setting"
@@ -116,7 +115,7 @@ def make_plan(algo: str, env: Union[str, tuple], space: Optional[dict] = None, *
     raise ValueError(f"{both} given both in the space and as fixed settings")
   if "total_steps" in space:
     raise ValueError("total_steps cannot be swept (it fixes the learning-curve x axis)")
-  env_name, env_obj, params = _train.resolve_env(env, env_kwargs)
+  env_name, env_obj, params = algorithms.resolve_env(env, env_kwargs)
   configs = space_mod.expand(space, num_samples, sample_seed)
   base = {**spec.defaults(env_name), **fixed}
   if total_steps is not None:
@@ -125,7 +124,7 @@ def make_plan(algo: str, env: Union[str, tuple], space: Optional[dict] = None, *
   for i, c in enumerate(configs):
     s = {**base, **c}
     try:
-      config, hp = _train.split_settings(spec, s)
+      config, hp = algorithms.split_settings(spec, s)
       spec.validate(config, hp, env_obj, params)
     except (ValueError, TypeError) as e:
       label = ", ".join(f"{k}={v!r}" for k, v in c.items())
@@ -394,7 +393,7 @@ class _Runner:
     per_call = _divisor_at_most(num_evals, self.checkpoint_every) \
         if self.metrics_via == "callback" else 1
     sink = self._sink if self.metrics_via == "callback" else None
-    example = _train.as_leaves(plan.hparams[plan.groups[g][1][0]])
+    example = algorithms.as_leaves(plan.hparams[plan.groups[g][1][0]])
     exe = self._compile(program, example, size, per_call, sink,
                         fixed=g in self.batch_sizes)
     if self.out is not None:
@@ -427,7 +426,7 @@ class _Runner:
     padded = batch + [batch[-1]] * (size - len(batch))
     keys = np.stack([np.asarray(jax.random.PRNGKey(plan.seeds[s])) for _, s in padded])
     hps = jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]),
-                       *[_train.as_leaves(plan.hparams[c]) for c, _ in padded])
+                       *[algorithms.as_leaves(plan.hparams[c]) for c, _ in padded])
     sh = self.runs_sharding
     return (execute.global_array(keys, sh),
             jax.tree.map(lambda x: execute.global_array(x, sh), hps))
@@ -571,7 +570,7 @@ class _Runner:
     _barrier("jaxrl-sweep-finished")
     n_div = sum(r["diverged"] for r in rows)
     if n_div:
-      warnings.warn(_train.DivergenceWarning(
+      warnings.warn(training.DivergenceWarning(
           f"{n_div} of {self.K * self.S} runs diverged (see the 'diverged' column); "
           "their updates stopped at the first non-finite loss"), stacklevel=3)
     return SweepResult(plan, steps, arrays, ranking, best, best_result, self.out,
@@ -593,7 +592,7 @@ class _Runner:
                for k in self.lines[(best, 0, 0)]}
     if self.S == 1:
       metrics = {k: v[0] for k, v in metrics.items()}
-    return _train.TrainResult(plan.algo, plan.env_name, plan.statics[best],
+    return training.TrainResult(plan.algo, plan.env_name, plan.statics[best],
                               plan.hparams[best], state, metrics, self.S, plan.env,
                               plan.env_params, plan.spec)
 

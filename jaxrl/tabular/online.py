@@ -59,6 +59,17 @@ class State(NamedTuple):
   t: chex.Array            # env steps so far
 
 
+def defaults(env_name: str) -> dict:
+  """Tuned settings per env family (none beyond the Config/HParams defaults)."""
+  del env_name
+  return {}
+
+
+def learned(state: State) -> chex.Array:
+  """What `TrainResult.params` returns: the Q table [S, A]."""
+  return state.q
+
+
 def validate(config: Config, hp: HParams, env, params) -> None:
   for name in ("total_steps", "num_envs", "num_evals", "eval_episodes"):
     checks.int_at_least(getattr(config, name), name, 1)

@@ -1,0 +1,132 @@
+"""The algorithm registry: how `jaxrl.train` and `jaxrl.sweep` build each learner.
+
+Each learner module (`jaxrl.deep.ppo`, `jaxrl.tabular.online`, ...) carries what
+its spec needs: a static `Config` (shapes and loop counts), traced `HParams`
+(pytree leaves, so `jax.vmap` over them is a sweep), `validate`, `make_program`
+(-> `jaxrl.program.Program`), `make_policy`, `learned` and `defaults(env_name)`,
+its tuned settings per env family. `from_module` reads them off the module.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from types import ModuleType
+from typing import Any, Callable, Optional, Union
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs
+from envs import checks
+from jaxrl.deep import a2c, dqn, ppo, reinforce
+from jaxrl.tabular import online
+
+
+@dataclasses.dataclass(frozen=True)
+class AlgoSpec:
+  """How `jaxrl.train` builds and runs one algorithm."""
+  name: str
+  config_cls: type
+  hparams_cls: type
+  validate: Callable            # (config, hparams, env, params), raises on bad input
+  make_program: Callable        # (config, env, params) -> jaxrl.program.Program
+  make_policy: Callable         # (config, env, params) -> policy(train_state, raw_obs)
+  learned: Callable             # train_state -> what `.params` returns
+  defaults: Callable = lambda env_name: {}   # tuned settings per env family
+
+  def make_train(self, config, env, params) -> Callable:
+    """train(key, hparams) -> (final state, metrics [num_evals]), one pure function."""
+    return self.make_program(config, env, params).train
+
+
+def from_module(name: str, module: ModuleType, **overrides: Any) -> AlgoSpec:
+  """The spec of the learner that `module` defines (see the module docstring)."""
+  fields = {"config_cls": module.Config, "hparams_cls": module.HParams,
+            "validate": module.validate, "make_program": module.make_program,
+            "make_policy": module.make_policy, "learned": module.learned,
+            "defaults": module.defaults}
+  return AlgoSpec(name, **{**fields, **overrides})
+
+
+ALGORITHMS: dict[str, AlgoSpec] = {
+    "q_learning": from_module("q_learning", online),
+    "sarsa": from_module("sarsa", online, make_program=functools.partial(
+        online.make_program, sarsa=True)),
+    "ppo": from_module("ppo", ppo),
+    "a2c": from_module("a2c", a2c),
+    "dqn": from_module("dqn", dqn),
+    "reinforce": from_module("reinforce", reinforce),
+}
+
+
+def field_names(cls) -> list[str]:
+  return [f.name for f in dataclasses.fields(cls)]
+
+
+def split_settings(spec: AlgoSpec, settings: dict) -> tuple[Any, Any]:
+  """(Config, HParams) from flat keyword settings; unknown names are an error."""
+  static, traced = field_names(spec.config_cls), field_names(spec.hparams_cls)
+  for key in settings:
+    if key not in static and key not in traced:
+      raise ValueError(f"unknown setting {key!r} for {spec.name}"
+                       f"{checks.suggest(key, static + traced)}")
+  defaults = {f.name: f.default for f in dataclasses.fields(spec.config_cls)}
+  config = spec.config_cls(**{k: _static(k, v, defaults[k])
+                              for k, v in settings.items() if k in static})
+  for k, v in settings.items():
+    if k in traced and (isinstance(v, (bool, str)) or not _is_number(v)):
+      raise TypeError(f"{k} must be a number, got {v!r}")
+  hparams = spec.hparams_cls(**{k: v for k, v in settings.items() if k in traced})
+  return config, hparams
+
+
+def _is_number(v: Any) -> bool:
+  if isinstance(v, (int, float, np.number)):
+    return True
+  return isinstance(v, (np.ndarray, jax.Array)) and np.issubdtype(v.dtype, np.number)
+
+
+def _static(key: str, value: Any, default: Any) -> Any:
+  """A static setting checked against the type of its default: integers given as
+  whole floats (total_steps=2e5) become ints, lists (hidden=[64, 64]) tuples."""
+  if isinstance(default, bool):
+    if not isinstance(value, (bool, np.bool_)):
+      raise TypeError(f"{key} must be true or false, got {value!r}")
+    return bool(value)
+  if isinstance(default, int):
+    if isinstance(value, float) and value.is_integer():
+      return int(value)
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+      raise TypeError(f"{key} must be an integer, got {value!r}")
+    return int(value)
+  if isinstance(default, str):
+    if not isinstance(value, str):
+      raise TypeError(f"{key} must be a string, got {value!r}")
+    return value
+  if isinstance(default, tuple):
+    if not isinstance(value, (list, tuple)) or not all(
+        isinstance(x, (int, np.integer)) and not isinstance(x, bool) for x in value):
+      raise TypeError(f"{key} must be a list of integers like {list(default)}, got "
+                      f"{value!r}")
+    return tuple(int(x) for x in value)
+  return value
+
+
+def as_leaves(hparams: Any) -> Any:
+  """Every traced hyperparameter as a float32 array (a pytree leaf)."""
+  return jax.tree.map(lambda v: jnp.asarray(v, jnp.float32), hparams)
+
+
+def resolve_env(env: Union[str, tuple], env_kwargs: Optional[dict]):
+  """(name, env, params) from a registry name or an (env, params) pair."""
+  if isinstance(env, str):
+    e, p = envs.make(env, **(env_kwargs or {}))
+    return env, e, p
+  if isinstance(env, tuple) and len(env) == 2 and isinstance(env[0], envs.Environment):
+    if env_kwargs:
+      raise ValueError("env_kwargs only applies to a registry name")
+    return env[0].name, env[0], env[1]
+  raise TypeError(f"env must be a registry name (see envs.names()) or an (env, params) "
+                  f"pair, got {type(env).__name__}")
