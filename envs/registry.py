@@ -20,8 +20,9 @@ from envs.mdp import TabularMDP
 from envs.tabular_env import TabularEnv
 from envs.wrappers import TimeLimit
 
-# Default episode limits: Gymnasium's for FrozenLake-v1, Brax training's 1000 steps.
-DEFAULT_TABULAR_STEPS = 100
+# Default episode limits: Gymnasium's for FrozenLake-v1 (the frozen lake's own per
+# map), Brax training's 1000 steps.
+DEFAULT_TABULAR_STEPS = tabular.FROZEN_LAKE_TIME_LIMITS["4x4"]
 BRAX_EPISODE_LENGTH = 1000
 # Brax environments that refuse some backends (brax 0.14.2); the rest take all four.
 BRAX_BACKENDS = {"swimmer": ("generalized",)}
@@ -58,9 +59,11 @@ def make(name: str, **kwargs: Any) -> tuple[Environment, Any]:
   Args:
     name: e.g. "tabular/frozen_lake", "brax/ant", "gymnax/CartPole-v1".
     **kwargs: tabular: generator arguments plus ``observation`` ("index" or
-      "onehot"), ``max_steps`` (time limit, default 100; 200 for the 8x8 frozen
-      lake, as Gymnasium) and ``seed`` (garnet); brax: ``backend`` (default
-      "generalized"), ``episode_length`` (default 1000) and Brax's own
+      "onehot"), ``max_steps`` (time limit, default `DEFAULT_TABULAR_STEPS`; the
+      frozen lake's per map, as Gymnasium: `tabular.FROZEN_LAKE_TIME_LIMITS`) and
+      ``seed`` (garnet, default `tabular.GARNET_SEED`; its sizes default to
+      `tabular.DEFAULTS`); brax: ``backend`` (default "generalized"),
+      ``episode_length`` (default `BRAX_EPISODE_LENGTH`) and Brax's own
       environment arguments; gymnax: gymnax.make's arguments.
   Raises:
     ValueError: unknown name (with the closest names) or argument.
@@ -82,8 +85,9 @@ def make(name: str, **kwargs: Any) -> tuple[Environment, Any]:
 def _make_tabular(name: str, kw: dict):
   fn = tabular.GENERATORS[name]
   observation = kw.pop("observation", "index")
-  default_steps = 200 if name == "frozen_lake" and kw.get("map_name") == "8x8" else \
-      DEFAULT_TABULAR_STEPS
+  default_steps, map_name = DEFAULT_TABULAR_STEPS, kw.get("map_name")
+  if name == "frozen_lake" and isinstance(map_name, str):
+    default_steps = tabular.FROZEN_LAKE_TIME_LIMITS.get(map_name, default_steps)
   max_steps = kw.pop("max_steps", default_steps)
   accepted = [p for p in inspect.signature(fn).parameters if p != "key"]
   if name == "garnet":
@@ -92,11 +96,9 @@ def _make_tabular(name: str, kw: dict):
     if key not in accepted:
       raise ValueError(f"unknown argument {key!r} for tabular/{name}"
                        f"{checks.suggest(key, accepted + ['observation', 'max_steps'])}")
+  kw = {**tabular.DEFAULTS.get(name, {}), **kw}
   if name == "garnet":
-    seed = kw.pop("seed", 0)
-    kw.setdefault("num_mdps", None)
-    for k, v in (("num_states", 20), ("num_actions", 4), ("branching", 5)):
-      kw.setdefault(k, v)
+    seed = kw.pop("seed", tabular.GARNET_SEED)
     mdp = fn(jax.random.PRNGKey(seed), **kw)
   else:
     mdp = fn(**kw)

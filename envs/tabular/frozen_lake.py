@@ -16,6 +16,9 @@ MAPS = {
 }
 ARROWS = ("←", "↓", "→", "↑")  # Gymnasium's order: LEFT, DOWN, RIGHT, UP
 _MOVES = ((0, -1), (1, 0), (0, 1), (-1, 0))
+# Gymnasium's episode limits per map (max_episode_steps of FrozenLake-v1 and
+# FrozenLake8x8-v1); envs.make applies them.
+TIME_LIMITS = {"4x4": 100, "8x8": 200}
 
 
 def frozen_lake(map_name: str = "4x4", slippery: bool = True, *,

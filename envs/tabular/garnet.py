@@ -14,6 +14,11 @@ import numpy as np
 from envs import checks
 from envs.mdp import MDPMeta, TabularMDP
 
+# What envs.make and `jaxrl solve` fill in where the caller gives none (garnet's own
+# signature asks for every size): one MDP of these sizes, drawn from PRNGKey(SEED).
+DEFAULTS = {"num_mdps": None, "num_states": 20, "num_actions": 4, "branching": 5}
+SEED = 0
+
 
 def garnet(key: chex.PRNGKey, num_mdps: Optional[int], num_states: int,
            num_actions: int, branching: int, *, gamma: float = 0.95,

@@ -16,9 +16,6 @@ from jaxrl import render
 
 METHODS = {"vi": "value iteration", "qvi": "Q-value iteration",
            "pi": "policy iteration", "fh": "finite-horizon backward induction"}
-# Defaults the command line fills in for generators whose Python signature has none.
-_CLI_DEFAULTS = {"garnet": {"num_mdps": None, "num_states": 20, "num_actions": 4,
-                            "branching": 5}}
 
 
 def add_parser(sub) -> None:
@@ -36,7 +33,8 @@ def add_parser(sub) -> None:
   p.add_argument("--horizon", type=int, default=3, help="N for --method fh")
   p.add_argument("--tol", type=float, default=1e-6)
   p.add_argument("--max-iters", type=int, default=10_000)
-  p.add_argument("--seed", type=int, default=0, help="PRNG seed (garnet)")
+  p.add_argument("--seed", type=int, default=envs.tabular.GARNET_SEED,
+                 help="PRNG seed (garnet)")
   p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
   p.add_argument("--out", default=os.path.join("jaxrl_out", "solve"),
                  help="folder for the PNG")
@@ -91,7 +89,7 @@ def build_mdp(name: str, params: dict, seed: int) -> envs.TabularMDP:
   # Text stays text where the parameter's default is text (e.g. layout "3.5").
   typed = {k: v if isinstance(signature[k].default, str) else _parse_value(v)
            for k, v in params.items()}
-  kwargs = {**_CLI_DEFAULTS.get(name, {}), **typed}
+  kwargs = {**envs.tabular.DEFAULTS.get(name, {}), **typed}
   if name == "garnet":
     if kwargs.get("num_mdps") is not None:
       raise ValueError("jaxrl solve shows one MDP; leave num_mdps unset")
