@@ -1,4 +1,4 @@
-"""Timing, machine description and result files shared by the suites."""
+"""Timing, plots, machine description and result files shared by the suites."""
 
 from __future__ import annotations
 
@@ -13,7 +13,6 @@ import time
 from typing import Any, Callable
 
 import jax
-import numpy as np
 
 
 def timeit(fn: Callable[[], Any], *, reps: int = 5, warmup: int = 1) -> dict:
@@ -22,19 +21,7 @@ def timeit(fn: Callable[[], Any], *, reps: int = 5, warmup: int = 1) -> dict:
   Returns {"median_s", "min_s", "max_s", "reps", "first_s"}; first_s is the
   first warm-up call, which includes compilation.
   """
-  first = None
-  for i in range(warmup):
-    t = time.perf_counter()
-    jax.block_until_ready(fn())
-    if i == 0:
-      first = time.perf_counter() - t
-  times = []
-  for _ in range(reps):
-    t = time.perf_counter()
-    jax.block_until_ready(fn())
-    times.append(time.perf_counter() - t)
-  return {"median_s": statistics.median(times), "min_s": min(times),
-          "max_s": max(times), "reps": reps, "first_s": first}
+  return timeit_interleaved({"fn": fn}, reps=reps, warmup=warmup)["fn"]
 
 
 def timeit_interleaved(fns: dict, *, reps: int = 5, warmup: int = 1) -> dict:
@@ -43,17 +30,49 @@ def timeit_interleaved(fns: dict, *, reps: int = 5, warmup: int = 1) -> dict:
   first, times = {}, {k: [] for k in fns}
   for k, fn in fns.items():
     for i in range(warmup):
-      t = time.perf_counter()
-      jax.block_until_ready(fn())
+      t = seconds(fn)
       if i == 0:
-        first[k] = time.perf_counter() - t
+        first[k] = t
   for _ in range(reps):
     for k, fn in fns.items():
-      t = time.perf_counter()
-      jax.block_until_ready(fn())
-      times[k].append(time.perf_counter() - t)
+      times[k].append(seconds(fn))
   return {k: {"median_s": statistics.median(v), "min_s": min(v), "max_s": max(v),
               "reps": reps, "first_s": first.get(k)} for k, v in times.items()}
+
+
+def seconds(fn: Callable[[], Any]) -> float:
+  """Wall time of one `fn()` call, blocked until its result is ready."""
+  t = time.perf_counter()
+  jax.block_until_ready(fn())
+  return time.perf_counter() - t
+
+
+def compile_timed(jitted, *args) -> tuple[Any, float]:
+  """(`jitted` lowered and compiled for `args`, the seconds that took)."""
+  t = time.perf_counter()
+  compiled = jitted.lower(*args).compile()
+  return compiled, time.perf_counter() - t
+
+
+def pyplot():
+  """matplotlib.pyplot on the Agg backend (files only, no display)."""
+  import matplotlib  # pylint: disable=import-outside-toplevel
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt  # pylint: disable=import-outside-toplevel
+  return plt
+
+
+def save_plot(fig, path: str) -> str:
+  """Lays out `fig`, writes it to `path` (120 dpi, folders made) and closes it."""
+  fig.tight_layout()
+  _make_parent(path)
+  fig.savefig(path, dpi=120)
+  pyplot().close(fig)
+  return path
+
+
+def _make_parent(path: str) -> None:
+  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
 
 
 def machine() -> dict:
@@ -90,7 +109,7 @@ def peak_rss_gib() -> float:
 
 
 def write_json(path: str, data: dict) -> str:
-  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+  _make_parent(path)
   with open(path, "w") as f:
     json.dump(data, f, indent=2, default=float)
   return path

@@ -108,13 +108,8 @@ def copy_bandwidth(nbytes: int, reps: int = 5) -> float:
   parts = [(dst[a:b], src[a:b]) for a, b in zip(cuts[:-1], cuts[1:])]
   with concurrent.futures.ThreadPoolExecutor(n) as pool:
     copy = lambda: list(pool.map(lambda p: np.copyto(*p), parts))
-    copy()
-    times = []
-    for _ in range(reps):
-      t = time.perf_counter()
-      copy()
-      times.append(time.perf_counter() - t)
-  return 2 * src.nbytes / float(np.median(times))
+    median_s = common.timeit(copy, reps=reps)["median_s"]
+  return 2 * src.nbytes / median_s
 
 
 @functools.partial(jax.jit, static_argnames=("n",))
@@ -157,9 +152,7 @@ def large_sparse(S: int, A: int, K: int, n_sweeps: int, reps: int) -> dict:
 
 def plot(res: dict, path: str) -> str:
   """Bar chart of value-iteration throughput (MDP-sweeps/s, log scale)."""
-  import matplotlib  # pylint: disable=import-outside-toplevel
-  matplotlib.use("Agg")
-  import matplotlib.pyplot as plt  # pylint: disable=import-outside-toplevel
+  plt = common.pyplot()
   g = res["garnet_batch"]
   bars = [("jaxrl dense", g["jaxrl_dense"]["sweeps_per_s"], "C0"),
           ("jaxrl sparse", g["jaxrl_sparse"]["sweeps_per_s"], "C1")]
@@ -175,11 +168,7 @@ def plot(res: dict, path: str) -> str:
   ax.set_title(f"Value iteration, {g['num_mdps']} Garnet MDPs (S=50, A=4)", fontsize=9)
   for i, (_, v, _) in enumerate(bars):
     ax.text(i, v, f"{v:,.0f}", ha="center", va="bottom", fontsize=8)
-  fig.tight_layout()
-  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-  fig.savefig(path, dpi=120)
-  plt.close(fig)
-  return path
+  return common.save_plot(fig, path)
 
 
 def run(quick: bool = False, out: str = ".") -> dict:

@@ -16,7 +16,6 @@
 from __future__ import annotations
 
 import os
-import time
 
 import jax
 import jax.numpy as jnp
@@ -111,12 +110,8 @@ def brax_overhead(quick: bool) -> list[dict]:
                "brax_wrappers": _brax_wrapped_loop(brax_env, n, steps, act)}
       compiled, compile_s = {}, {}
       for k, fn in loops.items():
-        t0 = time.perf_counter()
-        compiled[k] = jax.jit(fn).lower(key).compile()
-        compile_s[k] = time.perf_counter() - t0
-      t0 = time.perf_counter()
-      jax.block_until_ready(compiled["raw"](key))
-      calls = max(1, round(target_s / (time.perf_counter() - t0)))
+        compiled[k], compile_s[k] = common.compile_timed(jax.jit(fn), key)
+      calls = max(1, round(target_s / common.seconds(lambda: compiled["raw"](key))))
       t = common.timeit_interleaved(
           {k: _repeated(c, key, calls) for k, c in compiled.items()}, reps=reps)
       sps = {k: n * steps * calls / v["median_s"] for k, v in t.items()}
@@ -145,9 +140,7 @@ def q_learning_throughput(num_seeds: int, total_steps: int) -> dict:
   fn = jax.jit(jax.vmap(spec.make_train(config, env, params), in_axes=(0, None)))
   keys = jax.random.split(jax.random.PRNGKey(0), num_seeds)
   hp = algorithms.as_leaves(hparams)
-  t0 = time.perf_counter()
-  compiled = fn.lower(keys, hp).compile()
-  compile_s = time.perf_counter() - t0
+  compiled, compile_s = common.compile_timed(fn, keys, hp)
   t = common.timeit(lambda: compiled(keys, hp), reps=3)
   steps = num_seeds * config.num_evals * -(-config.total_steps // config.num_evals)
   return {"num_seeds": num_seeds, "steps_per_seed": steps // num_seeds,
@@ -155,10 +148,7 @@ def q_learning_throughput(num_seeds: int, total_steps: int) -> dict:
 
 
 def plot(rows: list[dict], path: str) -> str:
-  import matplotlib  # pylint: disable=import-outside-toplevel
-  matplotlib.use("Agg")
-  import matplotlib.pyplot as plt  # pylint: disable=import-outside-toplevel
-  fig, ax = plt.subplots(figsize=(7, 4.5))
+  fig, ax = common.pyplot().subplots(figsize=(7, 4.5))
   for name, backend in CASES:
     sel = [r for r in rows if r["env"] == name and r["backend"] == backend]
     if not sel:
@@ -179,11 +169,7 @@ def plot(rows: list[dict], path: str) -> str:
                "Brax's training wrappers (dotted)",
                fontsize=9)
   ax.legend(fontsize=6, ncol=2)
-  fig.tight_layout()
-  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-  fig.savefig(path, dpi=120)
-  plt.close(fig)
-  return path
+  return common.save_plot(fig, path)
 
 
 def run(quick: bool = False, out: str = ".") -> dict:

@@ -40,9 +40,8 @@ def _compiled(algo, env_name, num_seeds, settings):
   hp = algorithms.as_leaves(hp)
   prog = jax.jit(jax.vmap(fn, in_axes=(0, None))) if num_seeds > 1 else jax.jit(fn)
   args = (keys, hp) if num_seeds > 1 else (keys[0], hp)
-  t0 = time.perf_counter()
-  compiled = prog.lower(*args).compile()
-  return compiled, args, config, time.perf_counter() - t0
+  compiled, compile_s = common.compile_timed(prog, *args)
+  return compiled, args, config, compile_s
 
 
 def ppo_cartpole(reps: int, total_steps=None, total_steps_16=None) -> dict:
@@ -129,11 +128,8 @@ def curves(quick: bool) -> dict:
 
 
 def plot_curves(data: dict, path: str) -> str:
-  import matplotlib  # pylint: disable=import-outside-toplevel
-  matplotlib.use("Agg")
-  import matplotlib.pyplot as plt  # pylint: disable=import-outside-toplevel
   env_names = sorted({k.split(":")[0] for k in data})
-  fig, axes = plt.subplots(1, len(env_names), figsize=(5 * len(env_names), 3.6))
+  fig, axes = common.pyplot().subplots(1, len(env_names), figsize=(5 * len(env_names), 3.6))
   for ax, env_name in zip(np.atleast_1d(axes), env_names):
     for key, c in data.items():
       if key.startswith(env_name + ":"):
@@ -142,11 +138,7 @@ def plot_curves(data: dict, path: str) -> str:
     ax.set_xlabel("env steps")
     ax.set_ylabel("evaluation return")
     ax.legend(fontsize=7)
-  fig.tight_layout()
-  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-  fig.savefig(path, dpi=120)
-  plt.close(fig)
-  return path
+  return common.save_plot(fig, path)
 
 
 def run(quick: bool = False, out: str = ".") -> dict:

@@ -51,10 +51,7 @@ def sweep_vs_sequential(ks, total_steps: int, sequential_max: int) -> list[dict]
 
 
 def plot(rows: list[dict], path: str) -> str:
-  import matplotlib
-  matplotlib.use("Agg")
-  import matplotlib.pyplot as plt
-  fig, ax = plt.subplots(figsize=(6, 4))
+  fig, ax = common.pyplot().subplots(figsize=(6, 4))
   ks = [r["K"] for r in rows]
   ax.plot(ks, [r["sweep_s"] for r in rows], "o-", label="one vmapped sweep (total)")
   ax.plot(ks, [r["sweep_compile_s"] for r in rows], "o:", label="  of which compile")
@@ -72,10 +69,7 @@ def plot(rows: list[dict], path: str) -> str:
   ax.set_ylabel("wall time, s (compile included)")
   ax.set_title(f"PPO {ENV}: sweep vs sequential")
   ax.legend(fontsize=8)
-  fig.tight_layout()
-  fig.savefig(path, dpi=120)
-  plt.close(fig)
-  return path
+  return common.save_plot(fig, path)
 
 
 def run(quick: bool = False, out: str = ".") -> dict:
@@ -89,7 +83,6 @@ def run(quick: bool = False, out: str = ".") -> dict:
         r["sequential_s"] = seq4 * r["K"] / 4
         r["speedup"] = r["sequential_s"] / r["sweep_s"]
         r["sequential_estimated"] = True
-  os.makedirs(out, exist_ok=True)
   return {"rows": rows, "total_steps": steps,
           "plot": plot(rows, os.path.join(out, "sweep_time.png")),
           "target": "sweep of 16 >= 3x faster than 16 sequential runs",
