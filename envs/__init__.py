@@ -14,12 +14,13 @@ from envs.mdp import MDPMeta, TabularMDP, stack
 from envs.registry import from_brax, from_gymnax, from_mdp, make, names
 from envs.spaces import Box, Discrete
 from envs.wrappers import (AutoReset, ClipAction, EpisodeStats, NormalizeObservation,
+                           NormalizeReward,
                            RescaleAction, RunningStats, TimeLimit, VecEnv, Wrapper,
                            episode_limit, normalize, update_stats)
 
 __all__ = [
     "AutoReset", "Box", "ClipAction", "Discrete", "Environment", "EpisodeStats",
-    "MDPMeta", "NormalizeObservation", "RescaleAction", "RunningStats", "Step",
+    "MDPMeta", "NormalizeObservation", "NormalizeReward", "RescaleAction", "RunningStats", "Step",
     "TabularMDP", "TimeLimit", "VecEnv", "Wrapper", "check_action", "episode_limit",
     "from_brax",
     "from_gymnax", "from_mdp", "make", "names", "normalize", "stack", "tabular",

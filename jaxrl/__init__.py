@@ -19,7 +19,7 @@ if _os.path.basename(_sys.argv[0] if _sys.argv else "") == "jaxrl":
 from jaxrl.planning import (DPResult, finite_horizon, greedy, policy_evaluation,
                             policy_iteration, q_value_iteration, value_iteration)
 from jaxrl.schedules import Schedule
-from jaxrl.tabular.exploration import epsilon_greedy, epsilon_greedy_probs
+from jaxrl.actions import epsilon_greedy, epsilon_greedy_probs
 from jaxrl.tabular.q_learning import (Transitions, q_learning_from_samples,
                                       q_learning_update, sample_transitions)
 from jaxrl.algorithms import ALGORITHMS

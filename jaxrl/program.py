@@ -1,4 +1,5 @@
-"""A learner as a program: `init` and one learning-curve `chunk`, both pure.
+"""A learner as a program: `init` and one learning-curve `chunk`, both pure (and the
+small helpers every learner's chunk uses).
 
 Every learner in jaxrl splits its training loop at evaluation points:
 
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 from typing import Any, Callable, NamedTuple
 
+import chex
 import jax
 import jax.numpy as jnp
 
@@ -33,3 +35,19 @@ class Program(NamedTuple):
     state = self.init(key, hp)
     return jax.lax.scan(lambda s, c: self.chunk(s, hp, c), state,
                         jnp.arange(self.num_evals, dtype=jnp.int32))
+
+
+def ceil_div(a: int, b: int) -> int:
+  """ceil(a / b) for positive integers."""
+  return -(-a // b)
+
+
+def mean_episode_return(return_sum: chex.Array, episodes: chex.Array) -> chex.Array:
+  """Mean return of the episodes that ended (NaN when none did)."""
+  return jnp.where(episodes > 0, return_sum / jnp.maximum(episodes, 1), jnp.nan)
+
+
+def take_eval_key(state: Any) -> tuple[Any, chex.PRNGKey]:
+  """(state with its key advanced, a key for this curve point's evaluation)."""
+  key, k_eval = jax.random.split(state.key)
+  return state._replace(key=key), k_eval

@@ -30,6 +30,28 @@ def test_gae_with_truncation_and_termination():
   assert float(adv_wrong[1]) == pytest.approx(0.4)
 
 
+def test_gae_is_nan_safe_at_terminations():
+  # V of a terminal observation is never used: a NaN there (0 x NaN = NaN under
+  # masking by multiplication) leaves every advantage finite and unchanged.
+  r = jnp.ones(3)
+  v = jnp.array([0.5, 0.6, 0.7])
+  term = jnp.array([False, True, False])
+  no = jnp.zeros(3, bool)
+  v_next = jnp.array([0.6, 0.0, 0.9])
+  adv, _ = gae(r, v, v_next, term, no, 0.9, 0.95)
+  adv_nan, _ = gae(r, v, v_next.at[1].set(jnp.nan), term, no, 0.9, 0.95)
+  assert np.all(np.isfinite(adv_nan))
+  np.testing.assert_array_equal(adv, adv_nan)
+
+
+def test_log_std_init_sets_the_gaussian_policy_std():
+  import jaxrl
+  res = jaxrl.train("ppo", "gymnax/Pendulum-v1", total_steps=2048, num_envs=4,
+                    num_steps=64, num_evals=1, eval_episodes=1, log_std_init=-1.5,
+                    lr=1e-12)
+  np.testing.assert_allclose(res.params["params"]["log_std"], -1.5, atol=1e-6)
+
+
 def test_gae_batched_over_envs():
   r = jnp.ones((3, 2))
   v = jnp.zeros((3, 2))

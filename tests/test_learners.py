@@ -1,5 +1,6 @@
 """DQN, REINFORCE and A2C: known values, learning tests, bad input."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -45,27 +46,87 @@ def test_dqn_targets_plain_and_double():
   np.testing.assert_allclose(dqn.td_targets(qt, qo, r, term, 0.5, True), [1.5, 1.0])
 
 
-def test_reinforce_returns_and_loss():
-  # One episode of 3 steps (the 4th masked): r = (1, 2, 3), gamma = 0.5.
-  # Reward-to-go: G = (1 + .5*2 + .25*3, 2 + .5*3, 3) = (2.75, 3.5, 3); whole-episode
-  # weights all G_0 = 2.75.
-  r = jnp.array([[1.0], [2.0], [3.0], [9.0]])
-  alive = jnp.array([[1.0], [1.0], [1.0], [0.0]])
-  zero = jnp.zeros_like(r)
-  g = reinforce.returns(r, alive, zero, 0.5, True)
-  np.testing.assert_allclose(g[:, 0], [2.75, 3.5, 3.0, 0.0])
-  g0 = reinforce.returns(r, alive, zero, 0.5, False)
-  np.testing.assert_allclose(g0[:, 0], [2.75, 2.75, 2.75, 0.0])
-  # Truncation after step 3 with V(final) = 4 adds gamma * 4 to G_2 and back.
-  boot = zero.at[2, 0].set(4.0)
-  np.testing.assert_allclose(reinforce.returns(r, alive, boot, 0.5, True)[:3, 0],
-                             [3.25, 4.5, 5.0])
-  # Loss: -sum mask logp (G - b) / sum mask. logp = (-1, -2, -0.5, -7):
-  # without baseline -(-2.75 - 7 - 1.5) / 3 = 3.75; with b = 3, G - b = (-.25, .5, 0):
-  # -((-1)(-.25) + (-2)(.5) + 0) / 3 = 0.25.
-  logp = jnp.array([[-1.0], [-2.0], [-0.5], [-7.0]])
-  assert float(reinforce.reinforce_loss(logp, g, 0.0, alive)) == pytest.approx(3.75)
-  assert float(reinforce.reinforce_loss(logp, g, 3.0, alive)) == pytest.approx(0.25)
+def test_reinforce_returns_bootstrap_only_at_cuts():
+  # One env, T = 4, gamma 0.5: an episode of 3 steps r = (1, 2, 3) terminates at
+  # step 2; a new one starts at step 3 (r = 9) and is cut by the rollout's end, where
+  # V(x'_3) = 4 fills in the rest: G_3 = 9 + .5*4 = 11, G_2 = 3 (terminated: no
+  # bootstrap), G_1 = 2 + .5*3 = 3.5, G_0 = 1 + .5*3.5 = 2.75.
+  r = jnp.array([1.0, 2.0, 3.0, 9.0])
+  term = jnp.array([False, False, True, False])
+  disc = jnp.where(term, 0.0, 0.5)
+  cut = jnp.array([False, False, True, True])
+  v = jnp.array([7.0, 7.0, jnp.nan, 4.0])   # V at a terminal obs is never used: NaN-safe
+  g = reinforce.reward_to_go(r, disc, v, cut)
+  np.testing.assert_allclose(g, [2.75, 3.5, 3.0, 11.0])
+  # A time-limit cut after step 1 with V(x'_1) = 4 bootstraps: G_1 = 2 + .5*4 = 4,
+  # G_0 = 1 + .5*4 = 3.
+  v1 = v.at[1].set(4.0)
+  g1 = reinforce.reward_to_go(r, disc, v1, cut.at[1].set(True))
+  np.testing.assert_allclose(g1[:2], [3.0, 4.0])
+  # The notes' whole-episode weights r(tau): each step takes G at its segment start.
+  start = jnp.array([True, False, False, True])
+  np.testing.assert_allclose(reinforce.segment_start(g, start), [2.75, 2.75, 2.75, 11.0])
+
+
+def test_reinforce_batched_returns_from_a_rollout():
+  # The [T, N] form over a rollout equals the per-env op; a NaN reward after the
+  # rollout's data never appears (no padding), and the last step is always cut.
+  rng = np.random.default_rng(0)
+  T, N = 6, 3
+  term = jnp.asarray(rng.random((T, N)) < 0.2)
+  trunc = jnp.asarray(rng.random((T, N)) < 0.1) & ~term
+  traj = reinforce.ro.Transition(*(jnp.zeros((T, N)),) * 4, jnp.asarray(rng.normal(size=(T, N)), jnp.float32),
+                                 term, trunc, jnp.zeros((T, N)), jnp.zeros((T, N)),
+                                 jnp.zeros((T, N), bool))
+  v_next = jnp.asarray(rng.normal(size=(T, N)), jnp.float32)
+  g = reinforce.returns(traj, v_next, 0.9)
+  for n in range(N):
+    # numpy reference, backwards: cut at episode ends and at T - 1.
+    exp, nxt = np.zeros(T), 0.0
+    for t in reversed(range(T)):
+      cut = bool(term[t, n] | trunc[t, n]) or t == T - 1
+      tail = float(v_next[t, n]) if cut else nxt
+      exp[t] = float(traj.reward[t, n]) + (0.0 if term[t, n] else 0.9 * tail)
+      nxt = exp[t]
+    np.testing.assert_allclose(g[:, n], exp, rtol=1e-5, atol=1e-6)
+
+
+def test_reinforce_baselines_and_loss():
+  # Leave-one-out mean of (1, 2, 6): ((9-1)/2, (9-2)/2, (9-6)/2) = (4, 3.5, 1.5).
+  np.testing.assert_allclose(reinforce.leave_one_out_mean(jnp.array([1.0, 2.0, 6.0])),
+                             [4.0, 3.5, 1.5])
+  np.testing.assert_allclose(reinforce.leave_one_out_mean(jnp.array([5.0])), [0.0])
+  # Loss -mean(logp (w - b)); logp = (-1, -2, -0.5), w = (2.75, 3.5, 3):
+  # b = 0: -(-2.75 - 7 - 1.5)/3 = 3.75; b = 3: w - b = (-.25, .5, 0),
+  # -((-1)(-.25) + (-2)(.5) + 0)/3 = 0.25.
+  logp = jnp.array([-1.0, -2.0, -0.5])
+  w = jnp.array([2.75, 3.5, 3.0])
+  assert float(reinforce.reinforce_loss(logp, w, jnp.zeros(3))) == pytest.approx(3.75)
+  assert float(reinforce.reinforce_loss(logp, w, jnp.full(3, 3.0))) == pytest.approx(0.25)
+
+
+def test_reinforce_steps_only_real_transitions():
+  # Every env step REINFORCE takes belongs to an episode: the lengths of the episodes
+  # that ended plus those still running add up to all the steps taken (the old
+  # episode-batch version stepped num_envs x episode_limit, mostly masked padding).
+  # CartPole pays 1 per step, so an ended episode's length is its return.
+  from jaxrl import algorithms
+  spec = algorithms.ALGORITHMS["reinforce"]
+  env, params = envs.make("gymnax/CartPole-v1")
+  config, hp = algorithms.split_settings(spec, {"total_steps": 4 * 8 * 64,
+                                                "num_envs": 8, "num_steps": 64,
+                                                "num_evals": 4, "eval_episodes": 1})
+  program = spec.make_program(config, env, params)
+  hp = algorithms.as_leaves(hp)
+  state = program.init(jax.random.PRNGKey(0), hp)
+  chunk = jax.jit(program.chunk)
+  ended = 0.0
+  for c in range(4):
+    state, m = chunk(state, hp, jnp.int32(c))
+    ended += float(np.nan_to_num(m["train_return"])) * int(m["episodes"])
+  running = int(state.env_state.episode_length.sum())   # EpisodeStats' state
+  assert int(m["step"]) == 4 * 8 * 64
+  assert int(round(ended)) + running == 4 * 8 * 64, (ended, running)
 
 
 def test_dqn_cartpole_reaches_400():
@@ -77,8 +138,8 @@ def test_dqn_cartpole_reaches_400():
 
 
 def test_reinforce_with_value_baseline_cartpole_reaches_400():
-  # 8 complete episodes per update, reward-to-go, learned V baseline; budget 1M
-  # env steps stepped (masked steps after an episode's end included).
+  # 8 envs x 256-step rollouts, reward-to-go bootstrapped only at cuts, learned V
+  # baseline; default budget 500k env steps, every one a real transition.
   res = jaxrl.train("reinforce", "gymnax/CartPole-v1", seed=0)
   assert res.metrics["eval_return"].max() >= 400, res.metrics["eval_return"]
 
@@ -103,8 +164,11 @@ def test_box_actions_and_bad_input():
     jaxrl.train("dqn", "gymnax/Pendulum-v1")
   with pytest.raises(ValueError, match="unknown baseline 'learned'"):
     jaxrl.train("reinforce", "gymnax/CartPole-v1", baseline="learned")
-  with pytest.raises(ValueError, match="num_minibatches must be 1"):
+  # A2C has its own Config: PPO's minibatch and clipping settings do not exist there.
+  with pytest.raises(ValueError, match="unknown setting 'num_minibatches' for a2c"):
     jaxrl.train("a2c", "gymnax/CartPole-v1", num_minibatches=2)
+  with pytest.raises(ValueError, match="unknown setting 'clip_eps' for a2c"):
+    jaxrl.train("a2c", "gymnax/CartPole-v1", clip_eps=0.2)
   with pytest.raises(ValueError, match="batch_size=256 exceeds buffer_size=100"):
     jaxrl.train("dqn", "gymnax/CartPole-v1", batch_size=256, buffer_size=100)
   # REINFORCE on a box action space runs (Gaussian policy, bounds respected).

@@ -93,30 +93,94 @@ def test_episode_stats():
 
 
 def test_normaliser_matches_numpy():
+  # Statistics start as SB3's/PureJaxRL's (mean 0, var 1 at weight 1e-4) and merge
+  # every stepped batch, not the reset batch.
   env, params = envs.make("gymnax/CartPole-v1")
   venv = envs.NormalizeObservation(envs.AutoReset(envs.VecEnv(env, 8)))
   raw = envs.AutoReset(envs.VecEnv(env, 8))
   act = lambda k, o: jax.random.randint(k, (8,), 0, 2)
-  obs0_raw, outs_raw = _rollout(raw, params, act, 40)
-  _, s = venv.reset(jax.random.PRNGKey(0), params)
+  _, outs_raw = _rollout(raw, params, act, 40)
+  obs0, s = venv.reset(jax.random.PRNGKey(0), params)
   _, outs = _rollout(venv, params, act, 40)
-  data = np.concatenate([np.asarray(obs0_raw)[None], np.asarray(outs_raw.obs)]).reshape(-1, 4)
+  data = np.asarray(outs_raw.obs).reshape(-1, 4).astype(np.float64)
+  n0 = envs.wrappers.PRIOR_COUNT
+  n = data.shape[0] + n0
+  mean = data.sum(0) / n
+  var = (((data - mean) ** 2).sum(0) + n0 * (1.0 + mean ** 2)) / n
   stats = jax.tree.map(lambda x: x[-1], outs.state.stats)
-  np.testing.assert_allclose(stats.mean, data.mean(0), rtol=1e-4, atol=1e-6)
-  np.testing.assert_allclose(stats.var, data.var(0), rtol=1e-3, atol=1e-6)
-  assert float(stats.count) == data.shape[0]
+  np.testing.assert_allclose(stats.mean, mean, rtol=1e-4, atol=1e-6)
+  np.testing.assert_allclose(stats.var, var, rtol=1e-3, atol=1e-6)
+  assert float(stats.count) == pytest.approx(n)
+  # The reset observations are divided by the prior's unit variance only.
+  raw0, _ = raw.reset(jax.random.PRNGKey(0), params)
+  np.testing.assert_allclose(obs0, raw0, rtol=1e-5, atol=1e-6)
   # The last normalised observation uses the final statistics.
-  z = (np.asarray(outs_raw.obs[-1]) - data.mean(0)) / np.sqrt(data.var(0) + 1e-8)
+  z = (np.asarray(outs_raw.obs[-1]) - mean) / np.sqrt(var + 1e-8)
   np.testing.assert_allclose(outs.obs[-1], z, rtol=1e-3, atol=1e-3)
 
 
 def test_update_stats_merges_batches_like_numpy():
   rng = np.random.default_rng(0)
   a, b = rng.normal(size=(10, 3)), rng.normal(3.0, 2.0, size=(25, 3))
-  st = envs.update_stats(envs.update_stats(envs.wrappers.init_stats((3,)), a, 1), b, 1)
+  st = envs.update_stats(envs.update_stats(envs.wrappers.init_stats((3,), 0.0), a, 1), b, 1)
   both = np.concatenate([a, b])
   np.testing.assert_allclose(st.mean, both.mean(0), rtol=1e-5)
   np.testing.assert_allclose(st.var, both.var(0), rtol=1e-5)
+
+
+def test_masked_update_stats_counts_only_live_samples():
+  # 2 of 8 envs alive: the statistics are those of the 2 live rows only (the old
+  # REINFORCE merged all 8, giving var 0.30 instead of 1.0), and a NaN in a dead
+  # row does not leak in. An all-False mask changes nothing.
+  rng = np.random.default_rng(1)
+  x = rng.normal(size=(8, 3))
+  x[5] = np.nan
+  alive = np.zeros(8, bool)
+  alive[[1, 6]] = True
+  st = envs.update_stats(envs.wrappers.init_stats((3,), 0.0), jnp.asarray(x), 1,
+                         mask=jnp.asarray(alive))
+  np.testing.assert_allclose(st.mean, x[alive].mean(0), rtol=1e-5)
+  np.testing.assert_allclose(st.var, x[alive].var(0), rtol=1e-4)
+  assert float(st.count) == 2.0
+  # Over a [T, N] batch with a mask, equal to numpy on the selected rows.
+  y = rng.normal(size=(5, 4, 2))
+  m = rng.random((5, 4)) < 0.5
+  st2 = envs.update_stats(envs.wrappers.init_stats((2,), 0.0), jnp.asarray(y), 2,
+                          mask=jnp.asarray(m))
+  np.testing.assert_allclose(st2.var, y[m].var(0), rtol=1e-4)
+  same = envs.update_stats(st, jnp.asarray(x), 1, mask=jnp.zeros(8, bool))
+  for a, b in zip(same, st):
+    np.testing.assert_array_equal(a, b)
+
+
+def test_normalize_reward_matches_numpy():
+  # R_t = gamma R_{t-1} + r_t per env (0 after an episode ends); rewards divided by
+  # the running std of all R so far (SB3/Gymnasium's NormalizeReward).
+  env, params = envs.make("gymnax/CartPole-v1")
+  gamma = 0.9
+  venv = envs.NormalizeReward(envs.AutoReset(envs.VecEnv(env, 4)), gamma=gamma)
+  raw = envs.AutoReset(envs.VecEnv(env, 4))
+  act = lambda k, o: jax.random.randint(k, (4,), 0, 2)
+  _, outs = _rollout(venv, params, act, 60)
+  _, outs_raw = _rollout(raw, params, act, 60)
+  r = np.asarray(outs_raw.reward, np.float64)
+  done = np.asarray(outs_raw.terminated | outs_raw.truncated)
+  assert done.any()
+  np.testing.assert_array_equal(outs.info["raw_reward"], outs_raw.reward)
+  ret, seen = np.zeros(4), []
+  n0 = envs.wrappers.PRIOR_COUNT
+  for t in range(60):
+    ret = gamma * ret + r[t]
+    seen.extend(ret)
+    arr = np.asarray(seen)
+    n = arr.size + n0
+    mean = arr.sum() / n
+    var = (((arr - mean) ** 2).sum() + n0 * (1 + mean ** 2)) / n
+    np.testing.assert_allclose(outs.reward[t], np.clip(r[t] / np.sqrt(var + 1e-8), -10, 10),
+                               rtol=2e-4)
+    ret = np.where(done[t], 0.0, ret)
+  with pytest.raises(ValueError, match="gamma in \\[0, 1\\)"):
+    envs.NormalizeReward(raw, gamma=1.0)
 
 
 def test_action_clip_and_rescale():

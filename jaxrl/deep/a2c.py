@@ -2,57 +2,112 @@
 
 The lecture notes' actor-critic (3.3.3): the policy gradient
 sum_t grad log pi_theta(u_t | x_t) A_t with a learned critic V_phi, A_t from
-n-step returns (gae_lambda = 1, the default: n = num_steps) or GAE, an entropy
-bonus, and one gradient step per rollout. It shares PPO's rollout, GAE and
-optimiser; only the loss (the plain policy gradient, no ratio clipping), a single
-epoch on the whole batch, and the defaults differ.
+n-step returns (gae_lambda = 1: n runs to the rollout's end or the episode's) or
+GAE, an entropy bonus, and one gradient step on each rollout of N envs x T steps.
+
+Read top to bottom: `rollout` (shared, `jaxrl.deep.rollout`) -> `ppo.advantages`
+(GAE) -> `a2c_loss` -> `update` -> `chunk`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-
-from envs import checks
-from jaxrl.deep import ppo
-from jaxrl.deep.ppo import HParams as _PPOHParams
-from flax import struct
 from typing import Any
+
+import chex
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxrl.deep import common
+from jaxrl.deep import policy as pol
+from jaxrl.deep import ppo
+from jaxrl.deep import rollout as ro
+from jaxrl.deep.common import TrainState, learned, make_policy
+from jaxrl.program import Program
 
 
 @dataclasses.dataclass(frozen=True)
-class Config(ppo.Config):
-  """Static settings; epochs, minibatches and the surrogate are fixed for A2C."""
+class Config:
+  """Static settings (shapes and loop counts)."""
+  total_steps: int = 500_000
   num_envs: int = 16
-  num_steps: int = 8
-  update_epochs: int = 1
-  num_minibatches: int = 1
+  num_steps: int = 8            # rollout length per env and update
+  hidden: tuple = (64, 64)
+  activation: str = "tanh"
+  normalize_obs: bool = False
+  normalize_reward: bool = False
   normalize_advantages: bool = False
-  surrogate: str = "pg"
   anneal_lr: bool = False
+  num_evals: int = 10
+  eval_episodes: int = 8
 
 
 @struct.dataclass
-class HParams(_PPOHParams):
+class HParams:
+  """Traced hyperparameters."""
   lr: Any = 1e-3
+  gamma: Any = 0.99
   gae_lambda: Any = 1.0
+  ent_coef: Any = 0.01
+  vf_coef: Any = 0.5
+  max_grad_norm: Any = 0.5
+  log_std_init: Any = 0.0
 
 
-def validate(config: Config, hp: HParams, env, params) -> None:
-  for name, want in (("update_epochs", 1), ("num_minibatches", 1), ("surrogate", "pg")):
-    if getattr(config, name) != want:
-      raise ValueError(f"A2C takes one gradient step per rollout: {name} must be "
-                       f"{want!r}, got {getattr(config, name)!r} (use 'ppo' for more)")
-  checks.float_in_range(hp.gae_lambda, "gae_lambda", 0.0, 1.0)
-  ppo.validate(config, hp, env, params)
-
-
-make_train = ppo.make_train
-make_program = ppo.make_program
-make_policy = ppo.make_policy
-learned = ppo.learned
+# Continuous control (Brax): found with `jaxrl sweep` (jaxrl/sweeps/tuning/a2c_brax.toml).
+_BRAX = {"total_steps": 1_000_000, "num_envs": 64, "num_steps": 16,
+         "normalize_obs": True, "normalize_advantages": True, "ent_coef": 0.0,
+         "lr": 3e-4, "gae_lambda": 0.95, "log_std_init": -0.5}
 
 
 def defaults(env_name: str) -> dict:
-  """Tuned settings per env family (none beyond the Config/HParams defaults)."""
-  del env_name
-  return {}
+  """Tuned settings per env family: the Config/HParams defaults for gymnax classic
+  control; `_BRAX` for `brax/*`."""
+  return dict(_BRAX) if env_name.startswith("brax/") else {}
+
+
+def validate(config: Config, hp: HParams, env, params) -> None:
+  common.validate(config, hp, ("total_steps", "num_envs", "num_steps", "num_evals",
+                               "eval_episodes"))
+  common.validate_rollout_budget(config)
+  pol.policy_spec(env, params)
+
+
+def policy_gradient_loss(logp: chex.Array, adv: chex.Array) -> chex.Array:
+  """-E[log pi(u_t | x_t) A_t] with A_t held constant. logp, adv: [B]."""
+  chex.assert_rank([logp, adv], 1)
+  return -jnp.mean(logp * jax.lax.stop_gradient(adv))
+
+
+def a2c_loss(ac: ro.ActorCritic, config: Config, p: Any, data: ppo.Batch, hp: HParams):
+  """(total loss, (policy loss, value loss, entropy)) on the whole rollout."""
+  pi, v = ac.net.apply(p, data.obs)
+  adv = ppo.normalized(data.advantage) if config.normalize_advantages else data.advantage
+  pg = policy_gradient_loss(pol.log_prob(ac.spec, pi, data.action), adv)
+  vl = 0.5 * jnp.mean((v - data.target) ** 2)
+  ent = pol.entropy(ac.spec, pi).mean()
+  return pg + hp.vf_coef * vl - hp.ent_coef * ent, (pg, vl, ent)
+
+
+def update(ac: ro.ActorCritic, config: Config, num_updates: int, hp: HParams,
+           state: TrainState) -> tuple[TrainState, dict]:
+  """Rollout, advantages, one gradient step, guard: one A2C update."""
+  carry, traj = ro.rollout(ac, state.params, ro.Carry(state.obs, state.env_state,
+                                                      state.key), config.num_steps)
+  adv, target = ppo.advantages(ac, state.params, traj, hp)
+  data = ppo.flatten(traj, adv, target)
+  (loss, (pg, vl, ent)), grads = jax.value_and_grad(
+      lambda q: a2c_loss(ac, config, q, data, hp), has_aux=True)(state.params)
+  lr = common.annealed_lr(hp, config.anneal_lr, state.update, num_updates)
+  opt = common.clipped_adam_direction(hp)
+  p, opt_state = common.apply_lr(opt, grads, state.opt_state, state.params, lr)
+  new = common.guarded(state, loss, p, opt_state, carry,
+                       config.num_envs * config.num_steps)
+  return new, {"loss": loss, "policy_loss": pg, "value_loss": vl, "entropy": ent,
+               **common.rollout_stats(traj)}
+
+
+def make_program(config: Config, env, params) -> Program:
+  """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
+  return common.rollout_program(config, env, params, update)

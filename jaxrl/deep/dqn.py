@@ -6,6 +6,9 @@ replay buffer (the experience set S_exp, kept in the jitted state), with a targe
 network (hard copies or Polyak averaging), epsilon-greedy exploration on a
 schedule, Huber or squared loss and an optional double-DQN target (van Hasselt et
 al., 2016). Transitions cut by a time limit bootstrap; terminal ones do not.
+
+Read top to bottom: `act_and_store` (one env step into the replay buffer) ->
+`td_targets` / `q_loss` -> `learn` -> `step` -> `chunk`.
 """
 
 from __future__ import annotations
@@ -16,19 +19,19 @@ from typing import Any, NamedTuple
 import chex
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optax
 from flax import struct
 
 import envs
 from envs import checks
 from jaxrl import schedules
+from jaxrl.actions import epsilon_greedy, greedy
+from jaxrl.deep import common, replay
+from jaxrl.deep import networks as nets
+from jaxrl.deep.common import learned, no_defaults as defaults
+from jaxrl.deep.guard import guard_update
 from jaxrl.evaluation import evaluate_policy
 from jaxrl.program import Program
-from jaxrl.deep import networks as nets
-from jaxrl.deep.guard import guard_update
-from jaxrl.planning import greedy
-from jaxrl.tabular.exploration import epsilon_greedy
 
 LOSSES = ("huber", "mse")
 
@@ -62,22 +65,20 @@ class HParams:
   max_grad_norm: Any = 10.0
 
 
-class Buffer(NamedTuple):
-  """A circular experience set of `buffer_size` transitions."""
+class Transition(NamedTuple):
+  """One stored transition (leaves [N] or [capacity] once batched)."""
   obs: chex.Array
   action: chex.Array
   reward: chex.Array
-  next_obs: chex.Array
+  next_obs: chex.Array      # the observation reached (final_obs at an episode's end)
   terminated: chex.Array
-  size: chex.Array
-  ptr: chex.Array
 
 
 class TrainState(NamedTuple):
   params: Any
   target: Any
   opt_state: Any
-  buffer: Buffer
+  buffer: replay.Buffer
   env_state: Any
   obs: chex.Array
   key: chex.PRNGKey
@@ -85,24 +86,20 @@ class TrainState(NamedTuple):
   diverged_at: chex.Array
 
 
-def defaults(env_name: str) -> dict:
-  """Tuned settings per env family (none beyond the Config/HParams defaults)."""
-  del env_name
-  return {}
-
-
-def learned(state: TrainState) -> Any:
-  """What `TrainResult.params` returns: the network parameters."""
-  return state.params
+class Setup(NamedTuple):
+  """Static facts the steps close over."""
+  config: Any
+  net: nets.QNetwork
+  venv: envs.Environment
+  params: Any               # env params
 
 
 def validate(config: Config, hp: HParams, env, params) -> None:
-  for name in ("total_steps", "num_envs", "buffer_size", "batch_size", "train_every",
-               "target_every", "num_evals", "eval_episodes"):
-    checks.int_at_least(getattr(config, name), name, 1)
+  common.validate(config, hp, ("total_steps", "num_envs", "buffer_size", "batch_size",
+                               "train_every", "target_every", "num_evals",
+                               "eval_episodes"))
   checks.int_at_least(config.learning_starts, "learning_starts", 0)
   checks.one_of(config.loss, "loss", LOSSES)
-  checks.one_of(config.activation, "activation", nets.ACTIVATIONS)
   if config.batch_size > config.buffer_size:
     raise ValueError(f"batch_size={config.batch_size} exceeds buffer_size="
                      f"{config.buffer_size}")
@@ -112,10 +109,6 @@ def validate(config: Config, hp: HParams, env, params) -> None:
   if config.total_steps < config.num_envs * config.num_evals:
     raise ValueError(f"total_steps={config.total_steps} is less than num_envs * "
                      f"num_evals = {config.num_envs * config.num_evals}")
-  checks.float_in_range(hp.lr, "lr", 0.0, np.inf, low_open=True, high_open=True)
-  checks.float_in_range(hp.gamma, "gamma", 0.0, 1.0, high_open=True)
-  checks.float_in_range(hp.tau, "tau", 0.0, 1.0, low_open=True)
-  checks.float_in_range(hp.max_grad_norm, "max_grad_norm", 0.0, np.inf, low_open=True)
   _epsilon(config, hp)
   space = env.action_space(params)
   if not isinstance(space, envs.Discrete):
@@ -128,103 +121,103 @@ def _epsilon(config, hp):
                         hp.epsilon_decay_steps, low=0.0, high=1.0)
 
 
+# ------------------------------------------------------------------ pure ops
 def td_targets(q_next_target: chex.Array, q_next_online: chex.Array, reward: chex.Array,
                terminated: chex.Array, gamma: chex.Array, double: bool) -> chex.Array:
-  """r + gamma (1 - terminated) Q_target(x', u*), u* = argmax Q_target (DQN) or
-  argmax Q_online (double DQN).  q_next_*: [B, A]; others [B]."""
+  """r_t + gamma [not terminated_t] Q_target(x_t+1, u*), u* = argmax Q_target (DQN)
+  or argmax Q_online (double DQN).  q_next_*: [B, A]; reward, terminated: [B]."""
+  chex.assert_rank([q_next_target, q_next_online, reward, terminated], [2, 2, 1, 1])
   best = jnp.argmax(q_next_online if double else q_next_target, axis=-1)
   bootstrap = jnp.take_along_axis(q_next_target, best[:, None], -1)[:, 0]
   return reward + gamma * jnp.where(terminated, 0.0, bootstrap)
 
 
-def make_train(config: Config, env, params):
-  """A pure train(key, hparams) -> (TrainState, metrics), whole loop under one scan."""
-  return make_program(config, env, params).train
+def q_loss(setup: Setup, p: Any, target: Any, batch: Transition, hp: HParams):
+  """Mean Huber or squared TD error of Q_theta(x_t, u_t) on a minibatch."""
+  net, config = setup.net, setup.config
+  q = jnp.take_along_axis(net.apply(p, batch.obs), batch.action[:, None], -1)[:, 0]
+  y = td_targets(net.apply(target, batch.next_obs), net.apply(p, batch.next_obs),
+                 batch.reward, batch.terminated, hp.gamma, config.double)
+  err = q - jax.lax.stop_gradient(y)
+  return jnp.mean(optax.huber_loss(err) if config.loss == "huber" else 0.5 * err ** 2)
 
 
-def _optimizer(hp: HParams):
-  return optax.chain(optax.clip_by_global_norm(hp.max_grad_norm), optax.adam(hp.lr))
+# ------------------------------------------------------------------ the steps
+def act_and_store(setup: Setup, state: TrainState, epsilon: chex.Array,
+                  k_act: chex.PRNGKey, k_env: chex.PRNGKey) -> tuple[TrainState, Any]:
+  """One epsilon-greedy step of all envs, its transitions written to the buffer."""
+  obs = state.obs.astype(jnp.float32)
+  a = epsilon_greedy(k_act, setup.net.apply(state.params, obs), epsilon)
+  out = setup.venv.step(k_env, state.env_state, a, setup.params)
+  tr = Transition(obs, a, out.reward, out.info["final_obs"].astype(jnp.float32),
+                  out.terminated)
+  state = state._replace(buffer=replay.add(state.buffer, tr), env_state=out.state,
+                         obs=out.obs, t=state.t + setup.config.num_envs)
+  return state, out.info
+
+
+def learn(setup: Setup, state: TrainState, hp: HParams, key: chex.PRNGKey):
+  """One SGD step on a replayed minibatch: (params, opt_state, loss)."""
+  batch = replay.sample(state.buffer, key, setup.config.batch_size)
+  loss, grads = jax.value_and_grad(q_loss, argnums=1)(setup, state.params, state.target,
+                                                       batch, hp)
+  upd, opt_state = common.clipped_adam(hp).update(grads, state.opt_state, state.params)
+  return optax.apply_updates(state.params, upd), opt_state, loss
+
+
+def step(setup: Setup, hp: HParams, state: TrainState, i: chex.Array):
+  """Act, store, maybe learn (guarded) and maybe move the target: one iteration."""
+  config = setup.config
+  key, k_act, k_env, k_learn = jax.random.split(state.key, 4)
+  state, info = act_and_store(setup, state._replace(key=key),
+                              _epsilon(config, hp)(state.t), k_act, k_env)
+  do_learn = (state.t >= config.learning_starts) & (i % config.train_every == 0)
+  p_new, opt_new, loss = jax.lax.cond(
+      do_learn, lambda s: learn(setup, s, hp, k_learn),
+      lambda s: (s.params, s.opt_state, jnp.float32(0.0)), state)
+  (p, opt_state), diverged_at = guard_update(
+      loss, (p_new, opt_new), (state.params, state.opt_state), state.t, state.diverged_at)
+  sync = (i % config.target_every == 0) & do_learn
+  target = jax.tree.map(lambda tg, q: jnp.where(sync, hp.tau * q + (1 - hp.tau) * tg, tg),
+                        state.target, p)
+  state = state._replace(params=p, opt_state=opt_state, target=target,
+                         diverged_at=diverged_at)
+  return state, (loss, do_learn, info["episode_return"].sum(), info["episode_done"].sum())
+
+
+def chunk_metrics(state: TrainState, stats, epsilon: chex.Array,
+                  eval_return: chex.Array) -> dict:
+  loss, learned_, ret, n = stats
+  return {"step": state.t, "eval_return": eval_return,
+          "train_return": common.mean_episode_return(ret.sum(), n.sum()),
+          "loss": loss.sum() / jnp.maximum(learned_.sum(), 1),
+          "epsilon": epsilon, "diverged_at": state.diverged_at}
 
 
 def make_program(config: Config, env, params) -> Program:
   """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
-  A = env.action_space(params).n
-  net = nets.QNetwork(A, tuple(config.hidden), config.activation)
-  N = config.num_envs
-  venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, N)))
-  iters = -(-config.total_steps // (N * config.num_evals))
+  net = nets.QNetwork(env.action_space(params).n, tuple(config.hidden), config.activation)
+  venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, config.num_envs)))
+  setup = Setup(config, net, venv, params)
+  iters = common.ceil_div(config.total_steps, config.num_envs * config.num_evals)
   evaluate = make_evaluate(env, params, config, net)
 
   def init(key, hp: HParams) -> TrainState:
     key, k_net, k_env = jax.random.split(key, 3)
     obs, env_state = venv.reset(k_env, params)
+    x = obs[0].astype(jnp.float32)
     p = net.init(k_net, obs.astype(jnp.float32))
-    zeros = lambda shape, dtype: jnp.zeros((config.buffer_size,) + shape, dtype)
-    buf = Buffer(zeros(obs.shape[1:], jnp.float32), zeros((), jnp.int32),
-                 zeros((), jnp.float32), zeros(obs.shape[1:], jnp.float32),
-                 zeros((), bool), jnp.int32(0), jnp.int32(0))
-    return TrainState(p, p, _optimizer(hp).init(p), buf, env_state, obs, key,
+    buf = replay.init(Transition(x, jnp.int32(0), jnp.float32(0), x, jnp.bool_(False)),
+                      config.buffer_size)
+    return TrainState(p, p, common.clipped_adam(hp).init(p), buf, env_state, obs, key,
                       jnp.int32(0), jnp.int32(-1))
 
   def chunk(state: TrainState, hp: HParams, c):
-    eps_s = _epsilon(config, hp)
-    opt = _optimizer(hp)
-
-    def loss_fn(p, target, batch):
-      o, a, r, o2, term = batch
-      q = jnp.take_along_axis(net.apply(p, o), a[:, None], -1)[:, 0]
-      y = td_targets(net.apply(target, o2), net.apply(p, o2), r, term, hp.gamma,
-                     config.double)
-      err = q - jax.lax.stop_gradient(y)
-      return jnp.mean(optax.huber_loss(err) if config.loss == "huber" else 0.5 * err ** 2)
-
-    def learn(state: TrainState, key):
-      idx = jax.random.randint(key, (config.batch_size,), 0, jnp.maximum(state.buffer.size, 1))
-      b = state.buffer
-      batch = (b.obs[idx], b.action[idx], b.reward[idx], b.next_obs[idx], b.terminated[idx])
-      loss, grads = jax.value_and_grad(loss_fn)(state.params, state.target, batch)
-      upd, opt_state = opt.update(grads, state.opt_state, state.params)
-      return optax.apply_updates(state.params, upd), opt_state, loss
-
-    def step(state: TrainState, i):
-      key, k_act, k_env, k_learn = jax.random.split(state.key, 4)
-      obs = state.obs.astype(jnp.float32)
-      a = epsilon_greedy(k_act, net.apply(state.params, obs), eps_s(state.t))
-      out = venv.step(k_env, state.env_state, a, params)
-      b = state.buffer
-      slots = (b.ptr + jnp.arange(N)) % config.buffer_size
-      b = Buffer(b.obs.at[slots].set(obs), b.action.at[slots].set(a),
-                 b.reward.at[slots].set(out.reward),
-                 b.next_obs.at[slots].set(out.info["final_obs"].astype(jnp.float32)),
-                 b.terminated.at[slots].set(out.terminated),
-                 jnp.minimum(b.size + N, config.buffer_size),
-                 (b.ptr + N) % config.buffer_size)
-      t = state.t + N
-      state = state._replace(buffer=b, env_state=out.state, obs=out.obs, key=key, t=t)
-      do_learn = (t >= config.learning_starts) & (i % config.train_every == 0)
-      p_new, opt_new, loss = jax.lax.cond(
-          do_learn, lambda s: learn(s, k_learn),
-          lambda s: (s.params, s.opt_state, jnp.float32(0.0)), state)
-      (p_next, opt_next), diverged_at = guard_update(
-          loss, (p_new, opt_new), (state.params, state.opt_state), t, state.diverged_at)
-      sync = (i % config.target_every == 0) & do_learn
-      target = jax.tree.map(lambda tg, q: jnp.where(sync, hp.tau * q + (1 - hp.tau) * tg, tg),
-                            state.target, p_next)
-      state = state._replace(params=p_next, opt_state=opt_next, target=target,
-                             diverged_at=diverged_at)
-      return state, (loss, do_learn, out.info["episode_return"].sum(),
-                     out.info["episode_done"].sum())
-
-    state, (loss, learned, ret, n) = jax.lax.scan(step, state, c * iters + jnp.arange(iters))
-    key, k_eval = jax.random.split(state.key)
-    state = state._replace(key=key)
-    n_tot = n.sum()
-    metrics = {"step": state.t, "eval_return": evaluate(k_eval, state.params),
-               "train_return": jnp.where(n_tot > 0, ret.sum() / jnp.maximum(n_tot, 1),
-                                         jnp.nan),
-               "loss": loss.sum() / jnp.maximum(learned.sum(), 1),
-               "epsilon": eps_s(state.t), "diverged_at": state.diverged_at}
-    return state, metrics
+    state, stats = jax.lax.scan(lambda s, i: step(setup, hp, s, i), state,
+                                c * iters + jnp.arange(iters))
+    state, k_eval = common.take_eval_key(state)
+    return state, chunk_metrics(state, stats, _epsilon(config, hp)(state.t),
+                                evaluate(k_eval, state.params))
 
   return Program(init, chunk, config.num_evals)
 

@@ -12,32 +12,13 @@ import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
 from envs import TabularMDP
+from jaxrl.actions import greedy
 from jaxrl.devices import select_devices
 
 # Bytes of model one chunk of vmapped MDPs may hold: well inside one core's L2, so a
 # chunk stays in cache while it iterates to convergence (see `map_mdps`).
 CHUNK_BYTES = 3 << 18  # 768 KiB; measured best for S=50, A=4 garnets here
 MDPS = "mdps"  # the mesh axis batched solves are split along
-
-
-def greedy(q: chex.Array, tie_tol: Optional[float] = None) -> chex.Array:
-  """argmax_u q[..., u], ties broken towards the lowest action index.
-
-  Two actions tie when their values differ by at most ``tie_tol``, by default
-  16 float-epsilons relative to the largest value, so that rounding noise between
-  mathematically equal actions (e.g. the symmetric moves of a grid world) never
-  picks a higher index.
-
-  Args:
-    q: action values                          # [..., A]
-    tie_tol: absolute tie tolerance, or None for the default.
-  Returns:
-    int32 actions                             # [...]
-  """
-  q_max = jnp.max(q, axis=-1, keepdims=True)
-  if tie_tol is None:
-    tie_tol = 16 * jnp.finfo(q.dtype).eps * (1 + jnp.abs(q_max))
-  return jnp.argmax(q >= q_max - tie_tol, axis=-1).astype(jnp.int32)
 
 
 def policy_table(policy: chex.Array, num_actions: int, dtype: Any) -> chex.Array:

@@ -20,9 +20,8 @@ import envs
 from envs import checks
 from jaxrl import schedules
 from jaxrl.evaluation import evaluate_policy
-from jaxrl.program import Program
-from jaxrl.planning import greedy
-from jaxrl.tabular.exploration import epsilon_greedy
+from jaxrl.program import Program, ceil_div, mean_episode_return, take_eval_key
+from jaxrl.actions import epsilon_greedy, greedy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,68 +106,81 @@ def _index(obs):
       jnp.argmax(obs, axis=-1).astype(jnp.int32)
 
 
-def make_train(config: Config, env, params, *, sarsa: bool = False):
-  """A pure train(key, hparams) -> (State, metrics), whole loop under one scan."""
-  return make_program(config, env, params, sarsa=sarsa).train
+class Setup(NamedTuple):
+  """Static facts the steps close over."""
+  config: Any
+  venv: envs.Environment
+  params: Any               # env params
+  num_states: int
+  num_actions: int
+  sarsa: bool
+
+
+def averaged_update(q: chex.Array, x: chex.Array, u: chex.Array, delta: chex.Array,
+                    alpha: chex.Array) -> chex.Array:
+  """q[x, u] += alpha * mean of the TD errors of the envs that visited (x, u) this
+  step (one averaged update per pair). q: [S, A]; x, u, delta: [N]."""
+  chex.assert_rank([q, x, u, delta], [2, 1, 1, 1])
+  total = jnp.zeros_like(q).at[x, u].add(delta)
+  count = jnp.zeros_like(q).at[x, u].add(1.0)
+  return q + alpha * total / jnp.maximum(count, 1.0)
+
+
+def step(setup: Setup, hp: HParams, state: State, _=None):
+  """One step of every env and the Q-learning (or SARSA) update of its transitions."""
+  alpha_s, eps_s = _schedules(setup.config, hp)
+  key, k_step, k_next = jax.random.split(state.key, 3)
+  eps, alpha = eps_s(state.t), alpha_s(state.t)
+  x, u = _index(state.obs), state.action
+  out = setup.venv.step(k_step, state.env_state, u, setup.params)
+  x_next = _index(out.info["final_obs"])
+  u_next = epsilon_greedy(k_next, state.q[x_next], eps)
+  bootstrap = state.q[x_next, u_next] if setup.sarsa else jnp.max(state.q[x_next], -1)
+  target = out.reward + hp.gamma * jnp.where(out.terminated, 0.0, bootstrap)
+  delta = target - state.q[x, u]
+  q = averaged_update(state.q, x, u, delta, alpha)
+  done = out.terminated | out.truncated
+  # After a reset the next action is drawn at the new episode's first state.
+  u_reset = epsilon_greedy(jax.random.fold_in(k_next, 1), q[_index(out.obs)], eps)
+  action = jnp.where(done, u_reset, u_next) if setup.sarsa else \
+      epsilon_greedy(jax.random.fold_in(k_next, 2), q[_index(out.obs)], eps)
+  new = State(q, out.state, out.obs, action, key, state.t + setup.config.num_envs)
+  return new, (out.info["episode_return"].sum(), out.info["episode_done"].sum(),
+               jnp.abs(delta).mean())
+
+
+def chunk_metrics(setup: Setup, hp: HParams, state: State, stats,
+                  eval_return: chex.Array) -> dict:
+  alpha_s, eps_s = _schedules(setup.config, hp)
+  ret_sum, n_done, td = stats
+  n = n_done.sum()
+  return {"step": state.t, "train_return": mean_episode_return(ret_sum.sum(), n),
+          "episodes": n, "eval_return": eval_return, "td_error": td.mean(),
+          "epsilon": eps_s(state.t), "alpha": alpha_s(state.t)}
 
 
 def make_program(config: Config, env, params, *, sarsa: bool = False) -> Program:
   """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
-  S = num_states(env, params)
-  A = env.action_space(params).n
-  N = config.num_envs
-  venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, N)))
+  venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, config.num_envs)))
+  setup = Setup(config, venv, params, num_states(env, params),
+                env.action_space(params).n, sarsa)
   # Whole iterations of N env steps per learning-curve point, rounded up.
-  iters = -(-config.total_steps // (N * config.num_evals))
+  iters = ceil_div(config.total_steps, config.num_envs * config.num_evals)
   evaluate = make_evaluate(env, params, config.eval_episodes)
 
   def init(key, hp: HParams) -> State:
     _, eps_s = _schedules(config, hp)
     key, k_reset, k_act = jax.random.split(key, 3)
     obs, env_state = venv.reset(k_reset, params)
-    q = jnp.full((S, A), hp.q_init, jnp.float32)
+    q = jnp.full((setup.num_states, setup.num_actions), hp.q_init, jnp.float32)
     action = epsilon_greedy(k_act, q[_index(obs)], eps_s(0))
     return State(q, env_state, obs, action, key, jnp.int32(0))
 
   def chunk(state: State, hp: HParams, c):
     del c
-    alpha_s, eps_s = _schedules(config, hp)
-
-    def step(state: State, _):
-      key, k_step, k_next = jax.random.split(state.key, 3)
-      eps, alpha = eps_s(state.t), alpha_s(state.t)
-      x, u = _index(state.obs), state.action
-      out = venv.step(k_step, state.env_state, u, params)
-      x_next = _index(out.info["final_obs"])
-      u_next = epsilon_greedy(k_next, state.q[x_next], eps)
-      bootstrap = state.q[x_next, u_next] if sarsa else jnp.max(state.q[x_next], axis=-1)
-      target = out.reward + hp.gamma * jnp.where(out.terminated, 0.0, bootstrap)
-      delta = target - state.q[x, u]
-      # Envs that hit the same (x, u) in one step share one averaged update.
-      total = jnp.zeros((S, A)).at[x, u].add(delta)
-      count = jnp.zeros((S, A)).at[x, u].add(1.0)
-      q = state.q + alpha * total / jnp.maximum(count, 1.0)
-      done = out.terminated | out.truncated
-      # After a reset the next action is drawn at the new episode's first state.
-      u_reset = epsilon_greedy(jax.random.fold_in(k_next, 1), q[_index(out.obs)], eps)
-      action = jnp.where(done, u_reset, u_next) if sarsa else \
-          epsilon_greedy(jax.random.fold_in(k_next, 2), q[_index(out.obs)], eps)
-      new = State(q, out.state, out.obs, action, key, state.t + N)
-      stats = (out.info["episode_return"].sum(), out.info["episode_done"].sum(),
-               jnp.abs(delta).mean())
-      return new, stats
-
-    state, (ret_sum, n_done, td) = jax.lax.scan(step, state, None, iters)
-    key, k_eval = jax.random.split(state.key)
-    state = state._replace(key=key)
-    n = n_done.sum()
-    metrics = {"step": state.t,
-               "train_return": jnp.where(n > 0, ret_sum.sum() / jnp.maximum(n, 1),
-                                         jnp.nan),
-               "episodes": n, "eval_return": evaluate(k_eval, state.q),
-               "td_error": td.mean(), "epsilon": eps_s(state.t),
-               "alpha": alpha_s(state.t)}
-    return state, metrics
+    state, stats = jax.lax.scan(lambda s, _: step(setup, hp, s), state, None, iters)
+    state, k_eval = take_eval_key(state)
+    return state, chunk_metrics(setup, hp, state, stats, evaluate(k_eval, state.q))
 
   return Program(init, chunk, config.num_evals)
 

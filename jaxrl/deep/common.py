@@ -1,0 +1,206 @@
+"""What every deep learner repeats: validation, optimisers, train state, metrics, acting.
+
+The policy-gradient learners (PPO, A2C, REINFORCE) share one train state, one
+initialisation, one guarded optimiser step, one deterministic policy (the
+observation normaliser applied) and one evaluation; DQN shares the validation,
+the optimiser and the metric helpers.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple, Optional, Sequence
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+import envs
+from envs import checks
+from jaxrl.deep import networks as nets
+from jaxrl.deep import policy as pol
+from jaxrl.deep import rollout as ro
+from jaxrl.deep.guard import guard_update
+from jaxrl.evaluation import evaluate_policy
+from jaxrl.program import Program, ceil_div, mean_episode_return, take_eval_key
+
+# (low, high, low_open, high_open) of the traced hyperparameters learners share.
+RANGES = {
+    "lr": (0.0, np.inf, True, True),
+    "gamma": (0.0, 1.0, False, True),
+    "gae_lambda": (0.0, 1.0, False, False),
+    "clip_eps": (0.0, np.inf, True, False),
+    "ent_coef": (0.0, np.inf, False, False),
+    "vf_coef": (0.0, np.inf, False, False),
+    "max_grad_norm": (0.0, np.inf, True, False),
+    "tau": (0.0, 1.0, True, False),
+    "log_std_init": (-20.0, 2.0, False, False),
+}
+
+
+def validate(config: Any, hp: Any, counts: Sequence[str], network: bool = True) -> None:
+  """The checks every deep learner starts with: each name in `counts` an int >= 1,
+  the network's activation and widths, and every traced field of `hp` named in
+  `RANGES` inside its range."""
+  for name in counts:
+    checks.int_at_least(getattr(config, name), name, 1)
+  if network:
+    checks.one_of(config.activation, "activation", nets.ACTIVATIONS)
+    if not config.hidden or any(int(h) < 1 for h in config.hidden):
+      raise ValueError(f"hidden must be a non-empty list of layer widths >= 1, got "
+                       f"{config.hidden}")
+  for name, (low, high, low_open, high_open) in RANGES.items():
+    if hasattr(hp, name):
+      checks.float_in_range(getattr(hp, name), name, low, high, low_open=low_open,
+                            high_open=high_open)
+
+
+def validate_rollout_budget(config: Any) -> None:
+  """total_steps must hold one rollout of num_envs x num_steps per curve point."""
+  batch = config.num_envs * config.num_steps
+  if config.total_steps < batch * config.num_evals:
+    raise ValueError(f"total_steps={config.total_steps} is less than one update "
+                     f"({batch} steps) per learning-curve point (num_evals="
+                     f"{config.num_evals})")
+
+
+def clipped_adam(hp: Any) -> optax.GradientTransformation:
+  """Adam at hp.lr after clipping the global gradient norm to hp.max_grad_norm."""
+  return optax.chain(optax.clip_by_global_norm(hp.max_grad_norm), optax.adam(hp.lr))
+
+
+def clipped_adam_direction(hp: Any) -> optax.GradientTransformation:
+  """Clipped Adam without the step size (eps 1e-5, as PureJaxRL): the caller scales
+  by a learning rate that may be annealed, see `apply_lr`."""
+  return optax.chain(optax.clip_by_global_norm(hp.max_grad_norm),
+                     optax.scale_by_adam(eps=1e-5))
+
+
+def apply_lr(opt: optax.GradientTransformation, grads: Any, opt_state: Any,
+             params: Any, lr: chex.Array) -> tuple[Any, Any]:
+  """One descent step of size `lr` along `opt`'s direction: (params, opt_state)."""
+  upd, opt_state = opt.update(grads, opt_state, params)
+  return optax.apply_updates(params, jax.tree.map(lambda u: -lr * u, upd)), opt_state
+
+
+def annealed_lr(hp: Any, anneal: bool, update: chex.Array, num_updates: int) -> chex.Array:
+  """hp.lr, linearly annealed to 0 over `num_updates` when `anneal`."""
+  return hp.lr * (1.0 - update / num_updates) if anneal else hp.lr
+
+
+class TrainState(NamedTuple):
+  """The state of a policy-gradient learner (PPO, A2C, REINFORCE)."""
+  params: Any
+  opt_state: Any
+  env_state: Any            # the training env's state (normaliser statistics inside)
+  obs: chex.Array
+  key: chex.PRNGKey
+  update: chex.Array        # updates done
+  diverged_at: chex.Array   # env step of the first non-finite update, -1 if none
+
+
+def init_actor_critic(ac: ro.ActorCritic, opt: optax.GradientTransformation,
+                      key: chex.PRNGKey, hp: Any) -> TrainState:
+  """Networks, optimiser and a first batch of episodes. A Gaussian policy's
+  log-std starts at hp.log_std_init."""
+  key, k_net, k_env = jax.random.split(key, 3)
+  obs, env_state = ac.venv.reset(k_env, ac.params)
+  p = ac.net.init(k_net, obs)
+  if not ac.spec.discrete:
+    inner = dict(p["params"])
+    inner["log_std"] = jnp.full_like(inner["log_std"], hp.log_std_init)
+    p = {**p, "params": inner}
+  return TrainState(p, opt.init(p), env_state, obs, key, jnp.int32(0), jnp.int32(-1))
+
+
+def guarded(state: TrainState, loss: chex.Array, params: Any, opt_state: Any,
+            carry: ro.Carry, batch: int) -> TrainState:
+  """The state after one update; a non-finite loss or parameter keeps the old
+  parameters and records the env step (see `guard.guard_update`)."""
+  (p, o), diverged_at = guard_update(loss, (params, opt_state),
+                                     (state.params, state.opt_state),
+                                     (state.update + 1) * batch, state.diverged_at)
+  return TrainState(p, o, carry.env_state, carry.obs, carry.key, state.update + 1,
+                    diverged_at)
+
+
+def rollout_stats(traj: ro.Transition) -> dict:
+  """Episode totals of one rollout, summed over a chunk by `chunk_metrics`."""
+  return {"return_sum": traj.episode_return.sum(), "episodes": traj.episode_done.sum()}
+
+
+def chunk_metrics(state: TrainState, stats: dict, batch: int,
+                  eval_return: chex.Array) -> dict:
+  """One learning-curve point from the per-update `stats` of a chunk."""
+  n = stats["episodes"].sum()
+  return {"step": state.update * batch, "eval_return": eval_return,
+          "train_return": mean_episode_return(stats["return_sum"].sum(), n),
+          "episodes": n, "diverged_at": state.diverged_at,
+          **{k: stats[k].mean() for k in ("loss", "policy_loss", "value_loss",
+                                          "entropy")}}
+
+
+def rollout_program(config: Any, env: envs.Environment, params: Any,
+                    update_fn: Callable) -> Program:
+  """A policy-gradient learner as `Program(init, chunk, num_evals)`: each chunk runs
+  `update_fn(ac, config, num_updates, hp, state) -> (state, stats)` (one update per
+  rollout of num_envs x num_steps) until the next curve point, then evaluates."""
+  ac = ro.make_actor_critic(env, params, config)
+  batch = config.num_envs * config.num_steps
+  updates_per_eval = ceil_div(config.total_steps, batch * config.num_evals)
+  num_updates = updates_per_eval * config.num_evals
+  evaluate = make_evaluate(env, params, config.eval_episodes, ac.spec, ac.net)
+
+  def init(key, hp) -> TrainState:
+    return init_actor_critic(ac, clipped_adam_direction(hp), key, hp)
+
+  def chunk(state: TrainState, hp, c):
+    del c
+    state, stats = jax.lax.scan(lambda s, _: update_fn(ac, config, num_updates, hp, s),
+                                state, None, updates_per_eval)
+    state, k_eval = take_eval_key(state)
+    obs_stats = ro.observation_stats(state.env_state, config.normalize_obs)
+    return state, chunk_metrics(state, stats, batch,
+                                       evaluate(k_eval, state.params, obs_stats))
+
+  return Program(init, chunk, config.num_evals)
+
+
+def act(spec: pol.PolicySpec, net: nets.ActorCritic, net_params: Any,
+        stats: Optional[envs.RunningStats], obs: chex.Array) -> chex.Array:
+  """The deterministic action for raw observations (normalised with `stats`)."""
+  x = obs.astype(jnp.float32) if stats is None else envs.normalize(obs, stats)
+  return pol.deterministic(spec, net.apply(net_params, x)[0])
+
+
+def make_evaluate(env: envs.Environment, params: Any, episodes: int,
+                  spec: pol.PolicySpec, net: nets.ActorCritic) -> Callable:
+  """evaluate(key, net_params, obs_stats) -> mean return of the deterministic
+  policy over `episodes` fresh episodes."""
+  def evaluate(key, p, stats):
+    return evaluate_policy(env, params, episodes, lambda o: act(spec, net, p, stats, o),
+                           key)
+  return evaluate
+
+
+def make_policy(config: Any, env: envs.Environment, params: Any) -> Callable:
+  """policy(train_state, raw_obs) -> deterministic action (normalisation included)."""
+  spec = pol.policy_spec(env, params)
+  net = pol.make_network(spec, config.hidden, config.activation)
+
+  def policy(state: TrainState, obs):
+    return act(spec, net, state.params, ro.observation_stats(state.env_state,
+                                                             config.normalize_obs), obs)
+  return policy
+
+
+def learned(state: Any) -> Any:
+  """What `TrainResult.params` returns: the network parameters."""
+  return state.params
+
+
+def no_defaults(env_name: str) -> dict:
+  """No tuned settings beyond the Config/HParams defaults."""
+  del env_name
+  return {}

@@ -1,0 +1,106 @@
+"""The on-policy rollout that PPO, A2C and REINFORCE share: T steps of N auto-reset envs.
+
+    env = training_env(env, num_envs=N, normalize_obs=True, normalize_reward=False)
+    carry, traj = rollout(ac, net_params, carry, T)   # traj: Transition of [T, N] leaves
+
+Every stepped transition is a real one: a finished episode is replaced at once by
+a fresh one (`envs.AutoReset`), so no budget goes to masked padding. Episode ends
+inside the rollout are marked by `terminated` / `truncated`, and `final_obs` is the
+observation each step really reached, so a learner bootstraps from V(final_obs)
+at a time-limit cut and at the rollout's end, never at a termination.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple, Optional
+
+import chex
+import jax
+
+import envs
+from jaxrl.deep import networks as nets
+from jaxrl.deep import policy as pol
+
+
+class ActorCritic(NamedTuple):
+  """Static facts a policy-gradient learner acts with (closed over, not traced)."""
+  spec: pol.PolicySpec
+  net: nets.ActorCritic
+  venv: envs.Environment   # the wrapped training env (N copies)
+  params: Any              # env params
+
+
+class Carry(NamedTuple):
+  """What a rollout advances: the current observations, env state and PRNG key."""
+  obs: chex.Array          # [N, ...] (normalised when the env normalises)
+  env_state: Any
+  key: chex.PRNGKey
+
+
+class Transition(NamedTuple):
+  """One step of every env; a rollout stacks them to [T, N, ...]."""
+  obs: chex.Array          # x_t, as the network saw it
+  action: chex.Array       # u_t, raw (before mapping onto a Box's bounds)
+  log_prob: chex.Array     # log pi_old(u_t | x_t)
+  value: chex.Array        # V_old(x_t)
+  reward: chex.Array       # r_t (scaled when the env normalises rewards)
+  terminated: chex.Array
+  truncated: chex.Array
+  final_obs: chex.Array    # x'_t: the observation step t reached (before any reset)
+  episode_return: chex.Array   # undiscounted return of an episode ending at t, else 0
+  episode_done: chex.Array
+
+
+def training_env(env: envs.Environment, num_envs: int, normalize_obs: bool,
+                 normalize_reward: bool = False, reward_gamma: float = 0.99):
+  """N auto-reset copies with episode statistics and optional normalisers.
+
+  EpisodeStats sits inside the reward normaliser, so reported returns are raw.
+  """
+  venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, num_envs)))
+  if normalize_reward:
+    venv = envs.NormalizeReward(venv, gamma=reward_gamma)
+  return envs.NormalizeObservation(venv) if normalize_obs else venv
+
+
+def observation_stats(env_state: Any, normalize_obs: bool) -> Optional[envs.RunningStats]:
+  """The observation normaliser's statistics inside a `training_env` state (None when off)."""
+  return env_state.stats if normalize_obs else None
+
+
+def make_actor_critic(env: envs.Environment, params: Any, config: Any) -> ActorCritic:
+  """From a Config with num_envs, hidden, activation, normalize_obs (and optionally
+  normalize_reward)."""
+  spec = pol.policy_spec(env, params)
+  net = pol.make_network(spec, config.hidden, config.activation)
+  venv = training_env(env, config.num_envs, config.normalize_obs,
+                      getattr(config, "normalize_reward", False))
+  return ActorCritic(spec, net, venv, params)
+
+
+def reset(ac: ActorCritic, key: chex.PRNGKey) -> Carry:
+  obs, env_state = ac.venv.reset(key, ac.params)
+  return Carry(obs, env_state, None)
+
+
+def env_step(ac: ActorCritic, net_params: Any, carry: Carry, _=None):
+  """One step of every env under the current (stochastic) policy."""
+  key, k_act, k_env = jax.random.split(carry.key, 3)
+  pi, value = ac.net.apply(net_params, carry.obs)
+  a, logp = pol.sample(ac.spec, k_act, pi)
+  out = ac.venv.step(k_env, carry.env_state, pol.env_action(ac.spec, a), ac.params)
+  tr = Transition(carry.obs, a, logp, value, out.reward, out.terminated, out.truncated,
+                  out.info["final_obs"], out.info["episode_return"],
+                  out.info["episode_done"])
+  return Carry(out.obs, out.state, key), tr
+
+
+def rollout(ac: ActorCritic, net_params: Any, carry: Carry,
+            num_steps: int) -> tuple[Carry, Transition]:
+  """`num_steps` steps of all envs: (new carry, Transition with [T, N, ...] leaves)."""
+  return jax.lax.scan(lambda c, _: env_step(ac, net_params, c), carry, None, num_steps)
+
+
+def next_values(ac: ActorCritic, net_params: Any, traj: Transition) -> chex.Array:
+  """V(x'_t) [T, N] of the observation each step really reached, in one batched pass."""
+  return ac.net.apply(net_params, traj.final_obs)[1]
