@@ -17,7 +17,11 @@ import orbax.checkpoint as ocp
 
 
 class Checkpoints:
-  """Numbered checkpoints (the number: learning-curve points done) in `directory`."""
+  """Numbered checkpoints (the number: learning-curve points done) in `directory`.
+
+      with Checkpoints(directory) as ck:   # closed on leaving, also on an error
+        ck.save(done, states, {"next_eval": done})
+  """
 
   def __init__(self, directory: str, max_to_keep: Optional[int] = 2):
     self.directory = os.path.abspath(directory)
@@ -50,7 +54,14 @@ class Checkpoints:
     return r.state, r.meta
 
   def close(self) -> None:
+    """Releases the manager's threads and files (also when a run stops early)."""
     self.manager.close()
+
+  def __enter__(self) -> "Checkpoints":
+    return self
+
+  def __exit__(self, *exc) -> None:
+    self.close()
 
 
 def _abstract(x):
