@@ -111,13 +111,13 @@ def _options(args, doc: dict) -> dict:
 def _launch(kwargs: dict, source: str = "") -> int:
   """Validates everything eagerly, runs the sweep, prints the summary."""
   import jaxrl
-  from jaxrl.sweeps.sweep import make_plan
+  from jaxrl.sweeps import make_plan
   plan_kwargs = {k: v for k, v in kwargs.items() if k not in _RUN_KEYS}
   try:
-    make_plan(**plan_kwargs)  # every config checked before anything is written
+    plan = make_plan(**plan_kwargs)  # every config checked before anything is written
   except (ValueError, TypeError) as e:
     raise type(e)(f"{source}: {e}" if source else str(e)) from None
-  result = jaxrl.sweep(**kwargs)
+  result = jaxrl.sweep(plan, **{k: v for k, v in kwargs.items() if k in _RUN_KEYS})
   out = result.out
   print(result.table())
   best = result.ranking[0]

@@ -2,65 +2,43 @@
 
 from __future__ import annotations
 
-import json
-import os
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxrl import algorithms, training
-from jaxrl.checkpoint import Checkpoints
-from jaxrl.sweeps import metrics as mlog, space as space_mod
-from jaxrl.sweeps.sweep import make_plan
+from jaxrl import algorithms
+from jaxrl.sweeps import metrics as mlog, plan as plan_mod, rundir
+from jaxrl.sweeps.best import train_result
+from jaxrl.sweeps.curves import Curves
 
 
-
-def load_plan(out: str):
+def load_plan(out: str) -> plan_mod.Plan:
   """The Plan recorded in `<out>/config.json`."""
-  path = os.path.join(out, "config.json")
-  if not os.path.exists(path):
-    raise ValueError(f"{out} is not a jaxrl run directory (no config.json)")
-  with open(path, encoding="utf-8") as f:
-    rec = json.load(f)
-  space = {k: space_mod.from_json(v, k) for k, v in rec["space"].items()}
-  return make_plan(rec["algo"], rec["env"], space, seeds=rec["seeds"],
-                   total_steps=rec.get("total_steps"), num_samples=rec["num_samples"],
-                   sample_seed=rec["sample_seed"], env_kwargs=rec["env_kwargs"] or None,
-                   **rec["fixed"])
+  return plan_mod.from_record(rundir.read_config(out))
 
 
 def load_best(out: str):
-  """(TrainResult of the best config over all seeds, its config index)."""
+  """(TrainResult of the best config over all seeds, its config index, the Plan)."""
   plan = load_plan(out)
-  ck = Checkpoints(os.path.join(out, "best"), max_to_keep=1)
-  step = ck.latest()
-  if step is None:
-    raise ValueError(f"{out} has no best/ checkpoint yet (is the sweep finished? "
-                     "resume it with --resume)")
-  best = json.load(open(os.path.join(out, "summary.json")))["best"]["config"]
-  config, hp = plan.statics[best], plan.hparams[best]
-  program = plan.spec.make_program(config, plan.env, plan.env_params)
+  state, best = rundir.restore_best(out, lambda c: _states_like(plan, c))
+  curves = Curves(len(plan.seeds))
+  curves.add_lines([l for l in mlog.read_lines(out) if l["config"] == best], plan.seeds)
+  metrics = curves.of_config(best, plan.statics[best].num_evals)
+  return train_result(plan, best, state, metrics), best, plan
+
+
+def _states_like(plan: plan_mod.Plan, c: int):
+  """ShapeDtypeStructs of config c's final states over the seeds ([S, ...] leaves,
+  no seed axis with one seed), as `jaxrl.sweep` saved them in best/."""
+  program = plan.spec.make_program(plan.statics[c], plan.env, plan.env_params)
   S = len(plan.seeds)
   keys = jnp.zeros((S, 2), jnp.uint32)
-  hps = jax.tree.map(lambda x: jnp.broadcast_to(x, (S,)), algorithms.as_leaves(hp))
+  hps = jax.tree.map(lambda x: jnp.broadcast_to(x, (S,)),
+                     algorithms.as_leaves(plan.hparams[c]))
   like = jax.eval_shape(jax.vmap(program.init), keys, hps)
   if S == 1:
     like = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape[1:], s.dtype), like)
-  state, meta = ck.restore(step, like)
-  ck.close()
-  lines = [l for l in mlog.read_lines(out) if l["config"] == best]
-  names = [k for k in lines[0] if k not in ("config", "seed", "eval")] if lines else []
-  index = {s: i for i, s in enumerate(plan.seeds)}
-  metrics = {k: np.full((S, config.num_evals), np.nan) for k in names}
-  for l in lines:
-    for k in names:
-      metrics[k][index[l["seed"]], l["eval"]] = np.nan if l[k] is None else l[k]
-  if S == 1:
-    metrics = {k: v[0] for k, v in metrics.items()}
-  result = training.TrainResult(plan.algo, plan.env_name, config, hp, state, metrics, S,
-                              plan.env, plan.env_params, plan.spec)
-  return result, best, plan
+  return like
 
 
 def evaluate_run(out: str, episodes: int = 100, seed: int = 0) -> dict:

@@ -8,17 +8,19 @@ Only traced hyperparameters (the algorithm's `HParams`) vary inside one program;
 a swept static field (`Config`: network width, num_envs, ...) splits the sweep into
 one program per static setting ("groups", reported). Every run is reproducible
 from its config and seed alone: seed s gets `PRNGKey(s)` in every config.
+
+The loop here is short: the batch layout is `layout.py`, the run directory (config,
+resume, best/) `rundir.py`, the learning curves `curves.py`, the best states
+`best.py`, and one batch's compiled programs `execute.py`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-import json
-import math
-import os
 import time
 import warnings
-from typing import Any, Optional, Sequence, Union
+from typing import Any, NamedTuple, Optional, Sequence, Union
 
 import jax
 import jax.numpy as jnp
@@ -30,125 +32,15 @@ from jaxrl import cache as compile_cache_mod
 from jaxrl import algorithms, training
 from jaxrl.checkpoint import Checkpoints
 from jaxrl.devices import select_devices
-from jaxrl.sweeps import execute, metrics as mlog, space as space_mod, summary as summ
+from jaxrl.sweeps import execute, layout, metrics as mlog, rundir, summary as summ
+from jaxrl.sweeps.best import BestStates, train_result
+from jaxrl.sweeps.curves import Curves
+from jaxrl.sweeps.plan import Plan, make_plan
+from jaxrl.sweeps.report import Report, intro
 
+__all__ = ["METRICS_VIA", "Plan", "SweepResult", "make_plan", "select_devices", "sweep"]
 
 METRICS_VIA = ("return", "callback")
-LAYOUT_FILE = "layout.json"
-
-
-@dataclasses.dataclass
-class Plan:
-  """A validated sweep, resolved down to each config's static and traced settings."""
-  algo: str
-  env_name: str
-  env_kwargs: dict
-  spec: Any
-  env: Any
-  env_params: Any
-  seeds: list
-  space: dict
-  num_samples: Optional[int]
-  sample_seed: int
-  total_steps: Optional[int]
-  fixed: dict
-  configs: list            # swept values per config
-  settings: list           # every setting per config (defaults, fixed, swept)
-  statics: list            # Config per config
-  hparams: list            # HParams per config
-  groups: list             # [(Config, [config indices])]
-
-  @property
-  def swept(self) -> list:
-    return list(self.space)
-
-  @property
-  def static_swept(self) -> list:
-    names = set(algorithms.field_names(self.spec.config_cls))
-    return [k for k in self.space if k in names]
-
-  def labels(self) -> list:
-    return [f"c{i}" + ("" if not c else " " + ", ".join(f"{k}={summ._fmt(v)}"
-                                                        for k, v in c.items()))
-            for i, c in enumerate(self.configs)]
-
-  def resolved(self) -> dict:
-    """What defines the computation, as JSON (the run directory's config.json)."""
-    return {"algo": self.algo, "env": self.env_name, "env_kwargs": self.env_kwargs,
-            "seeds": self.seeds, "space": space_mod.to_json(self.space),
-            "num_samples": self.num_samples, "sample_seed": self.sample_seed,
-            "total_steps": self.total_steps, "fixed": _jsonable(self.fixed),
-            "configs": _jsonable(self.configs),
-            "settings": [_jsonable(s) for s in self.settings],
-            "groups": [idx for _, idx in self.groups]}
-
-
-def _jsonable(x: Any) -> Any:
-  if isinstance(x, dict):
-    return {k: _jsonable(v) for k, v in x.items()}
-  if isinstance(x, (list, tuple)):
-    return [_jsonable(v) for v in x]
-  if isinstance(x, (np.integer,)):
-    return int(x)
-  if isinstance(x, (np.floating,)):
-    return float(x)
-  return x
-
-
-def make_plan(algo: str, env: Union[str, tuple], space: Optional[dict] = None, *,
-              seeds: Union[int, Sequence[int]] = 3, total_steps: Optional[int] = None,
-              num_samples: Optional[int] = None, sample_seed: int = 0,
-              env_kwargs: Optional[dict] = None, **fixed: Any) -> Plan:
-  """Validates a sweep eagerly (names, types, ranges of every config) -> Plan."""
-  checks.one_of(algo, "algorithm", algorithms.ALGORITHMS)
-  spec = algorithms.ALGORITHMS[algo]
-  space = dict(space or {})
-  seeds = _seed_list(seeds)
-  checks.int_at_least(sample_seed, "sample_seed", 0)
-  known = algorithms.field_names(spec.config_cls) + algorithms.field_names(spec.hparams_cls)
-  for name in list(space) + list(fixed):
-    if name not in known:
-      where = "space" if name in space else "setting"
-      raise ValueError(f"unknown {where} {name!r} for {algo}{checks.suggest(name, known)}")
-  both = sorted(set(space) & set(fixed))
-  if both:
-    raise ValueError(f"{both} given both in the space and as fixed settings")
-  if "total_steps" in space:
-    raise ValueError("total_steps cannot be swept (it fixes the learning-curve x axis)")
-  env_name, env_obj, params = algorithms.resolve_env(env, env_kwargs)
-  configs = space_mod.expand(space, num_samples, sample_seed)
-  base = {**spec.defaults(env_name), **fixed}
-  if total_steps is not None:
-    base["total_steps"] = total_steps
-  settings, statics, hps, groups = [], [], [], {}
-  for i, c in enumerate(configs):
-    s = {**base, **c}
-    try:
-      config, hp = algorithms.split_settings(spec, s)
-      spec.validate(config, hp, env_obj, params)
-    except (ValueError, TypeError) as e:
-      label = ", ".join(f"{k}={v!r}" for k, v in c.items())
-      raise type(e)(f"config {i} ({label}): {e}" if c else str(e)) from None
-    settings.append({**{f.name: getattr(config, f.name)
-                        for f in dataclasses.fields(config)},
-                     **{f.name: getattr(hp, f.name) for f in dataclasses.fields(hp)}})
-    statics.append(config)
-    hps.append(hp)
-    groups.setdefault(config, []).append(i)
-  return Plan(algo, env_name, dict(env_kwargs or {}), spec, env_obj, params, seeds,
-              space, num_samples, sample_seed, total_steps, dict(fixed), configs,
-              settings, statics,
-              hps, list(groups.items()))
-
-
-def _seed_list(seeds) -> list:
-  if isinstance(seeds, (list, tuple)):
-    out = [checks.int_at_least(s, "seed", 0) for s in seeds]
-    if not out or len(set(out)) != len(out):
-      raise ValueError(f"seeds must be a non-empty list of distinct integers, got {seeds}")
-    return out
-  n = checks.int_at_least(seeds, "seeds", 1)
-  return list(range(n))
 
 
 @dataclasses.dataclass
@@ -173,7 +65,7 @@ class SweepResult:
   compile_s: float
   run_s: float
   devices: int
-  batches: list
+  batches: list            # [layout.Batch(group, runs, size)]
   plots: list = dataclasses.field(default_factory=list)
 
   @property
@@ -189,7 +81,19 @@ class SweepResult:
     return summ.table(self.ranking, self.plan.swept)
 
 
-def sweep(algo: str, env: Union[str, tuple], space: Optional[dict] = None, *,
+class RunOptions(NamedTuple):
+  """How a plan is run (none of it changes the results)."""
+  out: Optional[str]
+  resume: bool
+  max_parallel: Optional[int]
+  checkpoint_every: int
+  tensorboard: bool
+  progress: bool
+  metrics_via: str
+
+
+def sweep(algo: Union[str, Plan], env: Union[str, tuple, None] = None,
+          space: Optional[dict] = None, *,
           seeds: Union[int, Sequence[int]] = 3, total_steps: Optional[int] = None,
           num_samples: Optional[int] = None, sample_seed: int = 0,
           env_kwargs: Optional[dict] = None, out: Optional[str] = None,
@@ -201,7 +105,8 @@ def sweep(algo: str, env: Union[str, tuple], space: Optional[dict] = None, *,
   static settings allow, sharded over `devices`.
 
   Args:
-    algo, env: as for `jaxrl.train`.
+    algo, env: as for `jaxrl.train`; or `algo` a `Plan` (from `make_plan`) and the
+      sweep's own arguments (env to env_kwargs, **fixed) left out.
     space: name -> list (grid) or `Uniform`/`LogUniform`/`Choice` (random search).
     seeds: number of seeds (0..n-1) or a list of seeds; the same in every config.
     total_steps: env steps per run.
@@ -224,396 +129,271 @@ def sweep(algo: str, env: Union[str, tuple], space: Optional[dict] = None, *,
       `jaxrl.cache.default_dir()`), or None to leave it off.
     **fixed: settings shared by every config.
   """
-  plan = make_plan(algo, env, space, seeds=seeds, total_steps=total_steps,
-                   num_samples=num_samples, sample_seed=sample_seed,
-                   env_kwargs=env_kwargs, **fixed)
+  if isinstance(algo, Plan):
+    _no_plan_arguments(env=env, space=space, seeds=seeds, total_steps=total_steps,
+                       num_samples=num_samples, sample_seed=sample_seed,
+                       env_kwargs=env_kwargs, **fixed)
+    plan = algo
+  else:
+    plan = make_plan(algo, env, space, seeds=seeds, total_steps=total_steps,
+                     num_samples=num_samples, sample_seed=sample_seed,
+                     env_kwargs=env_kwargs, **fixed)
+  opts = _run_options(out, resume, max_parallel, checkpoint_every, tensorboard,
+                      progress, metrics_via)
+  devs = select_devices(devices)
+  compile_cache_mod.enable(compile_cache)
+  return _run(plan, opts, devs)
+
+
+_PLAN_DEFAULTS = dict(env=None, space=None, seeds=3, total_steps=None, num_samples=None,
+                      sample_seed=0, env_kwargs=None)
+
+
+def _no_plan_arguments(**given: Any) -> None:
+  """With a ready Plan, the arguments that make one must keep their defaults."""
+  named = [k for k, v in given.items()
+           if k not in _PLAN_DEFAULTS or v != _PLAN_DEFAULTS[k]]
+  if named:
+    raise TypeError(f"sweep(plan, ...) takes run options only; {named} belong to the "
+                    "plan (pass them to make_plan)")
+
+
+def _run_options(out, resume, max_parallel, checkpoint_every, tensorboard, progress,
+                 metrics_via) -> RunOptions:
+  """Checks the run options eagerly (before anything compiles or is written)."""
   checks.one_of(metrics_via, "metrics_via", METRICS_VIA)
   checkpoint_every = checks.int_at_least(checkpoint_every, "checkpoint_every", 1)
   if max_parallel is not None:
     max_parallel = checks.int_at_least(max_parallel, "max_parallel", 1)
   if resume and out is None:
     raise ValueError("resume needs the run directory `out`")
-  devs = select_devices(devices)
-  compile_cache_mod.enable(compile_cache)
-  runner = _Runner(plan, out, resume, devs, max_parallel, checkpoint_every, tensorboard,
-                   progress, metrics_via)
-  return runner.run()
+  return RunOptions(out=out, resume=resume, max_parallel=max_parallel,
+                    checkpoint_every=checkpoint_every, tensorboard=tensorboard,
+                    progress=progress, metrics_via=metrics_via)
 
 
-class _Runner:
-  """Runs a plan batch by batch, writing metrics, checkpoints and the summary."""
+# --------------------------------------------------------------------- loop
+class _Setup(NamedTuple):
+  """What stays fixed while a plan runs."""
+  plan: Plan
+  opts: RunOptions
+  devices: list
+  mesh: Any
+  writer: bool             # this process writes the run directory
+  resumed: rundir.Resumed  # where an earlier run stopped (empty: a fresh run)
 
-  def __init__(self, plan, out, resume, devices, max_parallel, checkpoint_every,
-               tensorboard, progress, metrics_via):
-    self.plan, self.out, self.resume = plan, out, resume
-    self.devices, self.max_parallel = devices, max_parallel
-    self.checkpoint_every, self.metrics_via = checkpoint_every, metrics_via
-    self.mesh = execute.make_mesh(devices)
-    self.runs_sharding = NamedSharding(self.mesh, PartitionSpec(execute.RUNS))
-    self.S = len(plan.seeds)
-    K = len(plan.configs)
-    self.labels = plan.labels()
-    self.writer = jax.process_index() == 0 and out is not None
-    self.tensorboard = tensorboard
-    self.progress_on = progress and jax.process_index() == 0
-    self.lines: dict = {}           # (config, seed_index, eval) -> metrics dict
-    self.latest: dict = {}          # (config, seed_index) -> latest eval_return
-    self.latest_step: dict = {}     # (config, seed_index) -> env steps done
-    self.diverged: set = set()
-    self.done_steps = 0
-    self.compile_s = 0.0
-    self.run_s = 0.0
-    self.batches: list = []         # [(group, [(config, seed_index)], batch_size)]
-    self.best_states: dict = {}     # candidate config -> {seed_index: state}
-    self.best_score = (-math.inf, None)
-    self.positions: dict = {}       # (group, batch) -> learning-curve points done
-    self.batch_sizes: dict = {}     # group -> runs per program, as run
-    self.K = K
 
-  # ----------------------------------------------------------------- layout
-  def _layout(self) -> list:
-    """Batches: (group, runs, batch size), runs config-major within a group."""
-    n_dev = len(self.devices)
-    layout = []
-    for g, (_, idx) in enumerate(self.plan.groups):
-      runs = [(c, s) for c in idx for s in range(self.S)]
-      cap = min(self.max_parallel or len(runs), len(runs))
-      nb = -(-len(runs) // cap)
-      size = -(-(-(-len(runs) // nb)) // n_dev) * n_dev
-      layout.append((g, runs, self.batch_sizes.get(g, size)))
-    return layout
+def _run(plan: Plan, opts: RunOptions, devices: list) -> SweepResult:
+  """Runs a plan group by group, batch by batch; writes metrics, checkpoints and
+  the summary to `opts.out`."""
+  setup = _Setup(plan, opts, devices, execute.make_mesh(devices),
+                 jax.process_index() == 0 and opts.out is not None, rundir.NOT_RESUMED)
+  setup = setup._replace(resumed=_open_out(setup))
+  curves = Curves(len(plan.seeds))
+  curves.add_lines(setup.resumed.lines, plan.seeds)
+  report = Report(plan, curves, opts.out if setup.writer else None,
+                  tensorboard=opts.tensorboard,
+                  progress=opts.progress and jax.process_index() == 0)
+  report.progress.message(intro(plan, devices))
+  best, sizes = BestStates(len(plan.seeds)), dict(setup.resumed.sizes)
+  compile_s = run_s = 0.0
+  try:
+    for group in _layout(setup, setup.resumed.sizes):
+      program, exe, seconds = _build_group(setup, group, report)
+      compile_s += seconds
+      _record_size(setup, sizes, group.index, exe.batch_size)
+      run_s += _run_group(setup, group.index, group.runs, program.num_evals, exe,
+                          report, best)
+  finally:
+    report.close()
+  return _finish(setup, curves, best, compile_s, run_s, report.batches)
 
-  def _record_batch_size(self, g: int, size: int) -> None:
-    """Batch sizes as run (after any halving), so a resume splits runs alike."""
-    self.batch_sizes[g] = size
-    if self.writer:
-      path = os.path.join(self.out, LAYOUT_FILE)
-      with open(path + ".tmp", "w", encoding="utf-8") as f:
-        json.dump({str(k): v for k, v in self.batch_sizes.items()}, f)
-      os.replace(path + ".tmp", path)
 
-  def _split(self, runs, size):
-    return [runs[i:i + size] for i in range(0, len(runs), size)]
+def _layout(setup: _Setup, sizes: dict) -> list:
+  plan = setup.plan
+  return layout.groups([idx for _, idx in plan.groups], len(plan.seeds),
+                       len(setup.devices), setup.opts.max_parallel, sizes)
 
-  # ------------------------------------------------------------------- run
-  def run(self) -> SweepResult:
-    plan = self.plan
-    self._prepare_out()
-    self.log = mlog.MetricsLog(self.out if self.writer else None,
-                               tensorboard=self.tensorboard, labels=self.labels)
-    self.group_steps = {}           # group -> exact env steps per run (once seen)
-    self.progress_total = lambda: sum(
-        self.group_steps.get(g, cfg.total_steps) * len(idx) * self.S
-        for g, (cfg, idx) in enumerate(plan.groups))
-    total = self.progress_total()
-    self.progress = mlog.Progress(total, self.labels, enabled=self.progress_on)
-    groups_note = ""
-    if len(plan.groups) > 1:
-      groups_note = (f"; static settings {plan.static_swept} vary, so "
-                     f"{len(plan.groups)} programs (one per static setting)")
-    self.progress.message(
-        f"[jaxrl] sweep {plan.algo} on {plan.env_name}: {self.K} configs x {self.S} "
-        f"seeds = {self.K * self.S} runs on {len(self.devices)} "
-        f"{self.devices[0].platform} device(s){groups_note}")
-    try:
-      for g, runs, size in self._layout():
-        self._run_group(g, runs, size)
-    finally:
-      self.progress.close()
-      self.log.close()
-    return self._finish()
 
-  def _prepare_out(self):
-    if self.out is None:
-      return
-    if self.writer:
-      os.makedirs(self.out, exist_ok=True)
-    path = os.path.join(self.out, "config.json")
-    record = {**self.plan.resolved(), "devices": len(self.devices),
-              "max_parallel": self.max_parallel, "metrics_via": self.metrics_via,
-              "checkpoint_every": self.checkpoint_every}
-    exists = os.path.exists(path)
-    _barrier("jaxrl-sweep-looked")  # every process looks before process 0 writes
-    if exists:
-      with open(path, encoding="utf-8") as f:
-        old = json.load(f)
-      if not self.resume:
-        raise ValueError(f"{self.out} already holds a run; pass resume=True (--resume) "
-                         "to continue it, or choose a new directory")
-      diff = [k for k in record if _jsonable(old.get(k)) != _jsonable(
-          json.loads(json.dumps(record[k])))]
-      if diff:
-        raise ValueError(f"cannot resume {self.out}: it holds a different sweep "
-                         f"(differs in {', '.join(diff)}); resume with the same "
-                         "settings and device count, or use a new directory")
-    elif self.resume:
-      raise ValueError(f"nothing to resume in {self.out} (no config.json)")
-    if self.writer:
-      tmp = path + ".tmp"
-      with open(tmp, "w", encoding="utf-8") as f:
-        json.dump(record, f, indent=2)
-      os.replace(tmp, path)
-    if self.resume:
-      layout = os.path.join(self.out, LAYOUT_FILE)
-      if os.path.exists(layout):
-        with open(layout, encoding="utf-8") as f:
-          self.batch_sizes = {int(k): v for k, v in json.load(f).items()}
-      self._restore_positions()
-    _barrier("jaxrl-sweep-prepared")
+def _open_out(setup: _Setup) -> rundir.Resumed:
+  """Checks and writes config.json; on resume, where each batch stopped."""
+  opts, plan = setup.opts, setup.plan
+  if opts.out is None:
+    return rundir.NOT_RESUMED
+  record = {**plan.resolved(), "devices": len(setup.devices),
+            "max_parallel": opts.max_parallel, "metrics_via": opts.metrics_via,
+            "checkpoint_every": opts.checkpoint_every}
+  rundir.open_run(opts.out, record, opts.resume, setup.writer)
+  resumed = rundir.NOT_RESUMED
+  if opts.resume:
+    resumed = rundir.resumed(opts.out, lambda sizes: _layout(setup, sizes), plan.seeds,
+                             setup.writer)
+  rundir.barrier("jaxrl-sweep-prepared")
+  return resumed
 
-  def _restore_positions(self):
-    """Where each batch stopped (its latest checkpoint), and the metrics before it."""
-    self.positions = {}
-    order = []
-    for g, runs, size in self._layout():
-      for b, batch in enumerate(self._split(runs, size)):
-        ck = Checkpoints(self._ckpt_dir(g, b))
-        self.positions[(g, b)] = ck.latest() or 0
-        ck.close()
-        order.append(((g, b), batch))
-    where = {}
-    for key, batch in order:
-      for run in batch:
-        where[run] = key
-    seed_index = {s: i for i, s in enumerate(self.plan.seeds)}
-    keep = lambda l: l["eval"] < self.positions[where[(l["config"], seed_index[l["seed"]])]]
-    lines = mlog.truncate(self.out, keep) if self.writer else [
-        l for l in mlog.read_lines(self.out) if keep(l)]
-    for l in lines:
-      self._remember(l["config"], seed_index[l["seed"]], l["eval"], l)
 
-  def _ckpt_dir(self, g, b):
-    return os.path.join(self.out, "checkpoints", f"group-{g}-batch-{b}")
+def _record_size(setup: _Setup, sizes: dict, group: int, size: int) -> None:
+  """Keeps a group's batch size as run in layout.json (before its first batch)."""
+  if setup.opts.out is None:
+    return
+  sizes[group] = size
+  if setup.writer:
+    rundir.write_layout(setup.opts.out, sizes)
 
-  def _run_group(self, g, runs, size):
-    plan = self.plan
-    config, _ = plan.groups[g]
-    program = plan.spec.make_program(config, plan.env, plan.env_params)
-    num_evals = program.num_evals
-    per_call = _divisor_at_most(num_evals, self.checkpoint_every) \
-        if self.metrics_via == "callback" else 1
-    sink = self._sink if self.metrics_via == "callback" else None
-    example = algorithms.as_leaves(plan.hparams[plan.groups[g][1][0]])
-    exe = self._compile(program, example, size, per_call, sink,
-                        fixed=g in self.batch_sizes)
-    if self.out is not None:
-      self._record_batch_size(g, exe.batch_size)
-    for b, batch in enumerate(self._split(runs, exe.batch_size)):
-      tag = len(self.batches)
-      self.batches.append((g, batch, exe.batch_size))
-      self._run_batch(g, b, tag, batch, exe, num_evals)
 
-  def _compile(self, program, example, size, per_call, sink, fixed):
-    budget = None if (self.max_parallel or fixed) else execute.memory_budget(self.devices)
-    n_dev = len(self.devices)
-    while True:
-      exe = execute.build(program, example, self.mesh, size, evals_per_call=per_call,
-                          sink=sink)
-      self.compile_s += exe.compile_s
-      fits = budget is None or exe.memory_bytes is None or exe.memory_bytes <= budget
-      if fits or size <= n_dev:
-        break
-      self.progress.message(f"[jaxrl] {size} runs need ~{exe.memory_bytes / 2**30:.1f} "
-                            f"GiB > budget {budget / 2**30:.1f} GiB: halving the batch")
-      size = max(n_dev, (size // 2 // n_dev) * n_dev)
-    self.progress.message(f"[jaxrl] compiled {size} runs per program in "
-                          f"{exe.compile_s:.1f} s (tracing and lowering {exe.lower_s:.1f} "
-                          f"s, XLA {exe.xla_s:.1f} s)")
-    return exe
+def _build_group(setup: _Setup, group: layout.Group, report: Report):
+  """(program, Executables, compile seconds) of one group's batches."""
+  plan, opts = setup.plan, setup.opts
+  config, configs = plan.groups[group.index]
+  program = plan.spec.make_program(config, plan.env, plan.env_params)
+  callback = opts.metrics_via == "callback"
+  per_call = layout.divisor_at_most(program.num_evals, opts.checkpoint_every) \
+      if callback else 1
+  example = algorithms.as_leaves(plan.hparams[configs[0]])
+  # A resumed group keeps the batch size it ran with, whatever the memory now.
+  budget = None if (opts.max_parallel or group.index in setup.resumed.sizes) \
+      else execute.memory_budget(setup.devices)
+  exe, seconds = _compile(setup, program, example, group.size, per_call,
+                          report if callback else None, budget, report.progress)
+  return program, exe, seconds
 
-  def _inputs(self, batch, size):
-    plan = self.plan
-    padded = batch + [batch[-1]] * (size - len(batch))
-    keys = np.stack([np.asarray(jax.random.PRNGKey(plan.seeds[s])) for _, s in padded])
-    hps = jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]),
-                       *[algorithms.as_leaves(plan.hparams[c]) for c, _ in padded])
-    sh = self.runs_sharding
-    return (execute.global_array(keys, sh),
-            jax.tree.map(lambda x: execute.global_array(x, sh), hps))
 
-  def _run_batch(self, g, b, tag, batch, exe, num_evals):
-    keys, hps = self._inputs(batch, exe.batch_size)
-    ck = Checkpoints(self._ckpt_dir(g, b)) if self.out is not None else None
-    try:
-      states = self._train_batch(tag, batch, exe, num_evals, keys, hps, ck,
-                                 self.positions.get((g, b), 0) if self.resume else 0)
-    finally:
-      # Also when a run stops early (an error, an interrupt): the manager's
+def _compile(setup: _Setup, program, example, size: int, per_call: int, sink,
+             budget: Optional[int], progress: mlog.Progress):
+  """(Executables, compile seconds): halves the batch until XLA's memory estimate
+  fits `budget` (None: no limit) or one run per device is left."""
+  n_dev = len(setup.devices)
+  seconds = 0.0
+  while True:
+    exe = execute.build(program, example, setup.mesh, size, evals_per_call=per_call,
+                        sink=sink)
+    seconds += exe.compile_s
+    fits = budget is None or exe.memory_bytes is None or exe.memory_bytes <= budget
+    if fits or size <= n_dev:
+      break
+    progress.message(f"[jaxrl] {size} runs need ~{exe.memory_bytes / 2**30:.1f} "
+                     f"GiB > budget {budget / 2**30:.1f} GiB: halving the batch")
+    size = layout.halve(size, n_dev)
+  progress.message(f"[jaxrl] compiled {size} runs per program in "
+                   f"{exe.compile_s:.1f} s (tracing and lowering {exe.lower_s:.1f} "
+                   f"s, XLA {exe.xla_s:.1f} s)")
+  return exe, seconds
+
+
+def _run_group(setup: _Setup, g: int, runs: list, num_evals: int, exe,
+               report: Report, best: BestStates) -> float:
+  """Runs a group's batches; returns the seconds spent running them."""
+  seconds = 0.0
+  for b, batch in enumerate(layout.split(runs, exe.batch_size)):
+    tag = len(report.batches)
+    report.batches.append(layout.Batch(g, batch, exe.batch_size))
+    out = setup.opts.out
+    with (Checkpoints(rundir.checkpoint_dir(out, g, b)) if out is not None
+          else contextlib.nullcontext()) as ck:
+      # Closed also when a run stops early (an error, an interrupt): the manager's
       # threads and files are released now, not whenever it is collected.
-      if ck is not None:
-        ck.close()
-    self._keep_best(batch, execute.host_copy(states))
+      states, t = _train_batch(setup, exe, num_evals, tag, batch, ck,
+                               setup.resumed.positions.get((g, b), 0), report)
+    seconds += t
+    best.add(batch, execute.host_copy(states), report.curves.score)
+  return seconds
 
-  def _train_batch(self, tag, batch, exe, num_evals, keys, hps, ck, start):
-    if start:
-      states, _ = ck.restore(start, exe.state_shapes)
-      self.progress.message(f"[jaxrl] batch {tag}: resumed at learning-curve point "
+
+def _train_batch(setup: _Setup, exe, num_evals: int, tag: int, batch: list,
+                 ck: Optional[Checkpoints], start: int, report: Report):
+  """(final states, seconds): one batch from point `start` (its checkpoint) on."""
+  keys, hps = _inputs(setup, batch, exe.batch_size)
+  if start:
+    states, _ = ck.restore(start, exe.state_shapes)
+    report.progress.message(f"[jaxrl] batch {tag}: resumed at learning-curve point "
                             f"{start}/{num_evals}")
+  else:
+    states = exe.init(keys, hps)
+  report.progress.start(report.curves.steps_done())
+  every = setup.opts.checkpoint_every
+  t0 = time.perf_counter()
+  for c in range(start, num_evals, exe.evals_per_call):
+    states, m = exe.step(states, hps, jnp.int32(c), jnp.int32(tag))
+    if m != ():
+      report(tag, c, m)
     else:
-      states = exe.init(keys, hps)
-    self.done_steps = self._steps_done()
-    self.progress.start(self.done_steps)
-    t0 = time.perf_counter()
-    for c in range(start, num_evals, exe.evals_per_call):
-      states, m = exe.step(states, hps, jnp.int32(c), jnp.int32(tag))
-      if m != ():
-        self._sink(tag, c, m)
-      else:
-        jax.block_until_ready(states)
-      done = c + exe.evals_per_call
-      if ck is not None and (done % self.checkpoint_every == 0 or done == num_evals):
-        ck.save(done, states, {"batch": tag, "next_eval": done,
-                               "runs": [list(r) for r in batch]})
-    self.run_s += time.perf_counter() - t0
-    return states
-
-  def _steps_done(self) -> int:
-    return sum(self.latest_step.values())
-
-  # --------------------------------------------------------------- metrics
-  def _sink(self, tag, c, m):
-    """Host side of a chunk's metrics: [B] arrays of one batch -> lines."""
-    tag, c = int(tag), int(c)
-    g, batch, _ = self.batches[tag]
-    m = {k: np.asarray(v) for k, v in m.items()}
-    if g not in self.group_steps:  # totals round up to whole updates: now known
-      num_evals = self.plan.groups[g][0].num_evals
-      self.group_steps[g] = int(m["step"][0]) // (c + 1) * num_evals
-      self.progress.total = self.progress_total()
-    for i, (config, s) in enumerate(batch):
-      values = {k: v[i] for k, v in m.items()}
-      self._remember(config, s, c, values)
-      self.log.write(config, self.plan.seeds[s], c, values)
-      d = int(values.get("diverged_at", -1))
-      if d >= 0 and (config, s) not in self.diverged:
-        self.diverged.add((config, s))
-        self.progress.message(
-            f"[jaxrl] {self.labels[config]} seed {self.plan.seeds[s]}: loss or parameters "
-            f"became non-finite at env step {d}; its updates stopped there (last finite "
-            "parameters kept), the other runs go on")
-    self.log.flush()
-    self.progress.update(self._steps_done(), mlog.best_so_far(self.latest))
-
-  def _remember(self, config, s, c, values):
-    values = {k: v for k, v in values.items() if k not in ("config", "seed", "eval")}
-    self.lines[(config, s, c)] = values
-    v = values.get("eval_return")
-    # Points of a run arrive in order, so the latest is also the final one.
-    self.latest[(config, s)] = None if v is None else float(v)
-    self.latest_step[(config, s)] = int(values["step"])
-    if int(values.get("diverged_at", -1) if values.get("diverged_at") is not None
-           else -1) >= 0:
-      self.diverged.add((config, s))
-
-  # ------------------------------------------------------------ best states
-  def _keep_best(self, batch, states):
-    """Keeps the final states of the best complete config so far (memory: one
-    config's seeds, plus configs still waiting for seeds in a later batch)."""
-    for i, (c, s) in enumerate(batch):
-      self.best_states.setdefault(c, {})[s] = jax.tree.map(lambda x: x[i], states)
-    for c in list(self.best_states):
-      if len(self.best_states[c]) < self.S or c == self.best_score[1]:
-        continue
-      score = self._score(c)
-      if score > self.best_score[0] or self.best_score[1] is None:
-        if self.best_score[1] is not None:
-          del self.best_states[self.best_score[1]]
-        self.best_score = (score, c)
-      else:
-        del self.best_states[c]
-
-  def _score(self, c):
-    finals = [self._final(c, s) for s in range(self.S)]
-    row = summ.aggregate(finals)
-    return row["iqm"] if row["iqm"] is not None else -math.inf
-
-  def _final(self, c, s):
-    return self.latest.get((c, s))
-
-  # ---------------------------------------------------------------- finish
-  def _finish(self) -> SweepResult:
-    plan = self.plan
-    E = max(program_evals for program_evals in
-            [s.num_evals for s in plan.statics])
-    names = sorted({k for v in self.lines.values() for k in v})
-    arrays = {k: np.full((self.K, self.S, E), np.nan) for k in names}
-    for (c, s, e), v in self.lines.items():
-      for k in names:
-        x = v.get(k)
-        arrays[k][c, s, e] = np.nan if x is None else float(x)
-    steps = np.nanmax(arrays["step"], axis=1)
-    rows = []
-    for c in range(self.K):
-      finals = [self._final(c, s) for s in range(self.S)]
-      rows.append({"config": c, "settings": _jsonable(plan.configs[c]),
-                   "finals": finals, **summ.aggregate(finals, seed=c),
-                   "diverged": sum((c, s) in self.diverged for s in range(self.S))})
-    ranking = summ.rank(rows)
-    best = ranking[0]["config"]
-    best_result = self._best_result(best)
-    steps_total = self._steps_done()
-    summary = {"algo": plan.algo, "env": plan.env_name, "seeds": plan.seeds,
-               "total_steps": int(plan.statics[0].total_steps),
-               "swept": plan.swept, "configs": _jsonable(plan.configs),
-               "programs": len(plan.groups), "static_swept": plan.static_swept,
-               "ranking": ranking,
-               "best": {"config": best, "settings": _jsonable(plan.settings[best])},
-               "compile_s": self.compile_s, "run_s": self.run_s,
-               "steps_per_s": steps_total / self.run_s if self.run_s > 0 else None,
-               "devices": len(self.devices)}
-    if self.writer:
-      summary["plots"] = summ.plot(self.out, steps, arrays["eval_return"], rows,
-                                   plan.configs, plan.swept, self.labels)
-      summ.write(self.out, summary)
-    if self.out is not None:  # orbax: every process takes part in a save
-      self._save_best(best, best_result)
-    _barrier("jaxrl-sweep-finished")
-    n_div = sum(r["diverged"] for r in rows)
-    if n_div:
-      warnings.warn(training.DivergenceWarning(
-          f"{n_div} of {self.K * self.S} runs diverged (see the 'diverged' column); "
-          "their updates stopped at the first non-finite loss"), stacklevel=3)
-    return SweepResult(plan, steps, arrays, ranking, best, best_result, self.out,
-                       self.compile_s, self.run_s, len(self.devices), self.batches,
-                       summary.get("plots", []))
-
-  def _best_result(self, best):
-    plan = self.plan
-    if best not in self.best_states or len(self.best_states[best]) < self.S:
-      return None
-    per_seed = [self.best_states[best][s] for s in range(self.S)]
-    # TrainResult keeps a seed axis only with several seeds.
-    state = per_seed[0] if self.S == 1 else jax.tree.map(lambda *xs: jnp.stack(xs),
-                                                         *per_seed)
-    state = jax.tree.map(jnp.asarray, state)
-    metrics = {k: np.stack([[self.lines[(best, s, e)].get(k, np.nan)
-                             for e in range(plan.statics[best].num_evals)]
-                            for s in range(self.S)]).astype(np.float64)
-               for k in self.lines[(best, 0, 0)]}
-    if self.S == 1:
-      metrics = {k: v[0] for k, v in metrics.items()}
-    return training.TrainResult(plan.algo, plan.env_name, plan.statics[best],
-                              plan.hparams[best], state, metrics, self.S, plan.env,
-                              plan.env_params, plan.spec)
-
-  def _save_best(self, best, result):
-    if result is None:
-      return
-    ck = Checkpoints(os.path.join(self.out, "best"), max_to_keep=1)
-    # numpy (host) values: in a multi-host run orbax writes them from process 0.
-    ck.save(int(result.config.num_evals), jax.tree.map(np.asarray, result.state),
-            {"config": best, "settings": _jsonable(self.plan.settings[best]),
-             "seeds": self.plan.seeds})
-    ck.close()
+      jax.block_until_ready(states)
+    done = c + exe.evals_per_call
+    if ck is not None and (done % every == 0 or done == num_evals):
+      ck.save(done, states, {"batch": tag, "next_eval": done,
+                             "runs": [list(r) for r in batch]})
+  return states, time.perf_counter() - t0
 
 
-def _barrier(name: str) -> None:
-  """All processes of a multi-host run meet here (a no-op in one process)."""
-  if jax.process_count() > 1:
-    from jax.experimental import multihost_utils
-    multihost_utils.sync_global_devices(name)
+def _inputs(setup: _Setup, batch: list, size: int):
+  """(keys [B, 2], hparams [B]) of a batch padded to `size`, sharded on "runs"."""
+  plan = setup.plan
+  padded = layout.pad(batch, size)
+  keys = np.stack([np.asarray(jax.random.PRNGKey(plan.seeds[s])) for _, s in padded])
+  hps = jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]),
+                     *[algorithms.as_leaves(plan.hparams[c]) for c, _ in padded])
+  sh = NamedSharding(setup.mesh, PartitionSpec(execute.RUNS))
+  return (execute.global_array(keys, sh),
+          jax.tree.map(lambda x: execute.global_array(x, sh), hps))
 
 
-def _divisor_at_most(n: int, k: int) -> int:
-  """The largest divisor of n that is <= k (chunks per program call)."""
-  return max(d for d in range(1, min(n, k) + 1) if n % d == 0)
+# ------------------------------------------------------------------- finish
+def _finish(setup: _Setup, curves: Curves, best: BestStates, compile_s: float,
+            run_s: float, batches: list) -> SweepResult:
+  """Ranks the configs, writes the summary, plots and best/, returns the result."""
+  plan, out = setup.plan, setup.opts.out
+  K = len(plan.configs)
+  arrays = curves.table(range(K), max(s.num_evals for s in plan.statics))
+  steps = np.nanmax(arrays["step"], axis=1)
+  rows = [{"config": c, "settings": rundir.jsonable(plan.configs[c]),
+           "finals": curves.finals(c), **summ.aggregate(curves.finals(c), seed=c),
+           "diverged": curves.num_diverged(c)} for c in range(K)]
+  ranking = summ.rank(rows)
+  b = ranking[0]["config"]
+  best_result = _best_result(plan, b, best, curves)
+  summary = _summary(setup, ranking, b, compile_s, run_s, curves.steps_done())
+  if setup.writer:
+    summary["plots"] = summ.plot(out, steps, arrays["eval_return"], rows,
+                                 plan.configs, plan.swept, plan.labels())
+    summ.write(out, summary)
+  if out is not None and best_result is not None:  # orbax: every process saves
+    rundir.save_best(out, int(best_result.config.num_evals), best_result.state,
+                     {"config": b, "settings": rundir.jsonable(plan.settings[b]),
+                      "seeds": plan.seeds})
+  rundir.barrier("jaxrl-sweep-finished")
+  _warn_diverged(sum(r["diverged"] for r in rows), K * len(plan.seeds))
+  return SweepResult(plan=plan, steps=steps, metrics=arrays, ranking=ranking, best=b,
+                     best_result=best_result, out=out, compile_s=compile_s,
+                     run_s=run_s, devices=len(setup.devices), batches=batches,
+                     plots=summary.get("plots", []))
+
+
+def _best_result(plan: Plan, b: int, best: BestStates, curves: Curves):
+  """Config b's TrainResult over all seeds, or None when its states were not kept."""
+  state = best.stacked(b)
+  if state is None:
+    return None
+  return train_result(plan, b, state, curves.of_config(b, plan.statics[b].num_evals))
+
+
+def _summary(setup: _Setup, ranking: list, b: int, compile_s: float, run_s: float,
+             steps_total: int) -> dict:
+  """summary.json's record (plots added where they are drawn)."""
+  plan = setup.plan
+  return {"algo": plan.algo, "env": plan.env_name, "seeds": plan.seeds,
+          "total_steps": int(plan.statics[0].total_steps),
+          "swept": plan.swept, "configs": rundir.jsonable(plan.configs),
+          "programs": len(plan.groups), "static_swept": plan.static_swept,
+          "ranking": ranking,
+          "best": {"config": b, "settings": rundir.jsonable(plan.settings[b])},
+          "compile_s": compile_s, "run_s": run_s,
+          "steps_per_s": steps_total / run_s if run_s > 0 else None,
+          "devices": len(setup.devices)}
+
+
+def _warn_diverged(n_div: int, n_runs: int) -> None:
+  if n_div:
+    # stacklevel: the line in `sweep` (_warn_diverged <- _finish <- _run <- sweep).
+    warnings.warn(training.DivergenceWarning(
+        f"{n_div} of {n_runs} runs diverged (see the 'diverged' column); "
+        "their updates stopped at the first non-finite loss"), stacklevel=4)

@@ -1,0 +1,68 @@
+"""Host side of a running sweep's metrics: curves, metric lines and progress."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from jaxrl.sweeps import metrics as mlog
+from jaxrl.sweeps.curves import Curves
+
+
+class Report:
+  """Takes one chunk's metrics of one batch (from a step's return or io_callback)
+  into the curves, metrics.jsonl/TensorBoard and the progress line."""
+
+  def __init__(self, plan, curves: Curves, out: Optional[str], *, tensorboard: bool,
+               progress: bool):
+    """out: where metrics.jsonl goes (None: only this process's memory)."""
+    self.plan, self.curves, self.labels = plan, curves, plan.labels()
+    self.batches: list = []         # [layout.Batch], indexed by a program's tag
+    self.group_steps: dict = {}     # group -> exact env steps per run (once seen)
+    self.log = mlog.MetricsLog(out, tensorboard=tensorboard, labels=self.labels)
+    self.progress = mlog.Progress(self.total(), self.labels, enabled=progress)
+
+  def total(self) -> int:
+    """Env steps of the whole sweep (exact for the groups seen so far)."""
+    S = len(self.plan.seeds)
+    return sum(self.group_steps.get(g, cfg.total_steps) * len(idx) * S
+               for g, (cfg, idx) in enumerate(self.plan.groups))
+
+  def __call__(self, tag, c, m: dict) -> None:
+    """Point c of batch `tag`: m, name -> [B] (padding last)."""
+    tag, c = int(tag), int(c)
+    batch = self.batches[tag]
+    m = {k: np.asarray(v) for k, v in m.items()}
+    if batch.group not in self.group_steps:  # totals round up to whole updates
+      num_evals = self.plan.groups[batch.group][0].num_evals
+      self.group_steps[batch.group] = int(m["step"][0]) // (c + 1) * num_evals
+      self.progress.total = self.total()
+    for i, (config, s) in enumerate(batch.runs):
+      values = {k: v[i] for k, v in m.items()}
+      self.curves.add(config, s, c, values)
+      self.log.write(config, self.plan.seeds[s], c, values)
+      d = int(values.get("diverged_at", -1))
+      if d >= 0 and (config, s) not in self.curves.diverged:
+        self.progress.message(
+            f"[jaxrl] {self.labels[config]} seed {self.plan.seeds[s]}: loss or "
+            f"parameters became non-finite at env step {d}; its updates stopped there "
+            "(last finite parameters kept), the other runs go on")
+    self.log.flush()
+    self.progress.update(self.curves.steps_done(), mlog.best_so_far(self.curves.latest))
+
+  def close(self) -> None:
+    self.progress.close()
+    self.log.close()
+
+
+def intro(plan, devices: list) -> str:
+  """The sweep's first progress line: runs, devices and programs."""
+  K, S = len(plan.configs), len(plan.seeds)
+  groups_note = ""
+  if len(plan.groups) > 1:
+    groups_note = (f"; static settings {plan.static_swept} vary, so "
+                   f"{len(plan.groups)} programs (one per static setting)")
+  return (f"[jaxrl] sweep {plan.algo} on {plan.env_name}: {K} configs x {S} "
+          f"seeds = {K * S} runs on {len(devices)} "
+          f"{devices[0].platform} device(s){groups_note}")
