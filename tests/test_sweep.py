@@ -339,7 +339,9 @@ def test_resume_after_the_batch_was_halved(tmp_path, monkeypatch):
   # resumed run splits its runs the same way, whatever the memory then.
   import jaxrl.sweeps.execute as execute
   monkeypatch.setattr(execute, "memory_budget", lambda devices: 1)  # nothing fits
-  kw = dict(QL, seeds=2)
+  # One device, whatever an earlier test in this process made of the CPU (the CLI's
+  # --cpu-devices auto splits it in two, and halving stops at one run per device).
+  kw = dict(QL, seeds=2, devices=1)
   full = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.3]},
                      out=str(tmp_path / "full"), **kw)
   assert [len(b) for _, b, _ in full.batches] == [1, 1, 1, 1]

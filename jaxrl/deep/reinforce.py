@@ -72,11 +72,12 @@ class HParams:
   log_std_init: Any = 0.0
 
 
-# Continuous control (Brax): found with `jaxrl sweep`
-# (jaxrl/sweeps/tuning/reinforce_brax.toml).
-_BRAX = {"total_steps": 1_000_000, "num_envs": 64, "num_steps": 64,
-         "normalize_obs": True, "normalize_advantages": True, "lr": 3e-4,
-         "log_std_init": -0.5}
+# Continuous control (Brax), found with `jaxrl sweep`: benchmarks/tuning/
+# reinforce_brax.toml (lr x log_std_init, 300k steps) then reinforce_brax_2.toml,
+# where lr 3e-3, log_std_init -1 ended at 1000 on 3 of 3 seeds after 600k steps.
+_BRAX = {"total_steps": 600_000, "num_envs": 64, "num_steps": 64,
+         "normalize_obs": True, "normalize_advantages": True, "lr": 3e-3,
+         "log_std_init": -1.0}
 
 
 def defaults(env_name: str) -> dict:

@@ -40,10 +40,11 @@ class Report:
       self.progress.total = self.total()
     for i, (config, s) in enumerate(batch.runs):
       values = {k: v[i] for k, v in m.items()}
+      d = int(values.get("diverged_at", -1))
+      newly_diverged = d >= 0 and (config, s) not in self.curves.diverged
       self.curves.add(config, s, c, values)
       self.log.write(config, self.plan.seeds[s], c, values)
-      d = int(values.get("diverged_at", -1))
-      if d >= 0 and (config, s) not in self.curves.diverged:
+      if newly_diverged:
         self.progress.message(
             f"[jaxrl] {self.labels[config]} seed {self.plan.seeds[s]}: loss or "
             f"parameters became non-finite at env step {d}; its updates stopped there "
