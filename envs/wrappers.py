@@ -14,7 +14,6 @@ from typing import Any, NamedTuple, Optional
 import chex
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from envs import checks
 from envs.core import Environment, Step

@@ -1,6 +1,5 @@
 """Known-value tests of the deep learners' pieces (derivations in comments)."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest

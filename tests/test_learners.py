@@ -176,3 +176,12 @@ def test_box_actions_and_bad_input():
                     num_evals=2, eval_episodes=2)
   a = res.policy(np.zeros(3, np.float32))
   assert a.shape == (1,) and -2.0 <= float(a[0]) <= 2.0
+
+
+def test_reinforce_brax_inverted_pendulum_defaults_learn():
+  # The tuned Brax defaults (64 envs x 64-step rollouts, lr 3e-3, log_std_init -1,
+  # normalised observations and advantages): the tuning sweep's 3 seeds were at
+  # 1000 from 400k steps on; the test allows 400k of the 600k budget.
+  res = jaxrl.train("reinforce", "brax/inverted_pendulum", seed=0, total_steps=400_000,
+                    num_evals=4)
+  assert res.metrics["eval_return"].max() >= 900, res.metrics["eval_return"]

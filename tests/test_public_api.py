@@ -30,6 +30,5 @@ def test_sweep_surface():
   for kw in ("seeds", "total_steps", "out", "resume", "devices"):
     assert params[kw].kind is inspect.Parameter.KEYWORD_ONLY
   assert any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
-  from jaxrl.program import Program
   for algo, spec in jaxrl.ALGORITHMS.items():
     assert callable(spec.make_program) and callable(spec.make_train), algo

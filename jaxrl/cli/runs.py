@@ -7,11 +7,8 @@ config's final states, all seeds). `jaxrl train` is a sweep of one config.
 
 from __future__ import annotations
 
-import argparse
 import datetime
-import json
 import os
-import sys
 
 from jaxrl.cli import solve
 

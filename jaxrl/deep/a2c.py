@@ -23,8 +23,13 @@ from jaxrl.deep import common
 from jaxrl.deep import policy as pol
 from jaxrl.deep import ppo
 from jaxrl.deep import rollout as ro
-from jaxrl.deep.common import TrainState, learned, make_policy
+from jaxrl.deep.common import TrainState
 from jaxrl.program import Program
+
+
+# Read by jaxrl.algorithms.from_module: the shared policy-gradient versions.
+learned = common.learned
+make_policy = common.make_policy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,10 +60,13 @@ class HParams:
   log_std_init: Any = 0.0
 
 
-# Continuous control (Brax): found with `jaxrl sweep` (jaxrl/sweeps/tuning/a2c_brax.toml).
+# Continuous control (Brax), found with `jaxrl sweep`: benchmarks/tuning/a2c_brax.toml
+# (lr x log_std_init), a2c_brax_2.toml (lr x gae_lambda) and a2c_brax_3.toml
+# (annealed lr over 1M steps), each over 2-3 seeds; see the README for how far
+# they hold.
 _BRAX = {"total_steps": 1_000_000, "num_envs": 64, "num_steps": 16,
-         "normalize_obs": True, "normalize_advantages": True, "ent_coef": 0.0,
-         "lr": 3e-4, "gae_lambda": 0.95, "log_std_init": -0.5}
+         "normalize_obs": True, "normalize_advantages": True, "anneal_lr": True,
+         "ent_coef": 0.0, "lr": 6e-3, "gae_lambda": 0.95, "log_std_init": -0.5}
 
 
 def defaults(env_name: str) -> dict:
@@ -93,19 +101,11 @@ def a2c_loss(ac: ro.ActorCritic, config: Config, p: Any, data: ppo.Batch, hp: HP
 def update(ac: ro.ActorCritic, config: Config, num_updates: int, hp: HParams,
            state: TrainState) -> tuple[TrainState, dict]:
   """Rollout, advantages, one gradient step, guard: one A2C update."""
-  carry, traj = ro.rollout(ac, state.params, ro.Carry(state.obs, state.env_state,
-                                                      state.key), config.num_steps)
+  carry, traj = common.rollout(ac, state, config.num_steps)
   adv, target = ppo.advantages(ac, state.params, traj, hp)
   data = ppo.flatten(traj, adv, target)
-  (loss, (pg, vl, ent)), grads = jax.value_and_grad(
-      lambda q: a2c_loss(ac, config, q, data, hp), has_aux=True)(state.params)
-  lr = common.annealed_lr(hp, config.anneal_lr, state.update, num_updates)
-  opt = common.clipped_adam_direction(hp)
-  p, opt_state = common.apply_lr(opt, grads, state.opt_state, state.params, lr)
-  new = common.guarded(state, loss, p, opt_state, carry,
-                       config.num_envs * config.num_steps)
-  return new, {"loss": loss, "policy_loss": pg, "value_loss": vl, "entropy": ent,
-               **common.rollout_stats(traj)}
+  return common.gradient_step(config, num_updates, hp, state, carry, traj,
+                              lambda q: a2c_loss(ac, config, q, data, hp))
 
 
 def make_program(config: Config, env, params) -> Program:

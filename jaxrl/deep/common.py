@@ -125,6 +125,27 @@ def guarded(state: TrainState, loss: chex.Array, params: Any, opt_state: Any,
                     diverged_at)
 
 
+def rollout(ac: ro.ActorCritic, state: TrainState,
+            num_steps: int) -> tuple[ro.Carry, ro.Transition]:
+  """The rollout of `num_steps` from where `state`'s envs are, under its policy."""
+  return ro.rollout(ac, state.params, ro.Carry(state.obs, state.env_state, state.key),
+                    num_steps)
+
+
+def gradient_step(config: Any, num_updates: int, hp: Any, state: TrainState,
+                  carry: ro.Carry, traj: ro.Transition,
+                  loss: Callable) -> tuple[TrainState, dict]:
+  """One clipped-Adam step on `loss(params) -> (total, (pg, vl, ent))` after a
+  rollout (A2C, REINFORCE), guarded; (new state, this update's stats)."""
+  (total, (pg, vl, ent)), grads = jax.value_and_grad(loss, has_aux=True)(state.params)
+  lr = annealed_lr(hp, config.anneal_lr, state.update, num_updates)
+  p, opt_state = apply_lr(clipped_adam_direction(hp), grads, state.opt_state,
+                          state.params, lr)
+  new = guarded(state, total, p, opt_state, carry, config.num_envs * config.num_steps)
+  return new, {"loss": total, "policy_loss": pg, "value_loss": vl, "entropy": ent,
+               **rollout_stats(traj)}
+
+
 def rollout_stats(traj: ro.Transition) -> dict:
   """Episode totals of one rollout, summed over a chunk by `chunk_metrics`."""
   return {"return_sum": traj.episode_return.sum(), "episodes": traj.episode_done.sum()}

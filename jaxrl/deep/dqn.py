@@ -28,12 +28,16 @@ from jaxrl import schedules
 from jaxrl.actions import epsilon_greedy, greedy
 from jaxrl.deep import common, replay
 from jaxrl.deep import networks as nets
-from jaxrl.deep.common import learned, no_defaults as defaults
 from jaxrl.deep.guard import guard_update
 from jaxrl.evaluation import evaluate_policy
 from jaxrl.program import Program
 
 LOSSES = ("huber", "mse")
+
+
+# Read by jaxrl.algorithms.from_module.
+learned = common.learned
+defaults = common.no_defaults
 
 
 @dataclasses.dataclass(frozen=True)

@@ -22,9 +22,14 @@ from flax import struct
 from jaxrl.deep import common
 from jaxrl.deep import policy as pol
 from jaxrl.deep import rollout as ro
-from jaxrl.deep.common import TrainState, learned, make_policy
+from jaxrl.deep.common import TrainState
 from jaxrl.deep.gae import gae
 from jaxrl.program import Program
+
+
+# Read by jaxrl.algorithms.from_module: the shared policy-gradient versions.
+learned = common.learned
+make_policy = common.make_policy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -169,8 +174,7 @@ def update_epochs(ac, config, opt, hp, lr, p, opt_state, data: Batch, key):
 def update(ac: ro.ActorCritic, config: Config, num_updates: int, hp: HParams,
            state: TrainState) -> tuple[TrainState, dict]:
   """Rollout, advantages, epochs of minibatch steps, guard: one PPO update."""
-  carry, traj = ro.rollout(ac, state.params, ro.Carry(state.obs, state.env_state,
-                                                      state.key), config.num_steps)
+  carry, traj = common.rollout(ac, state, config.num_steps)
   adv, target = advantages(ac, state.params, traj, hp)
   key, k_epochs = jax.random.split(carry.key)
   lr = common.annealed_lr(hp, config.anneal_lr, state.update, num_updates)

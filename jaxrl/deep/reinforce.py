@@ -37,10 +37,15 @@ from jaxrl.deep import common
 from jaxrl.deep import policy as pol
 from jaxrl.deep import ppo
 from jaxrl.deep import rollout as ro
-from jaxrl.deep.common import TrainState, learned, make_policy
+from jaxrl.deep.common import TrainState
 from jaxrl.program import Program
 
 BASELINES = ("none", "mean", "value")
+
+
+# Read by jaxrl.algorithms.from_module: the shared policy-gradient versions.
+learned = common.learned
+make_policy = common.make_policy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -189,18 +194,10 @@ def loss_fn(ac: ro.ActorCritic, config: Config, p: Any, traj: ro.Transition,
 def update(ac: ro.ActorCritic, config: Config, num_updates: int, hp: HParams,
            state: TrainState) -> tuple[TrainState, dict]:
   """Rollout, Monte-Carlo returns, one gradient step, guard: one REINFORCE update."""
-  carry, traj = ro.rollout(ac, state.params, ro.Carry(state.obs, state.env_state,
-                                                      state.key), config.num_steps)
+  carry, traj = common.rollout(ac, state, config.num_steps)
   g = returns(traj, ro.next_values(ac, state.params, traj), hp.gamma)
-  (loss, (pg, vl, ent)), grads = jax.value_and_grad(
-      lambda q: loss_fn(ac, config, q, traj, g, hp), has_aux=True)(state.params)
-  lr = common.annealed_lr(hp, config.anneal_lr, state.update, num_updates)
-  p, opt_state = common.apply_lr(common.clipped_adam_direction(hp), grads,
-                                 state.opt_state, state.params, lr)
-  new = common.guarded(state, loss, p, opt_state, carry,
-                       config.num_envs * config.num_steps)
-  return new, {"loss": loss, "policy_loss": pg, "value_loss": vl, "entropy": ent,
-               **common.rollout_stats(traj)}
+  return common.gradient_step(config, num_updates, hp, state, carry, traj,
+                              lambda q: loss_fn(ac, config, q, traj, g, hp))
 
 
 def make_program(config: Config, env, params) -> Program:

@@ -1,6 +1,6 @@
 """Exact dynamic programming over (batched) tabular MDPs."""
 
-from jaxrl.planning.bellman import greedy
+from jaxrl.actions import greedy
 from jaxrl.planning.finite_horizon import finite_horizon
 from jaxrl.planning.policy_iteration import policy_evaluation, policy_iteration
 from jaxrl.planning.result import DPResult

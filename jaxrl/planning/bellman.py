@@ -12,7 +12,6 @@ import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
 from envs import TabularMDP
-from jaxrl.actions import greedy
 from jaxrl.devices import select_devices
 
 # Bytes of model one chunk of vmapped MDPs may hold: well inside one core's L2, so a

@@ -10,7 +10,8 @@ import jax.numpy as jnp
 
 from envs import TabularMDP, checks
 from jaxrl.planning import _checks
-from jaxrl.planning.bellman import default_chunk, greedy, map_mdps, mdp_mesh
+from jaxrl.actions import greedy
+from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh
 from jaxrl.planning.result import DPResult
 
 

@@ -10,7 +10,8 @@ import jax.numpy as jnp
 
 from envs import TabularMDP, checks
 from jaxrl.planning import _checks
-from jaxrl.planning.bellman import default_chunk, greedy, map_mdps, mdp_mesh, policy_table
+from jaxrl.actions import greedy
+from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh, policy_table
 from jaxrl.planning.result import DPResult
 from jaxrl.planning.value_iteration import _iterate
 

@@ -21,7 +21,6 @@ this module.
 from __future__ import annotations
 
 import os
-from typing import Any
 
 from envs import checks
 from jaxrl.sweeps import space as space_mod
