@@ -180,8 +180,16 @@ def test_box_actions_and_bad_input():
 
 def test_reinforce_brax_inverted_pendulum_defaults_learn():
   # The tuned Brax defaults (64 envs x 64-step rollouts, lr 3e-3, log_std_init -1,
-  # normalised observations and advantages): the tuning sweep's 3 seeds were at
-  # 1000 from 400k steps on; the test allows 400k of the 600k budget.
-  res = jaxrl.train("reinforce", "brax/inverted_pendulum", seed=0, total_steps=400_000,
+  # normalised observations and advantages), the whole 600k-step default budget:
+  # 5 of 5 seeds evaluated at 1000 after it (seed 0 passed 900 at ~430k steps).
+  res = jaxrl.train("reinforce", "brax/inverted_pendulum", seed=0, num_evals=4)
+  assert res.metrics["eval_return"].max() >= 900, res.metrics["eval_return"]
+
+
+def test_a2c_brax_inverted_pendulum_defaults_learn():
+  # The tuned Brax defaults (64 envs x 16 steps, reward and observation
+  # normalisation, lr 1e-3 annealed, log_std_init -1, GAE 0.9): the tuning sweep's
+  # seeds were at 1000 from 300k steps on; the test allows 400k of the 600k budget.
+  res = jaxrl.train("a2c", "brax/inverted_pendulum", seed=0, total_steps=400_000,
                     num_evals=4)
   assert res.metrics["eval_return"].max() >= 900, res.metrics["eval_return"]

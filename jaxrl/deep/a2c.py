@@ -60,13 +60,14 @@ class HParams:
   log_std_init: Any = 0.0
 
 
-# Continuous control (Brax), found with `jaxrl sweep`: benchmarks/tuning/a2c_brax.toml
-# (lr x log_std_init), a2c_brax_2.toml (lr x gae_lambda) and a2c_brax_3.toml
-# (annealed lr over 1M steps), each over 2-3 seeds; see the README for how far
-# they hold.
-_BRAX = {"total_steps": 1_000_000, "num_envs": 64, "num_steps": 16,
-         "normalize_obs": True, "normalize_advantages": True, "anneal_lr": True,
-         "ent_coef": 0.0, "lr": 6e-3, "gae_lambda": 0.95, "log_std_init": -0.5}
+# Continuous control (Brax), found with `jaxrl sweep` in five stages
+# (benchmarks/tuning/a2c_brax*.toml, 2-3 seeds each). Stages 1-4 (normalised
+# advantages) reached 1000 and then collapsed on some seeds; stage 5, RL Zoo's
+# PyBullet recipe (reward normalisation, raw advantages, small initial std, lr
+# annealed to 0), held 1000 on every seed of every config from 300k steps on.
+_BRAX = {"total_steps": 600_000, "num_envs": 64, "num_steps": 16,
+         "normalize_obs": True, "normalize_reward": True, "anneal_lr": True,
+         "ent_coef": 0.0, "lr": 1e-3, "gae_lambda": 0.9, "log_std_init": -1.0}
 
 
 def defaults(env_name: str) -> dict:
