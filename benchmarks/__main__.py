@@ -31,6 +31,7 @@ SUITES = {
     "dp": "exact DP: batched value iteration vs pymdptoolbox, memory-bound sweeps",
     "envs": "environments: wrapped vs raw Brax stepping, tabular Q-learning",
     "learners": "deep learners: PPO vs PureJaxRL reference, Brax time to 950, curves",
+    "robots": "Brax robots: jaxrl PPO vs Brax's own PPO, wall time to a return threshold",
     "sweeps": "sweeps: K configs in one program vs K sequential runs",
 }
 
@@ -133,7 +134,7 @@ def write_report(out: str, results: dict, quick: bool, total_s: float,
 
 
 _PLOTS = {"envs": ("envs_",), "learners": ("learning_curves",), "sweeps": ("sweep_",),
-          "dp": ("dp_",)}
+          "dp": ("dp_",), "robots": ("robots_",)}
 
 
 def rebuild(args) -> int:

@@ -1,0 +1,449 @@
+"""Robots suite (issue 11): jaxrl's PPO against Brax's own PPO on a ladder of robots.
+
+    python -m benchmarks.robots --quick [--out DIR]      # inverted_pendulum, capped
+    python -m benchmarks.robots --only-rung hopper --out DIR   # one rung alone
+    python -m benchmarks.robots [--rungs a,b] [--seeds N] --out DIR   # full ladder
+    JAXRL_ROBOTS_RUNGS=hopper python -m benchmarks --only robots --out DIR
+
+Each rung is a Brax env on one backend with a return threshold (RUNGS). Both
+trainers run in this process on the same env, alternating seed by seed:
+- jaxrl: PPO with its documented defaults (`jaxrl.deep.ppo.defaults`, the settings
+  `jaxrl.train("ppo", "brax/<env>", env_kwargs={"backend": B}, seed=s)` uses), run
+  as its `Program`: init, then `num_evals` jitted chunks (the steps `jaxrl.train`
+  runs under one scan), the wall time taken after every chunk.
+- Brax: `brax.training.agents.ppo.train.train` on `brax.envs.get_environment(env,
+  backend=B)` with Brax's published hyperparameters (BRAX_PPO, each with its
+  source), the wall time taken at every `progress_fn` call.
+Times run from the start of each call, compile included. Per rung: seconds to the
+first evaluation >= threshold, the ratio jaxrl / Brax, final returns, steps/s,
+robots_<env>.png (return against wall seconds) and robots_<env>.json, rewritten
+after every run so a ladder split across sessions keeps what finished;
+robots.json gathers every rung file of the same mode found in --out.
+--quick: inverted_pendulum only, one seed, each trainer stopped at its first curve
+point past QUICK_CAP_S seconds (about 5 minutes in all). --smoke: tiny budgets
+that only check the plumbing (figures meaningless).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import os
+import sys
+import time
+import warnings
+from typing import NamedTuple, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from benchmarks import common
+from envs import checks, registry
+from jaxrl import algorithms
+
+
+class Rung(NamedTuple):
+  """One rung of the ladder: a backend, a return threshold, seeds per trainer."""
+  backend: str
+  threshold: float
+  seeds: int = 3
+
+
+# Targets to be confirmed: the thresholds are first guesses (inverted_pendulum's
+# 950 is the learners suite's; the notebook plots reacher on [-100, 5]), and spring
+# is chosen for speed where Brax accepts it (envs.registry.brax_backends: every rung
+# takes all four backends in brax 0.14.2); ant on mjx.
+RUNGS = {
+    "inverted_pendulum": Rung("spring", 950.0),
+    "inverted_double_pendulum": Rung("spring", 9000.0),
+    "reacher": Rung("spring", -5.0),
+    "hopper": Rung("spring", 1000.0),
+    "halfcheetah": Rung("spring", 2000.0),
+    "ant": Rung("mjx", 2000.0),
+}
+
+# Brax's published PPO hyperparameters. NOTEBOOK is notebooks/training.ipynb of
+# github.com/google/brax at 5294163 (2026-01-14, the newest stored); its `seed`
+# (kept in the source string) is replaced by the run's seed 0, 1, ... Keys Brax
+# does not list keep train()'s defaults (num_eval_envs=128, deterministic_eval=False,
+# clipping_epsilon=0.3, gae_lambda=0.95, max_grad_norm=None, policy/value MLPs
+# 4x32 / 5x256 swish).
+NOTEBOOK = "google/brax notebooks/training.ipynb @ 5294163 (2026-01-14)"
+_PENDULUM = dict(num_evals=20, reward_scaling=10, episode_length=1000,
+                 normalize_observations=True, action_repeat=1, unroll_length=5,
+                 num_minibatches=32, num_updates_per_batch=4, discounting=0.97,
+                 learning_rate=3e-4, entropy_cost=1e-2, num_envs=2048, batch_size=1024)
+BRAX_PPO = {
+    "inverted_pendulum": (NOTEBOOK + ", notebook seed=1",
+                          dict(num_timesteps=2_000_000, **_PENDULUM)),
+    "inverted_double_pendulum": (NOTEBOOK + ", notebook seed=1",
+                                 dict(num_timesteps=20_000_000, **_PENDULUM)),
+    "reacher": (NOTEBOOK + ", notebook seed=1", dict(
+        num_timesteps=50_000_000, num_evals=20, reward_scaling=5, episode_length=1000,
+        normalize_observations=True, action_repeat=4, unroll_length=50,
+        num_minibatches=32, num_updates_per_batch=8, discounting=0.95,
+        learning_rate=3e-4, entropy_cost=1e-3, num_envs=2048, batch_size=256,
+        max_devices_per_host=8)),  # Brax's EpisodeWrapper counts the 4 repeats:
+    # 250 decisions, the reward summed over 1000 physics steps like jaxrl's episode.
+    # The notebook trains hopper with SAC since 2022-06-17; its last PPO set is
+    # this, from the same notebook at 9d6b7ce (2022-06-08, Brax v1's hopper).
+    "hopper": ("google/brax notebooks/training.ipynb @ 9d6b7ce (2022-06-08, last "
+               "PPO set; SAC since), notebook seed=0", dict(
+                   num_timesteps=60_000_000, num_evals=20, reward_scaling=10,
+                   episode_length=1000, normalize_observations=True, action_repeat=1,
+                   unroll_length=20, num_minibatches=16, num_updates_per_batch=4,
+                   discounting=0.99, learning_rate=3e-4, entropy_cost=1e-2,
+                   num_envs=2048, batch_size=1024)),
+    "halfcheetah": (NOTEBOOK + ", notebook seed=3", dict(
+        num_timesteps=50_000_000, num_evals=20, reward_scaling=1, episode_length=1000,
+        normalize_observations=True, action_repeat=1, unroll_length=20,
+        num_minibatches=32, num_updates_per_batch=8, discounting=0.95,
+        learning_rate=3e-4, entropy_cost=1e-3, num_envs=2048, batch_size=512)),
+    # The notebook's set for ant (its backend picker defaults to positional).
+    "ant": (NOTEBOOK + ", notebook seed=1", dict(
+        num_timesteps=50_000_000, num_evals=10, reward_scaling=10, episode_length=1000,
+        normalize_observations=True, action_repeat=1, unroll_length=5,
+        num_minibatches=32, num_updates_per_batch=4, discounting=0.97,
+        learning_rate=3e-4, entropy_cost=1e-2, num_envs=4096, batch_size=2048)),
+}
+JAXRL_SOURCE = "jaxrl.deep.ppo.defaults('brax/...') (documented defaults, unchanged)"
+
+QUICK_CAP_S = 120.0
+# --smoke: a few updates each, to check JSON, report and plot come out.
+SMOKE_JAXRL = {"total_steps": 8192, "num_evals": 2}
+SMOKE_BRAX = {"num_timesteps": 10_240, "num_evals": 3, "num_envs": 64, "batch_size": 32,
+              "num_minibatches": 4, "num_eval_envs": 8}
+RUNGS_ENV = "JAXRL_ROBOTS_RUNGS"
+
+
+class _Capped(Exception):
+  """Raised from Brax's progress_fn to stop a run past its time cap."""
+
+
+def _curve() -> dict:
+  return {"step": [], "eval_return": [], "seconds": []}
+
+
+def _add(curve: dict, step, ret, t0: float) -> float:
+  """Appends one curve point stamped with the seconds since t0; returns them."""
+  curve["step"].append(int(step))
+  curve["eval_return"].append(float(ret))
+  curve["seconds"].append(time.perf_counter() - t0)
+  return curve["seconds"][-1]
+
+
+# ------------------------------------------------------------------ the two trainers
+def _jaxrl_program(env: str, backend: str, settings: dict):
+  """(Program, hparams leaves, settings used) as `jaxrl.train` builds them."""
+  spec = algorithms.ALGORITHMS["ppo"]
+  name = f"brax/{env}"
+  _, e, params = algorithms.resolve_env(name, {"backend": backend})
+  config, hp = algorithms.split_settings(spec, {**spec.defaults(name), **settings})
+  spec.validate(config, hp, e, params)
+  used = {**dataclasses.asdict(config), **dataclasses.asdict(hp)}
+  return spec.make_program(config, e, params), algorithms.as_leaves(hp), used
+
+
+def jaxrl_run(env: str, backend: str, seed: int, settings: dict,
+              cap_s: Optional[float] = None) -> dict:
+  """One jaxrl PPO run, chunk by chunk: its curve with the wall time at each point.
+
+  The key is jaxrl.train's (PRNGKey(seed)); init and chunk are jitted once each and
+  compiled before the first chunk (compile_s)."""
+  t0 = time.perf_counter()
+  program, hp, used = _jaxrl_program(env, backend, settings)
+  key = jax.random.PRNGKey(seed)
+  t_compile = time.perf_counter()
+  init, _ = common.compile_timed(jax.jit(program.init), key, hp)
+  state = init(key, hp)
+  chunk, _ = common.compile_timed(jax.jit(program.chunk), state, hp, jnp.int32(0))
+  compile_s = time.perf_counter() - t_compile
+  curve, run_s, stopped, diverged = _curve(), 0.0, None, -1
+  for c in range(program.num_evals):
+    t = time.perf_counter()
+    state, m = chunk(state, hp, jnp.int32(c))
+    m = jax.tree.map(np.asarray, m)  # blocks until the chunk is done
+    run_s += time.perf_counter() - t
+    diverged = int(m["diverged_at"])
+    if _add(curve, m["step"], m["eval_return"], t0) > (cap_s or np.inf) and (
+        c < program.num_evals - 1):
+      stopped = f"capped at {cap_s:.0f} s"
+      break
+  return {"trainer": "jaxrl", "seed": seed, "curve": curve, "compile_s": compile_s,
+          "run_s": run_s, "steps_per_s": curve["step"][-1] / run_s,
+          "total_s": time.perf_counter() - t0, "stopped": stopped,
+          "diverged_at": diverged if diverged >= 0 else None, "settings": used}
+
+
+def brax_run(env: str, backend: str, seed: int, hyper: dict,
+             cap_s: Optional[float] = None) -> dict:
+  """One run of Brax's own PPO trainer, the wall time taken at each progress_fn call.
+
+  steps_per_s is env steps over wall seconds from the second trained curve point to
+  the last, evaluation included: on jax 0.9.2 Brax compiles its training epoch (and
+  eval unroll) twice, at the first and at the second epoch (the replicated state's
+  sharding changes after the first pmap call), so the first two trained points hold
+  compiles. brax_sps is Brax's own training/sps of the last epoch (no evaluation)."""
+  # pylint: disable=import-outside-toplevel
+  from brax import envs as brax_envs
+  from brax.training.agents.ppo import train as brax_ppo
+  t0 = time.perf_counter()
+  curve, sps = _curve(), []
+
+  def progress(step, metrics):
+    if "training/sps" in metrics:
+      sps.append(float(metrics["training/sps"]))
+    if _add(curve, step, metrics["eval/episode_reward"], t0) > (cap_s or np.inf) and (
+        step < hyper["num_timesteps"]):
+      raise _Capped
+
+  stopped = None
+  with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    environment = brax_envs.get_environment(env, backend=backend)
+    try:
+      brax_ppo.train(environment=environment, progress_fn=progress, seed=seed, **hyper)
+    except _Capped:
+      stopped = f"capped at {cap_s:.0f} s"
+  s, t = curve["step"], curve["seconds"]
+  i = 2 if len(s) > 3 else 1  # s[0] is the untrained step-0 evaluation
+  steady = (s[-1] - s[i]) / (t[-1] - t[i]) if len(s) > i + 1 else None
+  return {"trainer": "brax", "seed": seed, "curve": curve, "steps_per_s": steady,
+          "brax_sps": sps[-1] if sps else None, "first_trained_point_s":
+          t[1] if len(t) > 1 else None, "total_s": time.perf_counter() - t0,
+          "stopped": stopped, "settings": hyper,
+          "warnings": sorted({f"{w.category.__name__}: {str(w.message)[:200]}"
+                              for w in caught})}
+
+
+# ------------------------------------------------------------------ one rung
+def time_to(curve: dict, threshold: float) -> tuple[Optional[int], Optional[float]]:
+  """(env steps, wall seconds) at the first curve point >= threshold, or Nones."""
+  for step, ret, sec in zip(curve["step"], curve["eval_return"], curve["seconds"]):
+    if ret >= threshold:
+      return step, sec
+  return None, None
+
+
+def summarize(runs: list[dict], threshold: float) -> dict:
+  """Medians over seeds (a seed that never reached the threshold counts as inf)."""
+  hits = [time_to(r["curve"], threshold) for r in runs]
+  secs = [t if t is not None else np.inf for _, t in hits]
+  med = float(np.median(secs)) if runs else np.inf
+  sps = [r["steps_per_s"] for r in runs if r["steps_per_s"]]
+  return {"runs": len(runs), "reached": sum(t is not None for _, t in hits),
+          "seconds_to_threshold": med if np.isfinite(med) else None,
+          "steps_to_threshold": [s for s, _ in hits],
+          "final_return": float(np.mean([r["curve"]["eval_return"][-1] for r in runs]))
+                          if runs else None,
+          "final_step": int(np.median([r["curve"]["step"][-1] for r in runs]))
+                        if runs else None,
+          "steps_per_s": float(np.median(sps)) if sps else None}
+
+
+def rung_path(out: str, env: str, tag: str, ext: str = "json") -> str:
+  return os.path.join(out, f"robots{tag}_{env}.{ext}")
+
+
+def _rung_record(env: str, rung: Rung, runs: dict, brax_source: str, complete: bool,
+                 cap_s) -> dict:
+  s = {k: summarize(v, rung.threshold) for k, v in runs.items()}
+  a, b = s["jaxrl"]["seconds_to_threshold"], s["brax"]["seconds_to_threshold"]
+  return {"env": env, "backend": rung.backend, "threshold": rung.threshold,
+          "complete": complete, "cap_s": cap_s, "brax_source": brax_source,
+          "jaxrl_source": JAXRL_SOURCE, "summary": s,
+          "ratio_jaxrl_over_brax": a / b if a is not None and b else None,
+          "date": datetime.datetime.now().isoformat(timespec="seconds"), "runs": runs}
+
+
+def run_rung(env: str, rung: Rung, out: str, tag: str, cap_s=None,
+             jaxrl_settings=None, brax_overrides=None) -> dict:
+  """Both trainers on one rung, seed by seed (order alternating), the rung's JSON
+  rewritten after every run and its plot drawn at the end."""
+  source, hyper = BRAX_PPO[env]
+  hyper = {**hyper, **(brax_overrides or {})}
+  runs = {"jaxrl": [], "brax": []}
+  for seed in range(rung.seeds):
+    order = ("jaxrl", "brax") if seed % 2 == 0 else ("brax", "jaxrl")
+    for who in order:
+      if who == "jaxrl":
+        r = jaxrl_run(env, rung.backend, seed, jaxrl_settings or {}, cap_s)
+      else:
+        r = brax_run(env, rung.backend, seed, hyper, cap_s)
+      runs[who].append(r)
+      hit = time_to(r["curve"], rung.threshold)[1]
+      print(f"  {env} {who} seed {seed}: final {r['curve']['eval_return'][-1]:.1f} at "
+            f"{r['curve']['step'][-1]:,} steps, {r['total_s']:.0f} s; to "
+            f"{rung.threshold:g}: {'-' if hit is None else f'{hit:.0f} s'}", flush=True)
+      common.write_json(rung_path(out, env, tag),
+                        _rung_record(env, rung, runs, source, False, cap_s))
+  rec = _rung_record(env, rung, runs, source, True, cap_s)
+  rec["plot"] = plot_rung(rec, rung_path(out, env, tag, "png"))
+  common.write_json(rung_path(out, env, tag), rec)
+  return rec
+
+
+def plot_rung(rec: dict, path: str) -> str:
+  """Evaluation return against wall seconds (compile included), both trainers."""
+  fig, ax = common.pyplot().subplots(figsize=(6, 3.8))
+  for who, color in (("jaxrl", "tab:blue"), ("brax", "tab:orange")):
+    for i, r in enumerate(rec["runs"][who]):
+      c = r["curve"]
+      ax.plot(c["seconds"], c["eval_return"], "o-", ms=3, color=color, alpha=0.8,
+              label=f"{who} PPO" if i == 0 else None)
+  ax.axhline(rec["threshold"], ls="--", color="gray", lw=1,
+             label=f"threshold {rec['threshold']:g}")
+  ax.set_xlim(left=0)
+  ax.set_title(f"brax/{rec['env']} ({rec['backend']})", fontsize=9)
+  ax.set_xlabel("wall seconds from the call's start (compile included)")
+  ax.set_ylabel("evaluation return")
+  ax.legend(fontsize=7)
+  return common.save_plot(fig, path)
+
+
+# ------------------------------------------------------------------ the suite
+def chosen_rungs(names: Optional[list], one: bool) -> list[str]:
+  """The rungs to run: `names`, else $JAXRL_ROBOTS_RUNGS, else all (quick: one)."""
+  if names is None and os.environ.get(RUNGS_ENV):
+    names = [n.strip() for n in os.environ[RUNGS_ENV].split(",") if n.strip()]
+  if names is None:
+    return ["inverted_pendulum"] if one else list(RUNGS)
+  for n in names:
+    checks.one_of(n, "robots rung", RUNGS)
+    checks.one_of(RUNGS[n].backend, f"backend of brax/{n}", registry.brax_backends(n))
+  return names
+
+
+def _tag(quick: bool, smoke: bool) -> str:
+  return "_smoke" if smoke else "_quick" if quick else ""
+
+
+def run(quick: bool = False, out: str = ".", rungs: Optional[list] = None,
+        seeds: Optional[int] = None, smoke: bool = False) -> dict:
+  """Runs the chosen rungs; returns every rung of this mode found in `out`."""
+  jax.config.update("jax_compilation_cache_dir", None)  # compile time is measured
+  names = chosen_rungs(rungs, quick or smoke)
+  seeds = seeds or (1 if quick or smoke else None)
+  tag, cap_s = _tag(quick, smoke), QUICK_CAP_S if quick and not smoke else None
+  for env in names:
+    rung = RUNGS[env]._replace(seeds=seeds or RUNGS[env].seeds)
+    run_rung(env, rung, out, tag, cap_s, SMOKE_JAXRL if smoke else None,
+             SMOKE_BRAX if smoke else None)
+  return {"smoke": smoke, "ran": names, "rungs": gather(out, tag)}
+
+
+def gather(out: str, tag: str) -> dict:
+  """Every rung JSON of this mode in `out` (the ladder may be run rung by rung)."""
+  found = {}
+  for env in RUNGS:
+    path = rung_path(out, env, tag)
+    if os.path.exists(path):
+      with open(path) as f:
+        found[env] = json.load(f)
+  return found
+
+
+def _fmt_s(s: dict) -> str:
+  t = s["seconds_to_threshold"]
+  return f"{t:.0f} ({s['reached']}/{s['runs']})" if t is not None else (
+      f"not reached ({s['reached']}/{s['runs']})")
+
+
+def _rung_row(rec: dict) -> dict:
+  a, b = rec["summary"]["jaxrl"], rec["summary"]["brax"]
+  ratio = rec["ratio_jaxrl_over_brax"]
+  return {"env": rec["env"], "backend": rec["backend"], "threshold": rec["threshold"],
+          "jaxrl s to thr (reached)": _fmt_s(a), "Brax s to thr (reached)": _fmt_s(b),
+          "jaxrl / Brax": f"{ratio:.2f}x" if ratio else "-",
+          "jaxrl final": a["final_return"], "Brax final": b["final_return"],
+          "jaxrl steps": a["final_step"], "Brax steps": b["final_step"],
+          "jaxrl steps/s": a["steps_per_s"], "Brax steps/s": b["steps_per_s"],
+          "run": "complete" if rec["complete"] else "PARTIAL",
+          "stopped early": ", ".join(sorted({f"{who} {r['stopped']}" for who, rs in
+                                             rec["runs"].items() for r in rs
+                                             if r["stopped"]})) or "-",
+          "date": rec["date"]}
+
+
+def report(res: dict) -> str:
+  recs = list(res["rungs"].values())
+  if not recs:
+    return "No rung has results yet."
+  rows = [_rung_row(r) for r in recs]
+  lines = (["**SMOKE TEST: tiny budgets, the figures mean nothing.**", ""]
+           if res.get("smoke") else [])
+  lines += ["### PPO on Brax robots: wall seconds to the threshold, compile included "
+            "(median over seeds; a seed that never reached it counts as infinite)",
+            common.table(rows, list(rows[0])), "",
+            "Ratio < 1: jaxrl reaches the threshold sooner. Steps/s: env steps per "
+            "wall second after compile, evaluation included (jaxrl: chunks' run time; "
+            "Brax: from its second trained curve point to its last, past its two "
+            "compiles).", "",
+            "### Settings (the first seed's; seeds are 0, 1, ...)", common.table(
+                [_settings_row(r) for r in recs], ["env", "jaxrl", "Brax"]), ""]
+  lines += _notes(recs)
+  lines += [f"Plot: {r['plot']}" for r in recs if r.get("plot")]
+  return "\n".join(lines)
+
+
+_JAXRL_SHOWN = ("total_steps", "num_envs", "num_steps", "update_epochs",
+                "num_minibatches", "num_evals", "eval_episodes", "hidden",
+                "normalize_obs", "lr", "gamma", "gae_lambda", "clip_eps", "ent_coef")
+
+
+def _settings_row(rec: dict) -> dict:
+  """Each trainer's source and the settings its first run used."""
+  fmt = lambda d: ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                            for k, v in d.items())
+  j, b = rec["runs"]["jaxrl"], rec["runs"]["brax"]
+  js = {k: j[0]["settings"][k] for k in _JAXRL_SHOWN} if j else {}
+  return {"env": rec["env"], "jaxrl": f"{rec['jaxrl_source']}: {fmt(js)}",
+          "Brax": f"{rec['brax_source']}: {fmt(b[0]['settings']) if b else ''}"}
+
+
+def _notes(recs: list) -> list:
+  caps = {r["cap_s"] for r in recs if r["cap_s"]}
+  warns = sorted({w for r in recs for b in r["runs"]["brax"] for w in b["warnings"]})
+  out = ["Evaluation differs by trainer's own protocol: jaxrl's eval_return is the "
+         "deterministic policy over eval_episodes fresh episodes; Brax's "
+         "eval/episode_reward averages num_eval_envs (128 unless Settings say) episodes "
+         "of its stochastic "
+         "policy (deterministic_eval=False). Brax also evaluates once before training "
+         "(its step-0 point)."]
+  if caps:
+    out.append(f"--quick: each trainer stopped at its first curve point past "
+               f"{', '.join(f'{c:.0f}' for c in caps)} s (final return and steps are "
+               "where it stopped).")
+  if warns:
+    out.append("Warnings while Brax's trainer ran: " + "; ".join(warns))
+  return [x for line in out for x in (line, "")]
+
+
+def _parse(argv):
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--quick", action="store_true")
+  p.add_argument("--out", default=os.path.join("benchmarks", "results", "latest"))
+  p.add_argument("--rungs", default=None, help=f"comma-separated, out of "
+                 f"{', '.join(RUNGS)} (default: ${RUNGS_ENV}, else all)")
+  p.add_argument("--only-rung", default=None, help="one rung alone")
+  p.add_argument("--seeds", type=int, default=None, help="seeds per trainer per rung")
+  p.add_argument("--smoke", action="store_true", help="tiny budgets: plumbing only")
+  args = p.parse_args(argv)
+  names = args.only_rung or args.rungs
+  args.names = [n.strip() for n in names.split(",") if n.strip()] if names else None
+  return args
+
+
+def main(argv=None) -> None:
+  args = _parse(argv)
+  res = {"suite": "robots", "quick": args.quick, "machine": common.machine(),
+         **run(args.quick, args.out, args.names, args.seeds, args.smoke)}
+  print(report(res))
+  print("wrote", common.write_json(os.path.join(args.out, "robots.json"), res))
+
+
+if __name__ == "__main__":
+  main(sys.argv[1:])
