@@ -1,6 +1,6 @@
 """The benchmark script: every suite, or the ones named, and one report.
 
-    python -m benchmarks                       # every suite, full mode
+    python -m benchmarks                       # every suite but robots, full mode
     python -m benchmarks --quick               # every suite, under 5 minutes here
     python -m benchmarks --only dp,sweeps      # some suites
     python -m benchmarks --out DIR             # default benchmarks/results/<date>-<host>
@@ -35,6 +35,10 @@ SUITES = {
     "sweeps": "sweeps: K configs in one program vs K sequential runs",
 }
 
+# The robot ladder takes hours on 2 cores (split it across sessions by rung): only
+# with --only robots.
+DEFAULT_SUITES = [name for name in SUITES if name != "robots"]
+
 
 def default_out() -> str:
   day = datetime.date.today().isoformat()
@@ -43,8 +47,9 @@ def default_out() -> str:
 
 def parse(argv=None):
   p = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.splitlines()[0])
-  p.add_argument("--only", default=",".join(SUITES),
-                 help=f"comma-separated suites out of {', '.join(SUITES)}")
+  p.add_argument("--only", default=",".join(DEFAULT_SUITES),
+                 help=f"comma-separated suites out of {', '.join(SUITES)} (default: all "
+                 f"but {', '.join(sorted(set(SUITES) - set(DEFAULT_SUITES)))})")
   p.add_argument("--quick", action="store_true",
                  help="smaller problems and fewer repetitions (< 5 min on 2 cores)")
   p.add_argument("--out", default=None, help="output folder (default: "
