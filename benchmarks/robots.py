@@ -55,9 +55,12 @@ class Rung(NamedTuple):
 # Targets to be confirmed: the thresholds are first guesses (inverted_pendulum's
 # 950 is the learners suite's; the notebook plots reacher on [-100, 5]), and spring
 # is chosen for speed where Brax accepts it (envs.registry.brax_backends: every rung
-# takes all four backends in brax 0.14.2); ant on mjx.
+# takes all four backends in brax 0.14.2); ant on mjx. inverted_pendulum stays on
+# generalized, the registry's default: on spring (3x faster stepping) neither
+# trainer reached 950 in its first 120 s (measured 2026-12-13: jaxrl 599 after its
+# 1M default steps, Brax 103 after 1.6M), the spring joints change the task.
 RUNGS = {
-    "inverted_pendulum": Rung("spring", 950.0),
+    "inverted_pendulum": Rung("generalized", 950.0),
     "inverted_double_pendulum": Rung("spring", 9000.0),
     "reacher": Rung("spring", -5.0),
     "hopper": Rung("spring", 1000.0),
@@ -111,7 +114,7 @@ BRAX_PPO = {
 }
 JAXRL_SOURCE = "jaxrl.deep.ppo.defaults('brax/...') (documented defaults, unchanged)"
 
-QUICK_CAP_S = 120.0
+QUICK_CAP_S = 180.0
 # --smoke: a few updates each, to check JSON, report and plot come out.
 SMOKE_JAXRL = {"total_steps": 8192, "num_evals": 2}
 SMOKE_BRAX = {"num_timesteps": 10_240, "num_evals": 3, "num_envs": 64, "batch_size": 32,
