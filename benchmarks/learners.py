@@ -23,6 +23,7 @@ import jax
 import numpy as np
 
 from benchmarks import common
+import jaxrl
 from jaxrl import algorithms
 
 REFERENCE = os.path.join(os.path.dirname(__file__), "reference",
@@ -104,21 +105,17 @@ def curves(quick: bool) -> dict:
           "brax/inverted_pendulum": ["ppo", "a2c", "reinforce"]}
   if quick:  # every Brax compile costs 20-50 s here
     runs = {"gymnax/CartPole-v1": ["ppo", "dqn"]}
-  budgets = {"gymnax/CartPole-v1": {"ppo": 500_000, "a2c": 500_000, "reinforce": 1_000_000,
+  # Brax: every learner with its documented Brax defaults and budget (None).
+  budgets = {"gymnax/CartPole-v1": {"ppo": 500_000, "a2c": 500_000, "reinforce": 500_000,
                                     "dqn": 500_000},
-             "brax/inverted_pendulum": {"ppo": 400_000, "a2c": 400_000,
-                                        "reinforce": 400_000}}
+             "brax/inverted_pendulum": {"ppo": 400_000, "a2c": None, "reinforce": None}}
   out = {}
   for env_name, algos in runs.items():
     for algo in algos:
-      steps = budgets[env_name][algo] // (8 if quick else 1)
-      extra = {}
-      if env_name.startswith("brax") and algo != "ppo":
-        extra = {"normalize_obs": True, "num_evals": 8}
-      if env_name.startswith("brax") and algo == "reinforce":
-        extra["num_envs"] = 8
+      steps = budgets[env_name][algo]
+      steps = steps // (8 if quick else 1) if steps else None
       t0 = time.perf_counter()
-      res = algorithms.train(algo, env_name, seed=0, total_steps=steps, **extra)
+      res = jaxrl.train(algo, env_name, seed=0, total_steps=steps)
       out[f"{env_name}:{algo}"] = {"step": res.metrics["step"].tolist(),
                                    "eval_return": res.metrics["eval_return"].tolist(),
                                    "seconds": time.perf_counter() - t0}
