@@ -248,6 +248,9 @@ class TabularMDP:
     _check_finite(R, "R", batch)
     gamma = np.broadcast_to(_check_gamma(gamma, batch), batch)
     dtype = jnp.asarray(np.zeros((), R.dtype)).dtype  # float32 unless x64 is on
+    _check_fits(R, "R", batch, dtype)
+    if model.get("R_next") is not None:
+      _check_fits(model["R_next"], "R", batch, dtype)
     model = {k: (v if k == "next_states" or v is None else jnp.asarray(v, dtype))
              for k, v in model.items()}
     return cls(R=jnp.asarray(R, dtype), gamma=jnp.asarray(gamma, dtype),
@@ -300,6 +303,17 @@ def _check_finite(x: np.ndarray, name: str, batch: tuple) -> None:
     idx = tuple(np.argwhere(bad)[0])
     raise ValueError(f"{name}{_where(idx, batch, ('x', 'u', 'y'))} = {x[idx]} is "
                      f"not finite")
+
+
+def _check_fits(x: np.ndarray, name: str, batch: tuple, dtype: Any) -> None:
+  """Rejects entries that the model's dtype would turn into inf."""
+  largest = float(np.finfo(dtype).max)
+  bad = np.abs(x) > largest
+  if bad.any():
+    idx = tuple(np.argwhere(bad)[0])
+    raise ValueError(f"{name}{_where(idx, batch, ('x', 'u', 'y'))} = {x[idx]:g} does "
+                     f"not fit in {np.dtype(dtype).name} (|{name}| <= {largest:.4g}); "
+                     "rescale the rewards or enable jax_enable_x64")
 
 
 def row_sum_tolerance(dtype: np.dtype, n: int) -> float:

@@ -157,3 +157,20 @@ def test_bad_terminal_and_initial():
     TabularMDP.from_dense(P, R, 0.9, terminal=np.array([0, 1]))
   with pytest.raises(ValueError, match="initial"):
     TabularMDP.from_dense(P, R, 0.9, initial=np.array([0.5, 0.6]))
+
+
+@pytest.mark.parametrize("R_shape", ["expected", "per_successor"])
+def test_rewards_must_fit_in_float32(R_shape):
+  # 1e39 is finite in float64 but inf in float32 (max 3.4e38): it used to pass
+  # the check and let value iteration report convergence with V = inf.
+  P, R = _two_state()
+  if R_shape == "per_successor":
+    R = np.repeat(R[..., None], 2, axis=-1)
+  R[0, 1] = 1e39
+  with pytest.raises(ValueError, match=r"R\[x=0, u=1.*\] = 1e\+39 does not fit in "
+                     r"float32"):
+    TabularMDP.from_dense(P, R, 0.9)
+  with pytest.raises(ValueError, match="does not fit in float32"):
+    TabularMDP.from_sparse(np.array([[[0, 1], [0, 1]], [[0, 1], [0, 1]]]), P, R, 0.9)
+  R[0, 1] = 3e38  # fits
+  assert float(TabularMDP.from_dense(P, R, 0.9).R[0, 1]) == pytest.approx(3e38)

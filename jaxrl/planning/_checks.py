@@ -11,26 +11,36 @@ from envs.mdp import check_probabilities
 
 
 def mdp(m: Any, *, discounted: bool) -> TabularMDP:
-  """Checks `m` is a TabularMDP; with `discounted`, that gamma < 1.
+  """Checks `m` is a TabularMDP with gamma in [0, 1]; with `discounted`, that
+  gamma < 1 or the MDP has terminal states.
 
   gamma = 1 is accepted for infinite-horizon solvers only on MDPs with terminal
   states (episodic, stochastic-shortest-path problems such as Sutton & Barto's
-  Example 4.1), where values stay finite under proper policies.
+  Example 4.1), where values stay finite under proper policies. The range is
+  checked always, as `replace(gamma=...)` bypasses the constructors' check; a
+  traced gamma (a caller's vmap) cannot be read and passes.
   """
   if not isinstance(m, TabularMDP):
     raise TypeError(f"expected an envs.TabularMDP, got {type(m).__name__}; build one "
                     "with TabularMDP.from_dense/from_sparse or envs.tabular")
-  if discounted and checks.is_concrete((m.gamma, m.terminal)):
-    gamma = np.asarray(m.gamma)
+  if not checks.is_concrete((m.gamma, m.terminal)):
+    return m
+  gamma = np.asarray(m.gamma, np.float64)
+  _first_bad(gamma, ~((gamma >= 0) & (gamma <= 1)), "[0, 1]", "")
+  if discounted:
     episodic = np.asarray(m.terminal).any(axis=-1)
-    bad = (gamma >= 1) & ~episodic
-    if bad.any():
-      idx = np.argwhere(bad)[0] if bad.ndim else ()
-      where = f" (MDP {tuple(int(i) for i in idx)} of the batch)" if bad.ndim else ""
-      raise ValueError(f"gamma must lie in [0, 1) for an infinite-horizon solver, got "
-                       f"{float(gamma[tuple(idx)])}{where}; gamma = 1 needs terminal "
-                       "states (or use finite_horizon)")
+    _first_bad(gamma, (gamma >= 1) & ~episodic, "[0, 1) for an infinite-horizon solver",
+               "; gamma = 1 needs terminal states (or use finite_horizon)")
   return m
+
+
+def _first_bad(gamma: np.ndarray, bad: np.ndarray, interval: str, hint: str) -> None:
+  """Raises naming the first gamma (and its batch index) flagged by `bad`."""
+  if not bad.any():
+    return
+  idx = tuple(np.argwhere(bad)[0]) if bad.ndim else ()
+  where = f" (MDP {tuple(int(i) for i in idx)} of the batch)" if bad.ndim else ""
+  raise ValueError(f"gamma must lie in {interval}, got {float(gamma[idx])}{where}{hint}")
 
 
 def tol_iters(tol: Any, max_iters: Any) -> tuple[Any, int]:

@@ -32,7 +32,7 @@ def finite_horizon(mdp: TabularMDP, horizon: int, *, terminal_values: Any = None
   Returns:
     DPResult with V [..., N+1, S] (V[..., k, :] = J_k, V[..., N, :] = g_N),
     Q [..., N, S, A], policy [..., N, S] (mu_k, lowest index on ties),
-    iterations = N, residual 0, converged True.
+    iterations = N, residual 0, converged (True unless a value overflowed).
   """
   _checks.mdp(mdp, discounted=False)
   horizon = checks.int_at_least(horizon, "horizon", 1)
@@ -59,5 +59,7 @@ def _finite_horizon(mdp, terminal_values, horizon, chunk, mesh):
     _, (V, Q, pol) = jax.lax.scan(stage, g, None, length=horizon, reverse=True)
     V = jnp.concatenate([V, g[None]], axis=0)
     n = jnp.int32(horizon)
-    return DPResult(V, Q, pol, n, jnp.zeros((), m.R.dtype), jnp.bool_(True))
+    # Finite rewards can still overflow float32 over a long horizon.
+    ok = jnp.all(jnp.isfinite(V)) & jnp.all(jnp.isfinite(Q))
+    return DPResult(V, Q, pol, n, jnp.zeros((), m.R.dtype), ok)
   return map_mdps(solve, mdp, terminal_values, chunk_size=chunk, mesh=mesh)

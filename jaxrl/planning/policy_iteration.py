@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 
 from envs import TabularMDP, checks
-from jaxrl.planning import _checks
+from jaxrl.planning import _checks, proper
 from jaxrl.actions import greedy
 from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh, policy_table
 from jaxrl.planning.result import DPResult
@@ -27,9 +27,17 @@ def policy_evaluation(mdp: TabularMDP, policy: Any, *, method: str = "exact",
 
   Lecture notes, eq. (3.7) and Algorithm 2 (policy evaluation).
 
+  With gamma = 1 (episodic MDPs) V^pi is the expected total reward until a
+  terminal state, defined where pi terminates with probability 1. Where it may
+  never terminate (an improper policy, e.g. always "up" in Sutton & Barto's
+  Example 4.1), V is -inf, the stochastic-shortest-path convention (exact when
+  every cycle avoiding the terminal states costs), Q is -inf on the actions that
+  lead there, and converged is False: never NaN. Both methods find those states
+  by graph search before solving, so the iterative one does not sweep to
+  max_iters on them.
+
   Args:
-    mdp: single or batched TabularMDP (gamma < 1, or = 1 with terminal states
-      under a proper policy).
+    mdp: single or batched TabularMDP (gamma < 1, or = 1 with terminal states).
     policy: deterministic actions, int [..., S] or [S], or probabilities
       pi(u|x), float [..., S, A] or [S, A] (rows sum to 1). Unbatched policies
       are shared by every MDP of a batch.
@@ -40,7 +48,8 @@ def policy_evaluation(mdp: TabularMDP, policy: Any, *, method: str = "exact",
   Returns:
     DPResult with V^pi [..., S], Q^pi [..., S, A], the policy as given
     (broadcast to the batch), iterations (1 for exact), residual (exact: the
-    Bellman residual |T_pi V - V|_inf of the solution), converged.
+    Bellman residual |T_pi V - V|_inf of the solution, over the states where
+    V is finite), converged (implies every V finite).
   """
   _checks.mdp(mdp, discounted=True)
   checks.one_of(method, "method", METHODS)
@@ -60,10 +69,17 @@ def policy_iteration(mdp: TabularMDP, *, max_iters: int = 1_000,
                      chunk_size: Optional[int] = None, devices: Any = None) -> DPResult:
   """Policy iteration: evaluate, then improve greedily, until the policy is stable.
 
-  Lecture notes, Algorithm 3. Starts from the policy "always action 0". The
-  improvement keeps an action that ties (within the greedy tie tolerance) with the
-  best one, so the loop cannot cycle between equally good policies; the returned
-  policy is the greedy one of the final values (lowest index on ties).
+  Lecture notes, Algorithm 3. Starts from a proper policy (`proper.proper_policy`:
+  one that reaches a terminal state with probability 1 from every state where
+  some policy does; "always action 0" on MDPs without terminal states), as
+  policy iteration needs with gamma = 1 (Bertsekas, Vol. II, ch. 2): an
+  improper start makes I - P_pi singular. The improvement keeps an action that
+  ties (within the greedy tie tolerance) with the best one, so the loop cannot
+  cycle between equally good policies and a proper policy stays proper (a
+  zero-reward cycle, such as bumping a wall in FrozenLake, never strictly
+  improves). The returned policy is that stable policy: greedy on the final
+  values, keeping the loop's action on ties (a lowest-index greedy policy can
+  loop forever where such a cycle ties with the way out).
 
   Args:
     mdp: single or batched TabularMDP.
@@ -73,7 +89,8 @@ def policy_iteration(mdp: TabularMDP, *, max_iters: int = 1_000,
     chunk_size, devices: as in `value_iteration`.
   Returns:
     DPResult; iterations counts improvement steps, residual the number of states
-    whose action could still improve (0 when converged).
+    whose action could still improve (0 when converged). With gamma = 1, states
+    from which no policy terminates get V = -inf and converged is False.
   """
   _checks.mdp(mdp, discounted=True)
   max_iters = checks.int_at_least(max_iters, "max_iters", 1)
@@ -87,14 +104,30 @@ def policy_iteration(mdp: TabularMDP, *, max_iters: int = 1_000,
 
 
 def _evaluate(m: TabularMDP, pi, tol, max_iters, method):
-  """V^pi for one MDP and a policy table pi [S, A]: (iterations, V, residual, ok)."""
+  """V^pi for one MDP and a policy table pi [S, A]: (iterations, V, residual, ok).
+
+  Only the states where pi terminates almost surely (all of them when gamma < 1)
+  are solved; they never reach the others, which are set to -inf (`proper`).
+  The residual is taken over the solved states; ok needs every state solved.
+  """
+  solved = proper.proper_states(m, pi)
   R_pi = jnp.sum(pi * m.R, axis=-1)
 
   def backup(V):
-    return jnp.sum(pi * m.q_values(V), axis=-1)
+    return jnp.where(solved, jnp.sum(pi * m.q_values(V), axis=-1), 0.0)
 
   if method == "iterative":
-    return _iterate(backup, jnp.zeros_like(R_pi), tol, max_iters)
+    i, V, res, ok = _iterate(backup, jnp.zeros_like(R_pi), tol, max_iters)
+  else:
+    i, V = jnp.int32(1), _solve(m, pi, R_pi, m.terminal | ~solved)
+    res = jnp.max(jnp.abs(backup(V) - V))
+    ok = jnp.isfinite(res)
+  ok = ok & jnp.all(solved) & jnp.all(jnp.isfinite(V))
+  return i, jnp.where(solved, V, -jnp.inf), res, ok
+
+
+def _solve(m: TabularMDP, pi, R_pi, fixed):
+  """Solves (I - gamma P_pi) V = R_pi with V = 0 on the `fixed` states [S]."""
   S = m.num_states
   if m.is_sparse:
     rows = jnp.broadcast_to(jnp.arange(S)[:, None, None], m.next_states.shape)
@@ -102,11 +135,10 @@ def _evaluate(m: TabularMDP, pi, tol, max_iters, method):
   else:
     P_pi = jnp.einsum("xu,xuy->xy", pi, m.P)
   eye = jnp.eye(S, dtype=m.R.dtype)
-  # Terminal rows become V(x) = 0: (I - P_pi) is singular there when gamma = 1.
-  A = jnp.where(m.terminal[:, None], eye, eye - m.gamma * P_pi)
-  V = jnp.linalg.solve(A, jnp.where(m.terminal, 0.0, R_pi))
-  res = jnp.max(jnp.abs(backup(V) - V))
-  return jnp.int32(1), V, res, jnp.isfinite(res)
+  # Terminal rows (and those of improper states, which solved states never reach)
+  # become V(x) = 0: (I - P_pi) is singular there when gamma = 1.
+  A = jnp.where(fixed[:, None], eye, eye - m.gamma * P_pi)
+  return jnp.linalg.solve(A, jnp.where(fixed, 0.0, R_pi))
 
 
 @functools.partial(jax.jit, static_argnames=("method", "chunk", "mesh"))
@@ -114,7 +146,7 @@ def _policy_evaluation(mdp, policy, tol, max_iters, method, chunk, mesh):
   def solve(m, pol):
     pi = policy_table(pol, m.num_actions, m.R.dtype)
     i, V, res, ok = _evaluate(m, pi, tol, max_iters, method)
-    return DPResult(V, m.q_values(V), pol, i, res, ok)
+    return DPResult(V, proper.q_values(m, V), pol, i, res, ok)
   return map_mdps(solve, mdp, policy, chunk_size=chunk, mesh=mesh)
 
 
@@ -128,12 +160,14 @@ def _policy_iteration(mdp, max_iters, eval_tol, eval_max_iters, method, chunk, m
                        eval_max_iters, method)[1]
 
     def improve(pol, V):
-      Q = m.q_values(V)
+      Q = proper.q_values(m, V)
       best = greedy(Q)
       q_best = jnp.take_along_axis(Q, best[:, None], -1)[:, 0]
       q_pol = jnp.take_along_axis(Q, pol[:, None], -1)[:, 0]
-      # Same tolerance as `greedy`: an action that ties with the best is kept.
-      tie = 16 * jnp.finfo(Q.dtype).eps * (1 + jnp.abs(q_best))
+      # Same tolerance as `greedy`: an action that ties with the best is kept, so
+      # a proper policy stays proper (a free cycle never strictly improves).
+      tie = jnp.where(jnp.isfinite(q_best),
+                      16 * jnp.finfo(Q.dtype).eps * (1 + jnp.abs(q_best)), 0.0)
       better = q_best > q_pol + tie
       return jnp.where(better, best, pol), jnp.sum(better), Q
 
@@ -146,9 +180,10 @@ def _policy_iteration(mdp, max_iters, eval_tol, eval_max_iters, method, chunk, m
       new, changes, _ = improve(pol, V)
       return i + 1, new, value(new), changes
 
-    pol0 = jnp.zeros(m.num_states, jnp.int32)
+    pol0 = proper.proper_policy(m)
     init = (jnp.int32(0), pol0, value(pol0), jnp.int32(1))
     i, pol, V, _ = jax.lax.while_loop(cond, body, init)
-    _, changes, Q = improve(pol, V)
-    return DPResult(V, Q, greedy(Q), i, changes.astype(m.R.dtype), changes == 0)
+    new, changes, Q = improve(pol, V)
+    ok = (changes == 0) & jnp.all(jnp.isfinite(V))
+    return DPResult(V, Q, new, i, changes.astype(m.R.dtype), ok)
   return map_mdps(solve, mdp, chunk_size=chunk, mesh=mesh)

@@ -37,7 +37,9 @@ def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_0
       its share of the MDPs (results are the same, up to float rounding).
   Returns:
     DPResult: V [..., S] (the last iterate), Q [..., S, A] (one backup of V),
-    greedy policy [..., S] (lowest index on ties), iterations, residual, converged.
+    greedy policy [..., S] (lowest index on ties), iterations, residual, converged
+    (True only with finite values: with gamma = 1 and a state from which no
+    policy terminates, the values drift without bound and it stays False).
   """
   _checks.mdp(mdp, discounted=True)
   tol, max_iters = _checks.tol_iters(tol, max_iters)
@@ -72,7 +74,7 @@ def _iterate(backup, x0, tol, max_iters):
   The threshold is floored at a few float-epsilons of the values' magnitude: below
   that the change is rounding noise (float32 values near 17 cannot move by less
   than 2e-6), and waiting for it would run to max_iters.
-  Returns (iterations, x, residual, converged).
+  Returns (iterations, x, residual, converged); converged implies x is finite.
   """
   def cond(carry):
     i, x, res = carry
@@ -85,7 +87,9 @@ def _iterate(backup, x0, tol, max_iters):
 
   init = (jnp.int32(0), x0, jnp.asarray(jnp.inf, x0.dtype))
   i, x, res = jax.lax.while_loop(cond, body, init)
-  return i, x, res, res <= jnp.maximum(tol, rounding_floor(x))
+  # An overflow to inf also stops the loop (its floor is inf): not convergence.
+  ok = (res <= jnp.maximum(tol, rounding_floor(x))) & jnp.all(jnp.isfinite(x))
+  return i, x, res, ok
 
 
 @functools.partial(jax.jit, static_argnames=("chunk", "mesh"))

@@ -1,0 +1,109 @@
+"""Proper policies of episodic (gamma = 1) MDPs: which states a policy brings to a
+terminal state, and a proper policy to start policy iteration from.
+
+With gamma = 1 (a stochastic shortest path problem, Bertsekas, Dynamic Programming
+and Optimal Control, Vol. II, ch. 2; Sutton & Barto's Example 4.1) a policy is
+proper from x when it reaches a terminal state from x with probability 1. Only
+there is V^pi(x) the solution of (I - P_pi) V = R_pi: an improper policy (e.g.
+"up" bouncing off the top row) makes that system singular. Following the SSP
+convention, a state from which the policy may never terminate is worth -inf
+(exact when every cycle that avoids the terminal states costs, as in Example 4.1).
+
+All functions here are written for one unbatched MDP (see `bellman.map_mdps`);
+"reaches" means along transitions of positive probability.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import chex
+import jax
+import jax.numpy as jnp
+
+from envs import TabularMDP
+
+
+def _least_fixed_point(step: Callable, start: chex.Array) -> chex.Array:
+  """The smallest bool set s [S] with s = start | step(s) (at most S rounds)."""
+  def cond(carry):
+    return carry[1]
+
+  def body(carry):
+    s, _ = carry
+    new = s | step(s)
+    return new, jnp.any(new != s)
+
+  return jax.lax.while_loop(cond, body, (start, jnp.bool_(True)))[0]
+
+
+def _hits(m: TabularMDP, s: chex.Array) -> chex.Array:
+  """hits[x, u]: action u in x reaches the set s in one step  # [S, A] bool."""
+  return m.expected(s.astype(m.R.dtype)) > 0
+
+
+def proper_states(m: TabularMDP, pi: chex.Array) -> chex.Array:
+  """States from which the policy pi [S, A] terminates with probability 1  # [S].
+
+  All states when gamma < 1 (discounted values are finite under any policy).
+  A state terminates almost surely iff it cannot reach a state from which no
+  terminal state is reachable.
+  """
+  def reach(s):
+    return jnp.sum(jnp.where(pi > 0, _hits(m, s), False), axis=-1) > 0
+
+  can_end = _least_fixed_point(reach, m.terminal)
+  may_loop = _least_fixed_point(reach, ~can_end)
+  return ~may_loop | (m.gamma < 1)
+
+
+def _layers(m: TabularMDP, W: chex.Array) -> tuple[chex.Array, chex.Array]:
+  """Breadth-first layers towards the terminal states, using only actions whose
+  successors all lie in W: (states reached [S], the action that first reached a
+  lower layer [S] int32, lowest index on ties)."""
+  stays = ~_hits(m, ~W)  # [S, A]
+
+  def cond(carry):
+    return carry[2]
+
+  def body(carry):
+    reached, act, _ = carry
+    hits = stays & _hits(m, reached)
+    new = ~reached & jnp.any(hits, axis=-1)
+    act = jnp.where(new, jnp.argmax(hits, axis=-1).astype(jnp.int32), act)
+    return reached | new, act, jnp.any(new)
+
+  init = (m.terminal, jnp.zeros(m.num_states, jnp.int32), jnp.bool_(True))
+  reached, act, _ = jax.lax.while_loop(cond, body, init)
+  return reached, act
+
+
+def proper_policy(m: TabularMDP) -> chex.Array:
+  """A deterministic policy [S] int32, proper from every state where one exists.
+
+  The almost-sure reachability fixpoint: W starts as all states; repeatedly keep
+  the states that reach a terminal state with positive probability using only
+  actions that never leave W. At the fixpoint, the action that steps down a
+  layer (and stays in W) reaches a terminal state within S steps with positive
+  probability from anywhere in W, so with probability 1. Outside W no policy is
+  proper; there, and on MDPs without terminal states, the action is 0.
+  """
+  def cond(carry):
+    return carry[2]
+
+  def body(carry):
+    W, _, _ = carry
+    reached, act = _layers(m, W)
+    return reached, act, jnp.any(reached != W)
+
+  init = (jnp.ones(m.num_states, bool), jnp.zeros(m.num_states, jnp.int32),
+          jnp.bool_(True))
+  return jax.lax.while_loop(cond, body, init)[1]
+
+
+def q_values(m: TabularMDP, V: chex.Array) -> chex.Array:
+  """One backup R + gamma E V(x') [S, A] where V may hold -inf (improper states):
+  -inf wherever such a state is reached, never the NaN of 0 * inf."""
+  lost = ~jnp.isfinite(V)
+  Q = m.q_values(jnp.where(lost, 0.0, V))
+  return jnp.where(_hits(m, lost), -jnp.inf, Q)
