@@ -61,6 +61,13 @@ def test_policy_iteration_deterministic_frozen_lake_gamma_one():
   assert _walk(m, np.asarray(res.policy), 0, 6)[-1] == 15
   np.testing.assert_allclose(jaxrl.policy_evaluation(m, res.policy).V, expected,
                              atol=1e-6)
+  # Value iteration's greedy policy used to be "always LEFT" (every action ties
+  # at V = 1 in S): it now picks a proper one among the tying actions.
+  for solve in (jaxrl.value_iteration, jaxrl.q_value_iteration):
+    vi = solve(m)
+    np.testing.assert_allclose(vi.V, expected, atol=1e-6)
+    assert _walk(m, np.asarray(vi.policy), 0, 6)[-1] == 15
+    assert bool(jaxrl.policy_evaluation(m, vi.policy).converged)
 
 
 def test_no_proper_policy_from_a_walled_off_cell():

@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 
 from envs import TabularMDP
+from jaxrl.actions import greedy
 
 
 def _least_fixed_point(step: Callable, start: chex.Array) -> chex.Array:
@@ -57,11 +58,12 @@ def proper_states(m: TabularMDP, pi: chex.Array) -> chex.Array:
   return ~may_loop | (m.gamma < 1)
 
 
-def _layers(m: TabularMDP, W: chex.Array) -> tuple[chex.Array, chex.Array]:
-  """Breadth-first layers towards the terminal states, using only actions whose
-  successors all lie in W: (states reached [S], the action that first reached a
-  lower layer [S] int32, lowest index on ties)."""
-  stays = ~_hits(m, ~W)  # [S, A]
+def _layers(m: TabularMDP, W: chex.Array, allowed: chex.Array
+            ) -> tuple[chex.Array, chex.Array]:
+  """Breadth-first layers towards the terminal states, using only allowed actions
+  whose successors all lie in W: (states reached [S], the action that first
+  reached a lower layer [S] int32, lowest index on ties)."""
+  stays = allowed & ~_hits(m, ~W)  # [S, A]
 
   def cond(carry):
     return carry[2]
@@ -78,27 +80,48 @@ def _layers(m: TabularMDP, W: chex.Array) -> tuple[chex.Array, chex.Array]:
   return reached, act
 
 
-def proper_policy(m: TabularMDP) -> chex.Array:
-  """A deterministic policy [S] int32, proper from every state where one exists.
+def _almost_sure(m: TabularMDP, allowed: chex.Array) -> tuple[chex.Array, chex.Array]:
+  """(W [S], act [S]): the states from which a policy using only `allowed` [S, A]
+  actions terminates with probability 1, and such a policy (0 outside W).
 
   The almost-sure reachability fixpoint: W starts as all states; repeatedly keep
   the states that reach a terminal state with positive probability using only
-  actions that never leave W. At the fixpoint, the action that steps down a
-  layer (and stays in W) reaches a terminal state within S steps with positive
-  probability from anywhere in W, so with probability 1. Outside W no policy is
-  proper; there, and on MDPs without terminal states, the action is 0.
+  allowed actions that never leave W. At the fixpoint, the action that steps
+  down a layer (and stays in W) reaches a terminal state within S steps with
+  positive probability from anywhere in W, so with probability 1.
   """
   def cond(carry):
     return carry[2]
 
   def body(carry):
     W, _, _ = carry
-    reached, act = _layers(m, W)
+    reached, act = _layers(m, W, allowed)
     return reached, act, jnp.any(reached != W)
 
   init = (jnp.ones(m.num_states, bool), jnp.zeros(m.num_states, jnp.int32),
           jnp.bool_(True))
-  return jax.lax.while_loop(cond, body, init)[1]
+  W, act, _ = jax.lax.while_loop(cond, body, init)
+  return W, act
+
+
+def proper_policy(m: TabularMDP) -> chex.Array:
+  """A deterministic policy [S] int32, proper from every state where one exists
+  (see `_almost_sure`); action 0 elsewhere and on MDPs without terminal states."""
+  return _almost_sure(m, jnp.ones(m.R.shape, bool))[1]
+
+
+def greedy_policy(m: TabularMDP, Q: chex.Array) -> chex.Array:
+  """`greedy(Q)` [S], but with gamma = 1 a proper one among the tying actions.
+
+  A lowest-index greedy policy of V* can loop forever where a free cycle ties
+  with the way out (bumping a wall in FrozenLake at gamma = 1 is worth V(x) too);
+  only a proper greedy policy attains V*. Ties are those of `greedy` (16
+  float-epsilons relative); where no proper choice ties, `greedy(Q)` is kept.
+  """
+  q_max = jnp.max(Q, axis=-1, keepdims=True)
+  ties = Q >= q_max - 16 * jnp.finfo(Q.dtype).eps * (1 + jnp.abs(q_max))
+  W, act = _almost_sure(m, ties)
+  return jnp.where((m.gamma >= 1) & W & ~m.terminal, act, greedy(Q))
 
 
 def q_values(m: TabularMDP, V: chex.Array) -> chex.Array:

@@ -9,8 +9,7 @@ import jax
 import jax.numpy as jnp
 
 from envs import TabularMDP
-from jaxrl.planning import _checks
-from jaxrl.actions import greedy
+from jaxrl.planning import _checks, proper
 from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh
 from jaxrl.planning.result import DPResult
 
@@ -37,7 +36,9 @@ def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_0
       its share of the MDPs (results are the same, up to float rounding).
   Returns:
     DPResult: V [..., S] (the last iterate), Q [..., S, A] (one backup of V),
-    greedy policy [..., S] (lowest index on ties), iterations, residual, converged
+    greedy policy [..., S] (lowest index on ties; with gamma = 1, a proper one
+    among the tying actions where one exists, see `proper.greedy_policy`),
+    iterations, residual, converged
     (True only with finite values: with gamma = 1 and a state from which no
     policy terminates, the values drift without bound and it stays False).
   """
@@ -99,7 +100,7 @@ def _value_iteration(mdp, tol, max_iters, chunk, mesh):
     i, V, res, ok = _iterate(lambda V: jnp.max(m.q_values(V), axis=-1), V0, tol,
                              max_iters)
     Q = m.q_values(V)
-    return DPResult(V, Q, greedy(Q), i, res, ok)
+    return DPResult(V, Q, proper.greedy_policy(m, Q), i, res, ok)
   return map_mdps(solve, mdp, chunk_size=chunk, mesh=mesh)
 
 
@@ -109,5 +110,5 @@ def _q_value_iteration(mdp, tol, max_iters, chunk, mesh):
     Q0 = jnp.zeros(m.R.shape, m.R.dtype)
     i, Q, res, ok = _iterate(lambda Q: m.q_values(jnp.max(Q, axis=-1)), Q0, tol,
                              max_iters)
-    return DPResult(jnp.max(Q, axis=-1), Q, greedy(Q), i, res, ok)
+    return DPResult(jnp.max(Q, axis=-1), Q, proper.greedy_policy(m, Q), i, res, ok)
   return map_mdps(solve, mdp, chunk_size=chunk, mesh=mesh)
