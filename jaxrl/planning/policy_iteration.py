@@ -60,7 +60,7 @@ def policy_evaluation(mdp: TabularMDP, policy: Any, *, method: str = "exact",
   pol = jnp.asarray(_checks.policy(policy, mdp))
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
   return _policy_evaluation(mdp, pol, jnp.asarray(tol, mdp.R.dtype), max_iters,
-                            method, chunk, mdp_mesh(devices, mdp))
+                            method, chunk, mdp_mesh(devices, mdp), proper.episodic(mdp))
 
 
 def policy_iteration(mdp: TabularMDP, *, max_iters: int = 1_000,
@@ -100,17 +100,18 @@ def policy_iteration(mdp: TabularMDP, *, max_iters: int = 1_000,
   eval_tol, eval_max_iters = _checks.tol_iters(eval_tol, eval_max_iters)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
   return _policy_iteration(mdp, max_iters, jnp.asarray(eval_tol, mdp.R.dtype),
-                           eval_max_iters, evaluation, chunk, mdp_mesh(devices, mdp))
+                           eval_max_iters, evaluation, chunk, mdp_mesh(devices, mdp),
+                           proper.episodic(mdp))
 
 
-def _evaluate(m: TabularMDP, pi, tol, max_iters, method):
+def _evaluate(m: TabularMDP, pi, tol, max_iters, method, episodic=True):
   """V^pi for one MDP and a policy table pi [S, A]: (iterations, V, residual, ok).
 
   Only the states where pi terminates almost surely (all of them when gamma < 1)
   are solved; they never reach the others, which are set to -inf (`proper`).
   The residual is taken over the solved states; ok needs every state solved.
   """
-  solved = proper.proper_states(m, pi)
+  solved = proper.proper_states(m, pi, episodic)
   R_pi = jnp.sum(pi * m.R, axis=-1)
 
   def backup(V):
@@ -141,26 +142,27 @@ def _solve(m: TabularMDP, pi, R_pi, fixed):
   return jnp.linalg.solve(A, jnp.where(fixed, 0.0, R_pi))
 
 
-@functools.partial(jax.jit, static_argnames=("method", "chunk", "mesh"))
-def _policy_evaluation(mdp, policy, tol, max_iters, method, chunk, mesh):
+@functools.partial(jax.jit, static_argnames=("method", "chunk", "mesh", "episodic"))
+def _policy_evaluation(mdp, policy, tol, max_iters, method, chunk, mesh, episodic):
   def solve(m, pol):
     pi = policy_table(pol, m.num_actions, m.R.dtype)
-    i, V, res, ok = _evaluate(m, pi, tol, max_iters, method)
-    return DPResult(V, proper.q_values(m, V), pol, i, res, ok)
+    i, V, res, ok = _evaluate(m, pi, tol, max_iters, method, episodic)
+    return DPResult(V, proper.q_values(m, V, episodic), pol, i, res, ok)
   return map_mdps(solve, mdp, policy, chunk_size=chunk, mesh=mesh)
 
 
-@functools.partial(jax.jit, static_argnames=("method", "chunk", "mesh"))
-def _policy_iteration(mdp, max_iters, eval_tol, eval_max_iters, method, chunk, mesh):
+@functools.partial(jax.jit, static_argnames=("method", "chunk", "mesh", "episodic"))
+def _policy_iteration(mdp, max_iters, eval_tol, eval_max_iters, method, chunk, mesh,
+                      episodic):
   def solve(m):
     A = m.num_actions
 
     def value(pol):
       return _evaluate(m, jax.nn.one_hot(pol, A, dtype=m.R.dtype), eval_tol,
-                       eval_max_iters, method)[1]
+                       eval_max_iters, method, episodic)[1]
 
     def improve(pol, V):
-      Q = proper.q_values(m, V)
+      Q = proper.q_values(m, V, episodic)
       best = greedy(Q)
       q_best = jnp.take_along_axis(Q, best[:, None], -1)[:, 0]
       q_pol = jnp.take_along_axis(Q, pol[:, None], -1)[:, 0]
@@ -180,7 +182,7 @@ def _policy_iteration(mdp, max_iters, eval_tol, eval_max_iters, method, chunk, m
       new, changes, _ = improve(pol, V)
       return i + 1, new, value(new), changes
 
-    pol0 = proper.proper_policy(m)
+    pol0 = proper.proper_policy(m, episodic)
     init = (jnp.int32(0), pol0, value(pol0), jnp.int32(1))
     i, pol, V, _ = jax.lax.while_loop(cond, body, init)
     new, changes, Q = improve(pol, V)

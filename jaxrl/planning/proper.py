@@ -20,9 +20,20 @@ from typing import Callable
 import chex
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from envs import TabularMDP
+from envs import TabularMDP, checks
 from jaxrl.actions import greedy
+
+
+def episodic(mdp: TabularMDP) -> bool:
+  """Eagerly, before tracing: may some MDP of the batch be undiscounted (gamma = 1)
+  with terminal states? Only then do the searches below change anything, so the
+  solvers skip them otherwise (a static flag: discounted problems compile to the
+  same program as before). True when gamma or terminal is traced."""
+  if not checks.is_concrete((mdp.gamma, mdp.terminal)):
+    return True
+  return bool(np.any(np.asarray(mdp.gamma) >= 1) and np.any(np.asarray(mdp.terminal)))
 
 
 def _least_fixed_point(step: Callable, start: chex.Array) -> chex.Array:
@@ -43,13 +54,15 @@ def _hits(m: TabularMDP, s: chex.Array) -> chex.Array:
   return m.expected(s.astype(m.R.dtype)) > 0
 
 
-def proper_states(m: TabularMDP, pi: chex.Array) -> chex.Array:
+def proper_states(m: TabularMDP, pi: chex.Array, episodic: bool = True) -> chex.Array:
   """States from which the policy pi [S, A] terminates with probability 1  # [S].
 
-  All states when gamma < 1 (discounted values are finite under any policy).
-  A state terminates almost surely iff it cannot reach a state from which no
-  terminal state is reachable.
+  All states when gamma < 1 (discounted values are finite under any policy) or
+  not `episodic`. A state terminates almost surely iff it cannot reach a state
+  from which no terminal state is reachable.
   """
+  if not episodic:
+    return jnp.ones(m.num_states, bool)
   def reach(s):
     return jnp.sum(jnp.where(pi > 0, _hits(m, s), False), axis=-1) > 0
 
@@ -104,13 +117,16 @@ def _almost_sure(m: TabularMDP, allowed: chex.Array) -> tuple[chex.Array, chex.A
   return W, act
 
 
-def proper_policy(m: TabularMDP) -> chex.Array:
+def proper_policy(m: TabularMDP, episodic: bool = True) -> chex.Array:
   """A deterministic policy [S] int32, proper from every state where one exists
-  (see `_almost_sure`); action 0 elsewhere and on MDPs without terminal states."""
+  (see `_almost_sure`); action 0 elsewhere, on MDPs without terminal states and
+  when not `episodic`."""
+  if not episodic:
+    return jnp.zeros(m.num_states, jnp.int32)
   return _almost_sure(m, jnp.ones(m.R.shape, bool))[1]
 
 
-def greedy_policy(m: TabularMDP, Q: chex.Array) -> chex.Array:
+def greedy_policy(m: TabularMDP, Q: chex.Array, episodic: bool = True) -> chex.Array:
   """`greedy(Q)` [S], but with gamma = 1 a proper one among the tying actions.
 
   A lowest-index greedy policy of V* can loop forever where a free cycle ties
@@ -118,15 +134,19 @@ def greedy_policy(m: TabularMDP, Q: chex.Array) -> chex.Array:
   only a proper greedy policy attains V*. Ties are those of `greedy` (16
   float-epsilons relative); where no proper choice ties, `greedy(Q)` is kept.
   """
+  if not episodic:
+    return greedy(Q)
   q_max = jnp.max(Q, axis=-1, keepdims=True)
   ties = Q >= q_max - 16 * jnp.finfo(Q.dtype).eps * (1 + jnp.abs(q_max))
   W, act = _almost_sure(m, ties)
   return jnp.where((m.gamma >= 1) & W & ~m.terminal, act, greedy(Q))
 
 
-def q_values(m: TabularMDP, V: chex.Array) -> chex.Array:
+def q_values(m: TabularMDP, V: chex.Array, episodic: bool = True) -> chex.Array:
   """One backup R + gamma E V(x') [S, A] where V may hold -inf (improper states):
   -inf wherever such a state is reached, never the NaN of 0 * inf."""
+  if not episodic:
+    return m.q_values(V)
   lost = ~jnp.isfinite(V)
   Q = m.q_values(jnp.where(lost, 0.0, V))
   return jnp.where(_hits(m, lost), -jnp.inf, Q)

@@ -46,7 +46,7 @@ def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_0
   tol, max_iters = _checks.tol_iters(tol, max_iters)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
   return _value_iteration(mdp, jnp.asarray(tol, mdp.R.dtype), max_iters, chunk,
-                          mdp_mesh(devices, mdp))
+                          mdp_mesh(devices, mdp), proper.episodic(mdp))
 
 
 def q_value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_000,
@@ -61,7 +61,7 @@ def q_value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10
   tol, max_iters = _checks.tol_iters(tol, max_iters)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
   return _q_value_iteration(mdp, jnp.asarray(tol, mdp.R.dtype), max_iters, chunk,
-                            mdp_mesh(devices, mdp))
+                            mdp_mesh(devices, mdp), proper.episodic(mdp))
 
 
 def rounding_floor(x):
@@ -93,22 +93,22 @@ def _iterate(backup, x0, tol, max_iters):
   return i, x, res, ok
 
 
-@functools.partial(jax.jit, static_argnames=("chunk", "mesh"))
-def _value_iteration(mdp, tol, max_iters, chunk, mesh):
+@functools.partial(jax.jit, static_argnames=("chunk", "mesh", "episodic"))
+def _value_iteration(mdp, tol, max_iters, chunk, mesh, episodic):
   def solve(m):
     V0 = jnp.zeros(m.num_states, m.R.dtype)
     i, V, res, ok = _iterate(lambda V: jnp.max(m.q_values(V), axis=-1), V0, tol,
                              max_iters)
     Q = m.q_values(V)
-    return DPResult(V, Q, proper.greedy_policy(m, Q), i, res, ok)
+    return DPResult(V, Q, proper.greedy_policy(m, Q, episodic), i, res, ok)
   return map_mdps(solve, mdp, chunk_size=chunk, mesh=mesh)
 
 
-@functools.partial(jax.jit, static_argnames=("chunk", "mesh"))
-def _q_value_iteration(mdp, tol, max_iters, chunk, mesh):
+@functools.partial(jax.jit, static_argnames=("chunk", "mesh", "episodic"))
+def _q_value_iteration(mdp, tol, max_iters, chunk, mesh, episodic):
   def solve(m):
     Q0 = jnp.zeros(m.R.shape, m.R.dtype)
     i, Q, res, ok = _iterate(lambda Q: m.q_values(jnp.max(Q, axis=-1)), Q0, tol,
                              max_iters)
-    return DPResult(jnp.max(Q, axis=-1), Q, proper.greedy_policy(m, Q), i, res, ok)
+    return DPResult(jnp.max(Q, axis=-1), Q, proper.greedy_policy(m, Q, episodic), i, res, ok)
   return map_mdps(solve, mdp, chunk_size=chunk, mesh=mesh)
