@@ -69,18 +69,12 @@ def observation_stats(env_state: Any, normalize_obs: bool) -> Optional[envs.Runn
 
 
 def make_actor_critic(env: envs.Environment, params: Any, config: Any) -> ActorCritic:
-  """From a Config with num_envs, hidden, activation, normalize_obs (and optionally
-  normalize_reward)."""
+  """From a Config with num_envs, hidden, activation, normalize_obs, normalize_reward."""
   spec = pol.policy_spec(env, params)
   net = pol.make_network(spec, config.hidden, config.activation)
   venv = training_env(env, config.num_envs, config.normalize_obs,
-                      getattr(config, "normalize_reward", False))
+                      config.normalize_reward)
   return ActorCritic(spec, net, venv, params)
-
-
-def reset(ac: ActorCritic, key: chex.PRNGKey) -> Carry:
-  obs, env_state = ac.venv.reset(key, ac.params)
-  return Carry(obs, env_state, None)
 
 
 def env_step(ac: ActorCritic, net_params: Any, carry: Carry, _=None):
