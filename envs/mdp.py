@@ -163,10 +163,19 @@ class TabularMDP:
                         probs=jnp.asarray(probs, self.R.dtype), R_next=R_next)
 
   def with_gamma(self, gamma: Any) -> "TabularMDP":
-    """A copy with another discount, checked to lie in [0, 1]."""
-    gamma = _check_gamma(gamma, self.batch_shape)
-    return self.replace(gamma=jnp.asarray(
-        np.broadcast_to(gamma, self.batch_shape), self.R.dtype))
+    """A copy with another discount, checked to lie in [0, 1].
+
+    `gamma` may be traced (``jax.vmap(lambda g: solve(mdp.with_gamma(g)))``):
+    then its shape is checked (it must broadcast to the batch shape) but its
+    range cannot be read and is not; the solvers skip their gamma check too.
+    """
+    batch = self.batch_shape
+    if not checks.is_concrete(gamma):
+      _check_broadcast(jnp.shape(gamma), batch)
+      return self.replace(gamma=jnp.broadcast_to(jnp.asarray(gamma, self.R.dtype),
+                                                 batch))
+    gamma = _check_gamma(gamma, batch)
+    return self.replace(gamma=jnp.asarray(np.broadcast_to(gamma, batch), self.R.dtype))
 
   # ---------------------------------------------------------------- builders
   @classmethod
@@ -184,7 +193,10 @@ class TabularMDP:
       meta: static description for printing.
     Raises:
       ValueError: naming the offending entry, for any malformed input.
+      TypeError: for traced inputs (see `_eager_only`).
     """
+    _eager_only("from_dense", P=P, R=R, gamma=gamma, terminal=terminal,
+                initial=initial)
     P = _float_array(P, "P")
     if P.ndim < 3:
       raise ValueError(f"P must have shape [..., S, A, S], got shape {P.shape}")
@@ -215,6 +227,8 @@ class TabularMDP:
         expected reward                                 # [..., S, A] or [..., S, A, K]
       gamma, terminal, initial, meta: as in `from_dense`.
     """
+    _eager_only("from_sparse", next_states=next_states, probs=probs, R=R, gamma=gamma,
+                terminal=terminal, initial=initial)
     probs = _float_array(probs, "probs")
     ns = np.asarray(next_states)
     if probs.ndim < 3:
@@ -277,6 +291,31 @@ def stack(mdps: Sequence[TabularMDP]) -> TabularMDP:
 
 
 # -------------------------------------------------------------------- validation
+def _eager_only(builder: str, **inputs: Any) -> None:
+  """Refuses traced inputs: the builders validate every entry with numpy.
+
+  Inside a caller's jit/vmap the values cannot be read, so an MDP cannot be
+  validated there; say what to do instead rather than fail in numpy.
+  """
+  traced = [name for name, x in inputs.items() if not checks.is_concrete(x)]
+  if traced:
+    raise TypeError(
+        f"TabularMDP.{builder} validates its inputs eagerly (with numpy) and cannot "
+        f"take traced arrays, got tracer(s) for {', '.join(traced)} (called inside "
+        "jax.jit/vmap/grad?). Build the MDP outside the transformation and pass it "
+        "in (a TabularMDP is a pytree), or inside it derive one from an already "
+        "validated MDP: mdp.with_gamma(g) for the discount, mdp.replace(R=..., P=...) "
+        "for other fields (not checked)")
+
+
+def _check_broadcast(shape: tuple, batch: tuple) -> None:
+  try:
+    np.broadcast_to(np.empty(shape, bool), batch)
+  except ValueError:
+    raise ValueError(f"gamma of shape {shape} does not broadcast to the MDP "
+                     f"batch shape {batch}") from None
+
+
 def _float_array(x: Any, name: str) -> np.ndarray:
   try:
     arr = np.asarray(x)
@@ -346,11 +385,7 @@ def check_probabilities(p: np.ndarray, name: str, batch: tuple) -> None:
 def _check_gamma(gamma: Any, batch: tuple) -> np.ndarray:
   checks.float_in_range(gamma, "gamma", 0.0, 1.0)
   g = np.asarray(gamma, dtype=np.float64)
-  try:
-    np.broadcast_to(g, batch)
-  except ValueError:
-    raise ValueError(f"gamma of shape {g.shape} does not broadcast to the MDP "
-                     f"batch shape {batch}") from None
+  _check_broadcast(g.shape, batch)
   return g
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any, Optional
 
+import jax.numpy as jnp
 import numpy as np
 
 from envs import TabularMDP, checks
@@ -52,31 +53,45 @@ def chunk(chunk_size: Optional[int]) -> Optional[int]:
   return None if chunk_size is None else checks.int_at_least(chunk_size, "chunk_size", 1)
 
 
-def batched_arg(x: Any, name: str, m: TabularMDP, event_shape: tuple) -> np.ndarray:
-  """Checks `x` has shape batch + event_shape or event_shape (then broadcast)."""
-  arr = np.asarray(x)
+def batched_arg(x: Any, name: str, m: TabularMDP, event_shape: tuple) -> Any:
+  """Checks `x` has shape batch + event_shape or event_shape (then broadcast).
+
+  A traced `x` (a caller's jit or vmap) is checked for its shape only (shapes are
+  static) and broadcast with jnp; its values cannot be read here.
+  """
   batch = m.batch_shape
-  if arr.shape not in (batch + event_shape, event_shape):
+  shape = tuple(jnp.shape(x))
+  if shape not in (batch + event_shape, event_shape):
     raise ValueError(f"{name} must have shape {batch + event_shape} or {event_shape} "
-                     f"for this MDP, got {arr.shape}")
-  return np.broadcast_to(arr, batch + event_shape)
+                     f"for this MDP, got {shape}")
+  if not checks.is_concrete(x):
+    return jnp.broadcast_to(x, batch + event_shape)
+  return np.broadcast_to(np.asarray(x), batch + event_shape)
 
 
-def policy(pi: Any, m: TabularMDP) -> np.ndarray:
-  """A deterministic int [..., S] or stochastic [..., S, A] policy, checked."""
+def policy(pi: Any, m: TabularMDP) -> Any:
+  """A deterministic int [..., S] or stochastic [..., S, A] policy, checked.
+
+  Traced policies (a caller's vmap over policies) are checked for dtype and
+  shape; their entries (actions in range, rows summing to 1) cannot be read
+  under a trace and are not checked.
+  """
   S, A = m.num_states, m.num_actions
-  arr = np.asarray(pi)
-  if arr.dtype.kind in "iu":
+  arr = pi if not checks.is_concrete(pi) else np.asarray(pi)
+  kind = np.dtype(arr.dtype).kind
+  if kind in "iu":
     arr = batched_arg(arr, "policy", m, (S,))
-    bad = (arr < 0) | (arr >= A)
-    if bad.any():
-      idx = tuple(np.argwhere(bad)[0])
-      raise ValueError(f"policy{[int(i) for i in idx]} = {int(arr[idx])} is not an action in "
-                       f"[0, {A})")
+    if checks.is_concrete(arr):
+      bad = (arr < 0) | (arr >= A)
+      if bad.any():
+        idx = tuple(np.argwhere(bad)[0])
+        raise ValueError(f"policy{[int(i) for i in idx]} = {int(arr[idx])} is not an "
+                         f"action in [0, {A})")
     return arr
-  if arr.dtype.kind == "f":
+  if kind == "f":
     arr = batched_arg(arr, "policy", m, (S, A))
-    check_probabilities(arr, "policy", m.batch_shape)
+    if checks.is_concrete(arr):
+      check_probabilities(arr, "policy", m.batch_shape)
     return arr
   raise TypeError(f"policy must be int actions [..., S] or float probabilities "
                   f"[..., S, A], got dtype {arr.dtype}")

@@ -7,6 +7,7 @@ from typing import Any, Optional
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from envs import TabularMDP, checks
 from jaxrl.planning import _checks
@@ -27,7 +28,8 @@ def finite_horizon(mdp: TabularMDP, horizon: int, *, terminal_values: Any = None
   Args:
     mdp: single or batched TabularMDP (any gamma in [0, 1]).
     horizon: N >= 1, the number of decisions k = 0..N-1.
-    terminal_values: g_N(x), [..., S] or [S]; default 0.
+    terminal_values: g_N(x), [..., S] or [S]; default 0. May be traced (a
+      caller's jit or vmap): then only its shape is checked, not finiteness.
     chunk_size, devices: as in `value_iteration`.
   Returns:
     DPResult with V [..., N+1, S] (V[..., k, :] = J_k, V[..., N, :] = g_N),
@@ -41,7 +43,8 @@ def finite_horizon(mdp: TabularMDP, horizon: int, *, terminal_values: Any = None
     g = jnp.zeros(mdp.batch_shape + (S,), mdp.R.dtype)
   else:
     g = _checks.batched_arg(terminal_values, "terminal_values", mdp, (S,))
-    if not checks.is_concrete(g) or not jnp.all(jnp.isfinite(jnp.asarray(g))):
+    # A traced g (a caller's jit/vmap) cannot be read: only its shape is checked.
+    if checks.is_concrete(g) and not np.all(np.isfinite(np.asarray(g, np.float64))):
       raise ValueError("terminal_values must be finite numbers")
     g = jnp.asarray(g, mdp.R.dtype)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)

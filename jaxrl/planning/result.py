@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, Optional
 
 import chex
 
@@ -20,6 +20,8 @@ class DPResult(NamedTuple):
       residual of the answer (exact evaluation), policy changes left (PI: 0 when
       stable), 0 for finite_horizon               # [...]
     converged: residual within tolerance / policy stable     # [...] bool
+    gain: the average reward per step (`relative_value_iteration` only; its V
+      is then the bias h); None for every other solver        # [...]
   """
   V: chex.Array
   Q: chex.Array
@@ -27,3 +29,4 @@ class DPResult(NamedTuple):
   iterations: chex.Array
   residual: chex.Array
   converged: chex.Array
+  gain: Optional[chex.Array] = None
