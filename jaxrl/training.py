@@ -16,13 +16,15 @@ import warnings
 from typing import Any, Optional, Union
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 import envs
 from envs import checks
 from jaxrl.algorithms import ALGORITHMS, AlgoSpec, as_leaves, resolve_env, split_settings
+from jaxrl import compiled
 from jaxrl.evaluation import evaluate_policy
+
+_MAX_SEED = 2**31 - 1
 
 
 class DivergenceWarning(RuntimeWarning):
@@ -38,6 +40,8 @@ class TrainResult:
     state: the final train state (a pytree of jax arrays).
     metrics: the learning curve, numpy arrays [num_evals] ([num_seeds, num_evals]).
     num_seeds: 1, or the size of the leading seed axis.
+    env_key: how compiled programs key the env (`jaxrl.compiled`); None: the env
+      object's fingerprint.
   """
   algo: str
   env_name: str
@@ -49,6 +53,10 @@ class TrainResult:
   env: Any = dataclasses.field(repr=False, default=None)
   env_params: Any = dataclasses.field(repr=False, default=None)
   spec: AlgoSpec = dataclasses.field(repr=False, default=None)
+  env_key: Any = dataclasses.field(repr=False, default=None)
+  _key: Any = dataclasses.field(repr=False, compare=False, default=None)
+  _policy_fn: Any = dataclasses.field(repr=False, compare=False, default=None)
+  _obs_space: Any = dataclasses.field(repr=False, compare=False, default=None)
 
   @property
   def diverged_at(self) -> Optional[int]:
@@ -75,9 +83,12 @@ class TrainResult:
 
     numpy in, numpy out; any leading batch axes. With num_seeds > 1 the result
     gains a leading seed axis: every seed's policy acts on the same observations.
+    The jitted policy is built once per result and shared by results of the same
+    static setting (`jaxrl.compiled`): a call is one dispatch, traced again only
+    for a new observation shape.
     """
     obs = np.asarray(obs)
-    space = self.env.observation_space(self.env_params)
+    space = self._observation_space()
     if isinstance(space, envs.Discrete):
       if obs.dtype.kind not in "iu" or (obs.size and (obs.min() < 0 or obs.max() >= space.n)):
         raise ValueError(f"observations of {self.env_name} are state indices in "
@@ -85,29 +96,54 @@ class TrainResult:
     elif obs.shape[-len(space.shape):] != space.shape:
       raise ValueError(f"observations of {self.env_name} have shape {space.shape}, got "
                        f"{obs.shape}")
-    fn = self._policy_fn()
-    return np.asarray(fn(self.state, jnp.asarray(obs)))
+    if self._policy_fn is None:
+      self._policy_fn = compiled.Bound("policy", self._static_key(), self._build_policy,
+                                       self.env_params)
+    return np.asarray(self._policy_fn(self.state, obs))
 
-  def _policy(self):
-    return self.spec.make_policy(self.config, self.env, self.env_params)
+  def _observation_space(self):
+    if self._obs_space is None:
+      self._obs_space = self.env.observation_space(self.env_params)
+    return self._obs_space
 
-  def _policy_fn(self):
-    fn = self._policy()
-    if self.num_seeds > 1:
-      fn = jax.vmap(fn, in_axes=(0, None))
-    return jax.jit(fn)
+  def _static_key(self) -> tuple:
+    """What every program of this result depends on besides the env params."""
+    if self._key is None:
+      env_key = self.env_key if self.env_key is not None else compiled.fingerprint(
+          self.env)
+      self._key = (self.algo, compiled.Identity(self.spec), env_key,
+                   compiled.fingerprint(self.config), self.num_seeds)
+    return self._key
+
+  def _build_policy(self, env_params):
+    fn = self.spec.make_policy(self.config, self.env, env_params)
+    return jax.vmap(fn, in_axes=(0, None)) if self.num_seeds > 1 else fn
 
   def evaluate(self, episodes: int = 100, seed: int = 0) -> np.ndarray:
     """Mean undiscounted return of the deterministic policy over `episodes` episodes
-    (per seed with num_seeds > 1)."""
+    (per seed with num_seeds > 1). Compiled once per static setting and episodes."""
     episodes = checks.int_at_least(episodes, "episodes", 1)
-    policy = self._policy()
-    run = jax.jit(lambda state, key: evaluate_policy(
-        self.env, self.env_params, episodes, lambda obs: policy(state, obs), key))
-    key = jax.random.PRNGKey(seed)
-    if self.num_seeds > 1:
-      return np.asarray(jax.vmap(run, in_axes=(0, None))(self.state, key))
-    return np.asarray(run(self.state, key))
+    seed = _check_seed(seed, 1)
+    env, config, spec, num_seeds = self.env, self.config, self.spec, self.num_seeds
+
+    def build(env_params):
+      def run(state, seed):
+        policy = spec.make_policy(config, env, env_params)
+        return evaluate_policy(env, env_params, episodes, lambda obs: policy(state, obs),
+                               jax.random.PRNGKey(seed))
+      return jax.vmap(run, in_axes=(0, None)) if num_seeds > 1 else run
+
+    fn = compiled.Bound("evaluate", (self._static_key(), episodes), build, self.env_params)
+    return np.asarray(fn(self.state, np.int32(seed)))
+
+
+def _check_seed(seed: Any, num_seeds: int) -> int:
+  """seed, seed + 1, ..., seed + num_seeds - 1 must be int32 PRNG seeds."""
+  seed = checks.int_at_least(seed, "seed", 0)
+  if seed + num_seeds - 1 > _MAX_SEED:
+    raise ValueError(f"seed + num_seeds - 1 must be <= {_MAX_SEED} (int32 seeds), got "
+                     f"seed={seed}, num_seeds={num_seeds}")
+  return seed
 
 
 def train(algo: str, env: Union[str, tuple], *, seed: int = 0, num_seeds: int = 1,
@@ -127,17 +163,19 @@ def train(algo: str, env: Union[str, tuple], *, seed: int = 0, num_seeds: int = 
   """
   checks.one_of(algo, "algorithm", ALGORITHMS)
   spec = ALGORITHMS[algo]
-  checks.int_at_least(seed, "seed", 0)
   num_seeds = checks.int_at_least(num_seeds, "num_seeds", 1)
+  seed = _check_seed(seed, num_seeds)
   env_name, env_obj, params = resolve_env(env, env_kwargs)
+  env_key = env_identity(env, env_kwargs, env_obj)
   defaults = spec.defaults(env_name)
   if total_steps is not None:
     settings["total_steps"] = total_steps
   config, hparams = split_settings(spec, {**defaults, **settings})
   spec.validate(config, hparams, env_obj, params)
-  state, metrics = run(spec, config, as_leaves(hparams), env_obj, params, seed, num_seeds)
+  state, metrics = run(spec, config, as_leaves(hparams), env_obj, params, seed, num_seeds,
+                       env_key)
   result = TrainResult(algo, env_name, config, hparams, state, metrics, num_seeds,
-                       env_obj, params, spec)
+                       env_obj, params, spec, env_key)
   if result.diverged_at is not None:
     warnings.warn(DivergenceWarning(
         f"{algo} on {env_name}: the loss or parameters became non-finite at env step "
@@ -146,12 +184,33 @@ def train(algo: str, env: Union[str, tuple], *, seed: int = 0, num_seeds: int = 
   return result
 
 
-def run(spec, config, hparams, env, params, seed: int, num_seeds: int):
-  """Runs the jitted (seed-vmapped) program; metrics come back as numpy."""
-  fn = spec.make_train(config, env, params)
-  keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(seed, seed + num_seeds))
-  if num_seeds == 1:
-    state, metrics = jax.jit(fn)(keys[0], hparams)
-  else:
-    state, metrics = jax.jit(jax.vmap(fn, in_axes=(0, None)))(keys, hparams)
+def env_identity(env: Union[str, tuple], env_kwargs: Optional[dict], env_obj) -> Any:
+  """The key of the env a program closes over: a registry name with its arguments
+  (`envs.make` builds equal envs from equal arguments), else the env object's
+  `compiled.fingerprint`."""
+  if isinstance(env, str):
+    return ("registry", env, compiled.fingerprint(dict(env_kwargs or {})))
+  return compiled.fingerprint(env_obj)
+
+
+def run(spec, config, hparams, env, params, seed: int, num_seeds: int,
+        env_key: Any = None):
+  """Runs the (seed-vmapped) program, jitted once per static setting and kept in
+  `jaxrl.compiled`; metrics come back as numpy."""
+  env_key = compiled.fingerprint(env) if env_key is None else env_key
+  key = (spec.name, compiled.Identity(spec), env_key, compiled.fingerprint(config),
+         num_seeds)
+
+  def build(env_params):
+    fn = spec.make_train(config, env, env_params)
+
+    def train_seeds(seeds, hp):   # seeds: int32 [num_seeds]
+      keys = jax.vmap(jax.random.PRNGKey)(seeds)
+      if num_seeds == 1:
+        return fn(keys[0], hp)
+      return jax.vmap(fn, in_axes=(0, None))(keys, hp)
+    return train_seeds
+
+  seeds = np.arange(seed, seed + num_seeds, dtype=np.int32)
+  state, metrics = compiled.Bound("train", key, build, params)(seeds, hparams)
   return state, jax.tree.map(np.asarray, metrics)
