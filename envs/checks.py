@@ -60,6 +60,20 @@ def int_at_least(value: Any, name: str, low: int) -> int:
   return int(value)
 
 
+SEED_LIMIT = 2**32
+
+
+def seed(value: Any, name: str = "seed") -> int:
+  """Checks a PRNG seed: an integer in [0, 2**32). `jax.random.PRNGKey` keeps only
+  the low 32 bits without x64 (seed 2**32 + 5 gives seed 5's key), so a larger seed
+  would silently repeat a smaller one."""
+  value = int_at_least(value, name, 0)
+  if value >= SEED_LIMIT:
+    raise ValueError(f"{name} must be < 2**32 = {SEED_LIMIT} (JAX's PRNGKey keeps 32 "
+                     f"bits: a larger seed repeats a smaller one's key), got {value}")
+  return value
+
+
 def one_of(value: str, name: str, choices: Iterable[str]) -> str:
   """Checks `value` is one of `choices`, suggesting the closest ones if not."""
   choices = list(choices)

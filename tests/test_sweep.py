@@ -365,6 +365,12 @@ TWO_PROCESSES = textwrap.dedent("""
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     jax.distributed.initialize(f"localhost:{port}", num_processes=2, process_id=pid)
     import jaxrl
+    try:   # refused on every process, before anything is written or compiled
+      jaxrl.sweep("q_learning", "tabular/frozen_lake", {}, metrics_via="callback",
+                  out=out + "-callback")
+      raise SystemExit("metrics_via='callback' was accepted on two processes")
+    except ValueError as e:
+      assert "one process only" in str(e), e
     r = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.05, 0.2, 0.5]},
                     seeds=3, total_steps=4000, num_envs=4, num_evals=5, eval_episodes=8,
                     progress=False, compile_cache=None, out=out)
@@ -397,5 +403,6 @@ def test_two_processes_under_jax_distributed_share_one_sweep(tmp_path):
     np.testing.assert_allclose(r["td"], one.metrics["td_error"], rtol=1e-5, atol=1e-7)
     assert r["best"] == one.best
   assert len(read_lines(out)) == 9 * 5  # written once, by process 0
+  assert not os.path.exists(out + "-callback")
   loaded, best, _ = load_best(out)
   np.testing.assert_array_equal(loaded.q, one.best_result.q)

@@ -78,25 +78,64 @@ class MetricsLog:
     self.writers.clear()
 
 
+class DamagedMetrics(ValueError):
+  """metrics.jsonl holds a line that cannot be read and is not a torn last line."""
+
+
 def read_lines(out: str) -> list[dict]:
-  """Every metric line of `<out>/metrics.jsonl` (a torn last line is dropped)."""
+  """Every metric line of `<out>/metrics.jsonl`.
+
+  Only a torn last line (a process killed mid-write: no newline at its end) is
+  dropped. Any other line that is not a JSON object with config, seed and eval is
+  refused with its line number (`DamagedMetrics`): dropping it, or everything
+  after it, would lose runs' points that their checkpoints have already passed.
+  """
   path = os.path.join(out, METRICS_FILE)
   if not os.path.exists(path):
     return []
+  with open(path, "rb") as f:
+    raw = f.read()
+  rows = raw.split(b"\n")
+  torn = rows.pop()  # b"" when the file ends with a newline
   lines = []
-  with open(path, encoding="utf-8") as f:
-    for raw in f:
-      try:
-        lines.append(json.loads(raw))
-      except json.JSONDecodeError:
-        break  # a process killed mid-line
+  for i, row in enumerate(rows, start=1):
+    lines.append(_parse(row, path, i))
+  if torn.strip():
+    try:  # a last line cut exactly before its newline is whole
+      lines.append(_parse(torn, path, len(rows) + 1))
+    except DamagedMetrics:
+      pass  # torn mid-line by a kill: dropped (its point is computed again)
   return lines
 
 
+_ADDRESS = ("config", "seed", "eval")
+
+
+def _parse(row: bytes, path: str, number: int) -> dict:
+  try:
+    line = json.loads(row.decode("utf-8"))
+  except (UnicodeDecodeError, json.JSONDecodeError) as e:
+    raise DamagedMetrics(
+        f"{path}: line {number} is damaged ({e}); only a torn last line can be "
+        "dropped. Repair or remove that line (every later point is kept), then "
+        "resume again") from None
+  if not isinstance(line, dict) or any(
+      not isinstance(line.get(k), int) or isinstance(line.get(k), bool) for k in _ADDRESS):
+    raise DamagedMetrics(
+        f"{path}: line {number} is not a metric line (a JSON object with integer "
+        f"config, seed and eval): {row[:80]!r}")
+  return line
+
+
 def truncate(out: str, keep) -> list[dict]:
-  """Rewrites metrics.jsonl with only the lines `keep(line)` accepts (atomically)."""
-  lines = [l for l in read_lines(out) if keep(l)]
+  """Rewrites metrics.jsonl with only the lines `keep(line)` accepts (atomically:
+  a temporary file, fsynced, renamed over the old one). Nothing is written when
+  every line is kept and the file ends cleanly (a finished run stays untouched)."""
   path = os.path.join(out, METRICS_FILE)
+  every = read_lines(out)
+  lines = [l for l in every if keep(l)]
+  if len(lines) == len(every) and _ends_cleanly(path):
+    return lines
   tmp = path + ".tmp"
   with open(tmp, "w", encoding="utf-8") as f:
     for l in lines:
@@ -105,6 +144,15 @@ def truncate(out: str, keep) -> list[dict]:
     os.fsync(f.fileno())
   os.replace(tmp, path)
   return lines
+
+
+def _ends_cleanly(path: str) -> bool:
+  """The file is empty, absent or ends with a newline (no torn last line)."""
+  if not os.path.exists(path) or os.path.getsize(path) == 0:
+    return True
+  with open(path, "rb") as f:
+    f.seek(-1, os.SEEK_END)
+    return f.read(1) == b"\n"
 
 
 class Progress:

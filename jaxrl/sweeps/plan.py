@@ -8,6 +8,7 @@ run as one compiled program.
 from __future__ import annotations
 
 import dataclasses
+import json
 from typing import Any, Optional, Sequence, Union
 
 from envs import checks
@@ -71,7 +72,7 @@ def make_plan(algo: str, env: Union[str, tuple], space: Optional[dict] = None, *
   spec = algorithms.ALGORITHMS[algo]
   space = dict(space or {})
   seeds = _seed_list(seeds)
-  checks.int_at_least(sample_seed, "sample_seed", 0)
+  checks.seed(sample_seed, "sample_seed")
   _check_names(spec, algo, space, fixed)
   env_name, env_obj, params = algorithms.resolve_env(env, env_kwargs)
   configs = space_mod.expand(space, num_samples, sample_seed)
@@ -123,18 +124,44 @@ def _resolve(spec, configs: list, base: dict, env, params) -> tuple[list, list, 
 
 def _seed_list(seeds) -> list:
   if isinstance(seeds, (list, tuple)):
-    out = [checks.int_at_least(s, "seed", 0) for s in seeds]
+    out = [checks.seed(s, "seed") for s in seeds]
     if not out or len(set(out)) != len(out):
       raise ValueError(f"seeds must be a non-empty list of distinct integers, got {seeds}")
     return out
   n = checks.int_at_least(seeds, "seeds", 1)
+  checks.seed(n - 1, "the largest seed (seeds - 1)")
   return list(range(n))
 
 
-def from_record(rec: dict) -> Plan:
-  """The Plan of a `Plan.resolved()` record (a run directory's config.json)."""
-  space = {k: space_mod.from_json(v, k) for k, v in rec["space"].items()}
-  return make_plan(rec["algo"], rec["env"], space, seeds=rec["seeds"],
-                   total_steps=rec.get("total_steps"), num_samples=rec["num_samples"],
-                   sample_seed=rec["sample_seed"], env_kwargs=rec["env_kwargs"] or None,
-                   **rec["fixed"])
+def from_record(rec: dict, source: str = "config.json") -> Plan:
+  """The Plan of a `Plan.resolved()` record (a run directory's config.json), rebuilt
+  with today's code; refused when that resolves any config's settings differently
+  from the record (changed defaults would evaluate another agent than was run)."""
+  try:
+    space = {k: space_mod.from_json(v, k) for k, v in rec["space"].items()}
+    plan = make_plan(rec["algo"], rec["env"], space, seeds=rec["seeds"],
+                     total_steps=rec.get("total_steps"), num_samples=rec["num_samples"],
+                     sample_seed=rec["sample_seed"], env_kwargs=rec["env_kwargs"] or None,
+                     **rec["fixed"])
+  except KeyError as e:
+    raise ValueError(f"{source}: the record lacks {e.args[0]!r}") from None
+  _same_as_recorded(plan, rec, source)
+  return plan
+
+
+def _same_as_recorded(plan: Plan, rec: dict, source: str) -> None:
+  now = json.loads(json.dumps(plan.resolved()))
+  for key in ("configs", "groups"):
+    if key in rec and rec[key] != now[key]:
+      raise ValueError(f"{source}: today's code resolves the sweep's {key} differently "
+                       f"from the record ({rec[key]} recorded, {now[key]} now)")
+  for c, (old, new) in enumerate(zip(rec.get("settings", []), now["settings"])):
+    diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+    if diff:
+      said = "; ".join(f"{k}: recorded {old.get(k)!r}, now {new.get(k)!r}"
+                       for k in diff[:4])
+      raise ValueError(
+          f"{source}: config {c} was run with settings that today's code resolves "
+          f"differently ({said}{'; ...' if len(diff) > 4 else ''}): the learner's "
+          "defaults or fields changed since the run, so it cannot be rebuilt as it "
+          "was; use the jaxrl version that wrote it")

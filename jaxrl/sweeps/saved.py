@@ -14,7 +14,9 @@ from jaxrl.sweeps.curves import Curves
 
 def load_plan(out: str) -> plan_mod.Plan:
   """The Plan recorded in `<out>/config.json`."""
-  return plan_mod.from_record(rundir.read_config(out))
+  import os
+  return plan_mod.from_record(rundir.read_config(out),
+                              os.path.join(out, rundir.CONFIG_FILE))
 
 
 def load_best(out: str):

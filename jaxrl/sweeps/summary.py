@@ -94,10 +94,19 @@ def table(rows: list[dict], swept: Sequence[str]) -> str:
   return "\n".join(lines)
 
 
+def read(out: str):
+  """summary.json of `out` (None when absent or unreadable: it is written again)."""
+  try:
+    with open(os.path.join(out, "summary.json"), encoding="utf-8") as f:
+      return json.load(f)
+  except (OSError, ValueError):
+    return None
+
+
 def write(out: str, summary: dict) -> None:
-  """summary.json and summary.md in `out`."""
-  with open(os.path.join(out, "summary.json"), "w", encoding="utf-8") as f:
-    json.dump(summary, f, indent=2)
+  """summary.md, then summary.json in `out`, each replaced whole (a temporary
+  file, fsynced, renamed): a kill leaves the old file or the new, never half."""
+  from jaxrl.sweeps.rundir import write_json, write_text
   md = [f"# Sweep: {summary['algo']} on {summary['env']}", "",
         f"{len(summary['configs'])} configs x {len(summary['seeds'])} seeds "
         f"(seeds {summary['seeds']}), {summary['total_steps']} env steps per run, "
@@ -112,8 +121,8 @@ def write(out: str, summary: dict) -> None:
         f"{summary['devices']} device(s).", ""]
   if summary.get("plots"):
     md += ["Plots: " + ", ".join(summary["plots"]), ""]
-  with open(os.path.join(out, "summary.md"), "w", encoding="utf-8") as f:
-    f.write("\n".join(md))
+  write_text(os.path.join(out, "summary.md"), "\n".join(md))
+  write_json(os.path.join(out, "summary.json"), summary, indent=2)
 
 
 def _settings_str(settings: dict, swept: Sequence[str]) -> str:
@@ -140,7 +149,7 @@ def plot(out: str, steps: np.ndarray, curves: np.ndarray, rows: list[dict],
   if curves.shape[0] <= 12:
     ax.legend(fontsize=7)
   fig.tight_layout()
-  fig.savefig(os.path.join(out, "curves.png"), dpi=120)
+  _save(fig, os.path.join(out, "curves.png"))
   plt.close(fig)
   written.append("curves.png")
   numeric = [k for k in swept if all(isinstance(c.get(k), (int, float)) and
@@ -165,7 +174,14 @@ def plot(out: str, steps: np.ndarray, curves: np.ndarray, rows: list[dict],
       ax.set_ylabel("final evaluation return")
     fig.suptitle("final return per seed (grey) and mean with 95% CI")
     fig.tight_layout()
-    fig.savefig(os.path.join(out, "sensitivity.png"), dpi=120)
+    _save(fig, os.path.join(out, "sensitivity.png"))
     plt.close(fig)
     written.append("sensitivity.png")
   return written
+
+
+def _save(fig, path: str) -> None:
+  """A figure as PNG, replacing `path` whole (a temporary file, then a rename)."""
+  tmp = f"{path}.tmp-{os.getpid()}"
+  fig.savefig(tmp, dpi=120, format="png")
+  os.replace(tmp, path)

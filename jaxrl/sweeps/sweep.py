@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
+import os
 import time
 import warnings
 from typing import Any, NamedTuple, Optional, Sequence, Union
@@ -67,6 +69,8 @@ class SweepResult:
   devices: int
   batches: list            # [layout.Batch(group, runs, size)]
   plots: list = dataclasses.field(default_factory=list)
+  chunks_run: int = 0      # program calls made by this invocation (0: a resume of a
+                           # finished sweep, which recomputes nothing)
 
   @property
   def configs(self) -> list:
@@ -162,6 +166,15 @@ def _run_options(out, resume, max_parallel, checkpoint_every, tensorboard, progr
                  metrics_via) -> RunOptions:
   """Checks the run options eagerly (before anything compiles or is written)."""
   checks.one_of(metrics_via, "metrics_via", METRICS_VIA)
+  if metrics_via == "callback" and jax.process_count() > 1:
+    raise ValueError("metrics_via='callback' runs on one process only (JAX calls the "
+                     "host callback on process 0 alone); multi-host sweeps take "
+                     "metrics_via='return'")
+  if out is not None:
+    if not isinstance(out, (str, os.PathLike)) or not str(out).strip():
+      raise ValueError(f"out must be a directory path (or None to write nothing), "
+                       f"got {out!r}")
+    out = os.fspath(out)
   checkpoint_every = checks.int_at_least(checkpoint_every, "checkpoint_every", 1)
   if max_parallel is not None:
     max_parallel = checks.int_at_least(max_parallel, "max_parallel", 1)
@@ -188,25 +201,36 @@ def _run(plan: Plan, opts: RunOptions, devices: list) -> SweepResult:
   the summary to `opts.out`."""
   setup = _Setup(plan, opts, devices, execute.make_mesh(devices),
                  jax.process_index() == 0 and opts.out is not None, rundir.NOT_RESUMED)
-  setup = setup._replace(resumed=_open_out(setup))
+  resumed, lock = _open_out(setup)
+  try:
+    return _locked_run(setup._replace(resumed=resumed))
+  finally:
+    if lock is not None:
+      lock.release()
+
+
+def _locked_run(setup: _Setup) -> SweepResult:
+  plan, opts = setup.plan, setup.opts
   curves = Curves(len(plan.seeds))
   curves.add_lines(setup.resumed.lines, plan.seeds)
   report = Report(plan, curves, opts.out if setup.writer else None,
                   tensorboard=opts.tensorboard,
                   progress=opts.progress and jax.process_index() == 0)
-  report.progress.message(intro(plan, devices))
+  report.progress.message(intro(plan, devices=setup.devices))
   best, sizes = BestStates(len(plan.seeds)), dict(setup.resumed.sizes)
   compile_s = run_s = 0.0
+  chunks = 0
   try:
     for group in _layout(setup, setup.resumed.sizes):
       program, exe, seconds = _build_group(setup, group, report)
       compile_s += seconds
       _record_size(setup, sizes, group.index, exe.batch_size)
-      run_s += _run_group(setup, group.index, group.runs, program.num_evals, exe,
-                          report, best)
+      t, n = _run_group(setup, group.index, group.runs, program.num_evals, exe,
+                        report, best)
+      run_s, chunks = run_s + t, chunks + n
   finally:
     report.close()
-  return _finish(setup, curves, best, compile_s, run_s, report.batches)
+  return _finish(setup, curves, best, compile_s, run_s, report.batches, chunks)
 
 
 def _layout(setup: _Setup, sizes: dict) -> list:
@@ -215,21 +239,27 @@ def _layout(setup: _Setup, sizes: dict) -> list:
                        len(setup.devices), setup.opts.max_parallel, sizes)
 
 
-def _open_out(setup: _Setup) -> rundir.Resumed:
-  """Checks and writes config.json; on resume, where each batch stopped."""
+def _open_out(setup: _Setup):
+  """(where each batch stopped, the run directory's lock): checks and writes
+  config.json, and on resume reads back where each batch stopped."""
   opts, plan = setup.opts, setup.plan
   if opts.out is None:
-    return rundir.NOT_RESUMED
+    return rundir.NOT_RESUMED, None
   record = {**plan.resolved(), "devices": len(setup.devices),
             "max_parallel": opts.max_parallel, "metrics_via": opts.metrics_via,
             "checkpoint_every": opts.checkpoint_every}
-  rundir.open_run(opts.out, record, opts.resume, setup.writer)
-  resumed = rundir.NOT_RESUMED
-  if opts.resume:
-    resumed = rundir.resumed(opts.out, lambda sizes: _layout(setup, sizes), plan.seeds,
-                             setup.writer)
-  rundir.barrier("jaxrl-sweep-prepared")
-  return resumed
+  lock = rundir.open_run(opts.out, record, opts.resume, setup.writer)
+  try:
+    resumed = rundir.NOT_RESUMED
+    if opts.resume:
+      resumed = rundir.resumed(opts.out, lambda sizes: _layout(setup, sizes),
+                               plan.seeds, setup.writer)
+    rundir.barrier("jaxrl-sweep-prepared")
+  except BaseException:
+    if lock is not None:
+      lock.release()
+    raise
+  return resumed, lock
 
 
 def _record_size(setup: _Setup, sizes: dict, group: int, size: int) -> None:
@@ -281,9 +311,9 @@ def _compile(setup: _Setup, program, example, size: int, per_call: int, sink,
 
 
 def _run_group(setup: _Setup, g: int, runs: list, num_evals: int, exe,
-               report: Report, best: BestStates) -> float:
-  """Runs a group's batches; returns the seconds spent running them."""
-  seconds = 0.0
+               report: Report, best: BestStates) -> tuple[float, int]:
+  """Runs a group's batches; returns (seconds spent running them, program calls)."""
+  seconds, calls = 0.0, 0
   for b, batch in enumerate(layout.split(runs, exe.batch_size)):
     tag = len(report.batches)
     report.batches.append(layout.Batch(g, batch, exe.batch_size))
@@ -292,11 +322,12 @@ def _run_group(setup: _Setup, g: int, runs: list, num_evals: int, exe,
           else contextlib.nullcontext()) as ck:
       # Closed also when a run stops early (an error, an interrupt): the manager's
       # threads and files are released now, not whenever it is collected.
-      states, t = _train_batch(setup, exe, num_evals, tag, batch, ck,
-                               setup.resumed.positions.get((g, b), 0), report)
+      start = setup.resumed.positions.get((g, b), 0)
+      states, t = _train_batch(setup, exe, num_evals, tag, batch, ck, start, report)
     seconds += t
+    calls += len(range(start, num_evals, exe.evals_per_call))
     best.add(batch, execute.host_copy(states), report.curves.score)
-  return seconds
+  return seconds, calls
 
 
 def _train_batch(setup: _Setup, exe, num_evals: int, tag: int, batch: list,
@@ -339,8 +370,10 @@ def _inputs(setup: _Setup, batch: list, size: int):
 
 # ------------------------------------------------------------------- finish
 def _finish(setup: _Setup, curves: Curves, best: BestStates, compile_s: float,
-            run_s: float, batches: list) -> SweepResult:
-  """Ranks the configs, writes the summary, plots and best/, returns the result."""
+            run_s: float, batches: list, chunks: int) -> SweepResult:
+  """Ranks the configs, writes the summary, plots and best/, returns the result.
+  A resume that ran nothing (the sweep had finished) keeps the summary and plots
+  it finds, so the directory is left as it was."""
   plan, out = setup.plan, setup.opts.out
   K = len(plan.configs)
   arrays = curves.table(range(K), max(s.num_evals for s in plan.statics))
@@ -352,7 +385,12 @@ def _finish(setup: _Setup, curves: Curves, best: BestStates, compile_s: float,
   b = ranking[0]["config"]
   best_result = _best_result(plan, b, best, curves)
   summary = _summary(setup, ranking, b, compile_s, run_s, curves.steps_done())
-  if setup.writer:
+  kept = summ.read(out) if (out is not None and chunks == 0 and setup.opts.resume) \
+      else None
+  if kept is not None and kept.get("ranking") == json.loads(json.dumps(
+      rundir.jsonable(ranking))):
+    summary = kept
+  elif setup.writer:
     summary["plots"] = summ.plot(out, steps, arrays["eval_return"], rows,
                                  plan.configs, plan.swept, plan.labels())
     summ.write(out, summary)
@@ -365,7 +403,7 @@ def _finish(setup: _Setup, curves: Curves, best: BestStates, compile_s: float,
   return SweepResult(plan=plan, steps=steps, metrics=arrays, ranking=ranking, best=b,
                      best_result=best_result, out=out, compile_s=compile_s,
                      run_s=run_s, devices=len(setup.devices), batches=batches,
-                     plots=summary.get("plots", []))
+                     plots=summary.get("plots", []), chunks_run=chunks)
 
 
 def _best_result(plan: Plan, b: int, best: BestStates, curves: Curves):
