@@ -225,7 +225,7 @@ class SplitParams:
 
   def key(self) -> Hashable:
     """The static part: structure, static leaf values, traced leaf shapes."""
-    avals = tuple((np.shape(x), np.result_type(x).str) for x in self.traced)
+    avals = tuple((np.shape(x), np.dtype(x.dtype).str) for x in self.traced)
     return (self.treedef, tuple(fingerprint(x) for x in self.static), self.positions,
             avals)
 
