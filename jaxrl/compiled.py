@@ -250,16 +250,20 @@ class _Retry(Exception):
 
 
 class _Program:
-  """jit(build(params)) with `split`'s traced leaves as a last argument."""
+  """jit(build(params)) with `split`'s traced leaves as a last argument. With none,
+  `build` runs here, outside any trace, as it would without the cache (what it
+  computes from the params stays concrete: Box bounds, episode limits)."""
 
   def __init__(self, kind: str, build: Callable, split: SplitParams):
     self.kind, self.split, self.checked = kind, split, not split.positions
+    fixed = None if split.positions else build(split.merge(()))
 
     def traced(*args):
       *args, leaves = args
       with _lock:
         _traces[kind] += 1
-      return build(split.merge(leaves))(*args)
+      fn = build(split.merge(leaves)) if split.positions else fixed
+      return fn(*args)
 
     self.jitted = jax.jit(traced)
 
