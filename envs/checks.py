@@ -60,6 +60,22 @@ def int_at_least(value: Any, name: str, low: int) -> int:
   return int(value)
 
 
+def like_defaults(fn: Any, kwargs: dict, where: str) -> None:
+  """Arguments of `fn` whose default is a boolean must be booleans, and those whose
+  default is a number must be numbers: text such as "false" or "no" (a truthy
+  string) would otherwise silently mean True."""
+  import inspect
+  params = inspect.signature(fn).parameters
+  for k, v in kwargs.items():
+    default = params[k].default if k in params else None
+    if isinstance(default, bool):
+      if not isinstance(v, (bool, np.bool_)):
+        raise TypeError(f"{where}: {k} must be true or false (a boolean), got {v!r}")
+    elif isinstance(default, numbers.Real) and (
+        isinstance(v, (bool, str)) or not isinstance(v, numbers.Real)):
+      raise TypeError(f"{where}: {k} must be a number, got {v!r}")
+
+
 SEED_LIMIT = 2**32
 
 

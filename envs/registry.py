@@ -96,6 +96,7 @@ def _make_tabular(name: str, kw: dict):
     if key not in accepted:
       raise ValueError(f"unknown argument {key!r} for tabular/{name}"
                        f"{checks.suggest(key, accepted + ['observation', 'max_steps'])}")
+  checks.like_defaults(fn, kw, f"tabular/{name}")
   kw = {**tabular.DEFAULTS.get(name, {}), **kw}
   if name == "garnet":
     seed = kw.pop("seed", tabular.GARNET_SEED)

@@ -78,8 +78,21 @@ def split_settings(spec: AlgoSpec, settings: dict) -> tuple[Any, Any]:
   for k, v in settings.items():
     if k in traced and (isinstance(v, (bool, str)) or not _is_number(v)):
       raise TypeError(f"{k} must be a number, got {v!r}")
+    if k in traced and np.ndim(v) != 0:
+      raise TypeError(f"{k} must be a scalar (one value per run; sweep several values "
+                      f"with a space), got an array of shape {np.shape(v)}")
+  budget = getattr(config, "total_steps", None)
+  if isinstance(budget, int) and budget >= MAX_TOTAL_STEPS:
+    raise ValueError(f"total_steps must be < {MAX_TOTAL_STEPS:,} (2**31 - 2**24: env "
+                     f"steps are counted in int32 on device), got {budget:,}; split a "
+                     "longer run into resumed parts or runs over several seeds")
   hparams = spec.hparams_cls(**{k: v for k, v in settings.items() if k in traced})
   return config, hparams
+
+
+# Env-step counters (`step`, `diverged_at`) are int32 on device (JAX's default
+# without x64): a run's budget leaves room for one update's rounding below 2**31.
+MAX_TOTAL_STEPS = 2**31 - 2**24
 
 
 def _is_number(v: Any) -> bool:

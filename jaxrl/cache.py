@@ -3,6 +3,10 @@
 The cache folder is `$JAXRL_CACHE_DIR`, else `~/.cache/jaxrl/xla`; `enable(None)`
 (or `--no-compile-cache`, or JAXRL_CACHE_DIR=off) leaves it off. A folder the user
 already gave JAX (`jax_compilation_cache_dir`) is kept.
+
+The cache holds native code that this process loads and runs: it must be private
+to the user. jaxrl creates it with mode 0700 and refuses a folder that another
+user owns or that the group or others may write.
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ def enable(path: Optional[str] = DEFAULT) -> Optional[str]:
     path = default_dir()
   if path is None:
     return current or None
-  os.makedirs(path, exist_ok=True)
+  _private_folder(path)
   if path == current:
     return path
   jax.config.update("jax_compilation_cache_dir", path)
@@ -40,6 +44,27 @@ def enable(path: Optional[str] = DEFAULT) -> Optional[str]:
   # Cache every program that took a second or more to compile (JAX's default).
   jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
   return path
+
+
+def _private_folder(path: str) -> None:
+  """Creates `path` (mode 0700) or checks an existing one is the user's alone."""
+  try:
+    os.makedirs(path, mode=0o700, exist_ok=True)
+  except OSError as e:
+    raise ValueError(f"compile cache folder {path!r} cannot be created "
+                     f"({e.strerror or e}); set JAXRL_CACHE_DIR to a folder of yours, "
+                     "or pass --no-compile-cache") from None
+  if not os.path.isdir(path):
+    raise ValueError(f"compile cache folder {path!r} is not a folder")
+  st = os.stat(path)
+  if hasattr(os, "getuid") and st.st_uid != os.getuid():
+    raise ValueError(f"compile cache folder {path!r} belongs to another user (uid "
+                     f"{st.st_uid}): it holds native code that jaxrl runs; use a "
+                     "folder of your own")
+  if st.st_mode & 0o022:
+    raise ValueError(f"compile cache folder {path!r} is writable by others (mode "
+                     f"{st.st_mode & 0o777:o}): it holds native code that jaxrl "
+                     f"runs, so it must be private (chmod go-w {path})")
 
 
 def _reinitialise() -> None:

@@ -195,24 +195,18 @@ def test_replacing_a_checkpoint_never_leaves_no_copy(tmp_path, monkeypatch):
   assert sorted(os.listdir(d)) == ["3"]
 
 
-def test_a_kill_between_the_summary_and_best_is_repaired_by_resume(tmp_path,
-                                                                   monkeypatch):
-  out = tmp_path / "run"
-
-  def killed(*a, **k):
-    raise KeyboardInterrupt
-  with monkeypatch.context() as m:
-    m.setattr(rundir, "save_best", killed)
-    with pytest.raises(KeyboardInterrupt):
-      _sweep(out)
-  assert os.path.exists(out / "summary.json") and not os.path.exists(out / "best")
+def test_a_kill_between_the_summary_and_best_is_repaired_by_resume(finished, tmp_path,
+                                                                   calls):
+  # summary.json is written before best/: a kill between them leaves this state
+  out = _copy(finished, tmp_path)
+  shutil.rmtree(out / "best")
   with pytest.raises(ValueError, match="no best/ checkpoint"):
     load_best(str(out))
   resumed = _sweep(out, resume=True)
-  assert resumed.chunks_run == 0
+  assert calls == [] and resumed.chunks_run == 0
   loaded, best, _ = load_best(str(out))
-  assert best == resumed.best
-  np.testing.assert_array_equal(loaded.q, resumed.best_result.q)
+  assert best == resumed.best == finished[1].best
+  np.testing.assert_array_equal(loaded.q, finished[1].best_result.q)
 
 
 # ------------------------------------------------------------------ the folder
@@ -252,7 +246,8 @@ def test_a_folder_that_is_not_a_run_is_never_written_into(tmp_path):
   assert sorted(os.listdir(out)) == [".jaxrl.lock", "notes.txt"]
   empty = tmp_path / "empty"
   empty.mkdir()
-  assert _sweep(empty).out == str(empty)   # an empty folder is fine
+  rundir.open_run(str(empty), {"a": 1}, resume=False, writer=True).release()
+  assert sorted(os.listdir(empty)) == [".jaxrl.lock", "config.json"]  # empty is fine
 
 
 @pytest.mark.parametrize("out, match", [
@@ -262,3 +257,31 @@ def test_a_folder_that_is_not_a_run_is_never_written_into(tmp_path):
 def test_bad_run_directories_are_one_clear_error(out, match):
   with pytest.raises(ValueError, match=match):
     _sweep(out)
+
+
+# -------------------------------------------------------------------- eval
+def test_eval_refuses_a_run_that_todays_code_would_rebuild_differently(finished,
+                                                                        tmp_path):
+  import json
+  out = _copy(finished, tmp_path)
+  path = out / "config.json"
+  rec = json.loads(path.read_text())
+  rec["settings"][0]["gamma"] = 0.5      # as if the default had been 0.5 then
+  path.write_text(json.dumps(rec))
+  with pytest.raises(ValueError, match="config 0 was run with settings .*gamma: "
+                     "recorded 0.5"):
+    load_best(str(out))
+  path.write_text("{not json")
+  with pytest.raises(ValueError, match="config.json is damaged"):
+    load_best(str(out))
+
+
+def test_eval_takes_the_best_config_from_best_own_record(finished, tmp_path):
+  import json
+  out = _copy(finished, tmp_path)
+  summary = json.loads((out / "summary.json").read_text())
+  summary["best"]["config"] = 1 - summary["best"]["config"]   # a stale summary
+  (out / "summary.json").write_text(json.dumps(summary))
+  loaded, best, _ = load_best(str(out))
+  assert best == finished[1].best
+  np.testing.assert_array_equal(loaded.q, finished[1].best_result.q)

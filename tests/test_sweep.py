@@ -13,7 +13,7 @@ import pytest
 
 import jaxrl
 from jaxrl.checkpoint import Checkpoints
-from jaxrl.sweeps import expand, load_best, evaluate_run, make_plan, summary
+from jaxrl.sweeps import execute, expand, load_best, evaluate_run, make_plan, summary
 from jaxrl.sweeps.metrics import read_lines
 from _scripts import run_result
 
@@ -184,15 +184,29 @@ def _leaves(tree):
   return [np.asarray(x) for x in jax.tree.leaves(tree)]
 
 
-@pytest.mark.parametrize("algo, env, space, kw, stop", [
-    ("ppo", "gymnax/CartPole-v1", {}, dict(PPO, seeds=1), 2),            # a single run
+def _count_calls(monkeypatch) -> list:
+  """The learning-curve point each program call starts at, from now on."""
+  seen, build = [], execute.build
+
+  def counting_build(*a, **k):
+    exe = build(*a, **k)
+    step = exe.step
+    exe.step = lambda states, hps, c0, tag: (seen.append(int(c0)),
+                                             step(states, hps, c0, tag))[1]
+    return exe
+  monkeypatch.setattr(execute, "build", counting_build)
+  return seen
+
+
+@pytest.mark.parametrize("algo, env, space, kw, stop, rerun", [
+    ("ppo", "gymnax/CartPole-v1", {}, dict(PPO, seeds=1), 2, [2, 3]),   # a single run
     ("dqn", "gymnax/CartPole-v1", {"lr": [1e-3, 3e-3]},                  # a sweep with
      dict(total_steps=2_000, num_envs=4, learning_starts=200, buffer_size=500,  # a replay
           num_evals=4, eval_episodes=2, seeds=2, max_parallel=2, progress=False,  # buffer,
-          compile_cache=None), 3),                                       # two batches
+          compile_cache=None), 3, [3, 0, 1, 2, 3]),                      # two batches
 ])
 def test_resume_is_bit_identical_to_an_uninterrupted_run(tmp_path, monkeypatch, algo, env,
-                                                         space, kw, stop):
+                                                         space, kw, stop, rerun):
   full = jaxrl.sweep(algo, env, space, out=str(tmp_path / "full"), **kw)
   out = str(tmp_path / "cut")
   with monkeypatch.context() as m:
@@ -200,7 +214,9 @@ def test_resume_is_bit_identical_to_an_uninterrupted_run(tmp_path, monkeypatch, 
     with pytest.raises(_Stop):
       jaxrl.sweep(algo, env, space, out=out, **kw)
   assert len(read_lines(out)) < len(read_lines(str(tmp_path / "full")))
+  calls = _count_calls(monkeypatch)
   resumed = jaxrl.sweep(algo, env, space, out=out, resume=True, **kw)
+  assert calls == rerun   # only the points past each batch's checkpoint ran again
   assert open(os.path.join(out, "metrics.jsonl")).read() == \
       open(str(tmp_path / "full" / "metrics.jsonl")).read()
   for a, b in zip(_leaves(full.best_result.state), _leaves(resumed.best_result.state)):
@@ -238,8 +254,11 @@ def test_a_process_killed_mid_write_leaves_the_previous_checkpoint(tmp_path):
   assert any(".orbax-checkpoint-tmp" in n for n in os.listdir(ckdir))  # the torn write
   assert Checkpoints(ckdir).latest() == 2
   kw = dict(QL, seeds=2)
-  resumed = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.3]},
-                        out=out, resume=True, **kw)
+  with pytest.MonkeyPatch.context() as m:
+    calls = _count_calls(m)
+    resumed = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.3]},
+                          out=out, resume=True, **kw)
+  assert calls == [2, 3, 4]
   full = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.3]},
                      out=str(tmp_path / "full"), **kw)
   assert open(os.path.join(out, "metrics.jsonl")).read() == \

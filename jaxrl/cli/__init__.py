@@ -36,13 +36,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     msg = e.args[0] if isinstance(e, KeyError) and e.args else e
     print(f"jaxrl {args.command}: error: {msg}", file=sys.stderr)
     return 2
+  except OSError as e:  # a file or folder the user named: one line, not a traceback
+    where = f" {e.filename!r}" if e.filename else ""
+    print(f"jaxrl {args.command}: error:{where} {e.strerror or e}", file=sys.stderr)
+    return 2
 
 
 MAX_AUTO_CPU_DEVICES = 8
 
 
 def _cpu_devices(text: str) -> None:
-  import os
   import jax
   auto = text == "auto"
   if auto and "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import datetime
 import os
+import secrets
 
 from jaxrl.cli import solve
 
@@ -98,11 +99,30 @@ def _options(args, doc: dict) -> dict:
   if out is None:
     if args.resume:
       raise ValueError("--resume needs --out DIR (the run to continue)")
-    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    env = str(doc.get("env", "env")).replace("/", "_")
-    out = os.path.join(DEFAULT_OUT, f"{doc.get('algo', 'run')}-{env}-{stamp}")
+    out = default_out(doc)
   opts["out"] = out
   return opts
+
+
+def default_out(doc: dict) -> str:
+  """A new folder runs/<algo>-<env>-<date>-<time>-<random>, created here: two
+  launches in the same second (a shell loop, an array job) never share one."""
+  stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+  env = str(doc.get("env", "env")).replace("/", "_")
+  base = os.path.join(DEFAULT_OUT, f"{doc.get('algo', 'run')}-{env}-{stamp}")
+  try:
+    os.makedirs(DEFAULT_OUT, exist_ok=True)
+  except OSError as e:
+    raise ValueError(f"cannot create {DEFAULT_OUT!r} for the run directory: "
+                     f"{e.strerror or e}; give --out DIR") from None
+  for _ in range(100):
+    out = f"{base}-{secrets.token_hex(3)}"
+    try:
+      os.mkdir(out)   # atomic: fails if another launch took the name
+      return out
+    except FileExistsError:
+      continue
+  raise ValueError(f"could not find a free run directory name like {base}-XXXXXX")
 
 
 def _launch(kwargs: dict, source: str = "") -> int:
@@ -129,6 +149,9 @@ def _launch(kwargs: dict, source: str = "") -> int:
 
 _RUN_KEYS = ("out", "resume", "devices", "max_parallel", "checkpoint_every",
              "tensorboard", "progress", "metrics_via", "compile_cache")
+# Arguments of `jaxrl train` itself, which a --set key must not shadow.
+_NOT_SETTINGS = set(_RUN_KEYS) | {"algo", "env", "seeds", "space", "env_kwargs",
+                                  "num_samples", "sample_seed", "fixed"}
 
 
 def run_sweep(args, extra) -> int:
@@ -152,6 +175,11 @@ def run_train(args, extra) -> int:
     if "=" not in pair:
       raise ValueError(f"--set expects KEY=VALUE, got {pair!r}")
     key, value = pair.split("=", 1)
+    key = key.strip()
+    if key in _NOT_SETTINGS:
+      flag = "--" + key.replace("_", "-")
+      raise ValueError(f"--set {key}=... is not a learner setting: give {flag} "
+                       "(see jaxrl train --help)")
     value = solve._parse_value(value)
     if key.startswith("env."):
       env_kwargs[key[4:]] = value

@@ -89,6 +89,7 @@ def build_mdp(name: str, params: dict, seed: int) -> envs.TabularMDP:
   # Text stays text where the parameter's default is text (e.g. layout "3.5").
   typed = {k: v if isinstance(signature[k].default, str) else _parse_value(v)
            for k, v in params.items()}
+  checks.like_defaults(fn, typed, f"env {name}")  # --slippery no is not True
   kwargs = {**envs.tabular.DEFAULTS.get(name, {}), **typed}
   if name == "garnet":
     if kwargs.get("num_mdps") is not None:

@@ -62,13 +62,45 @@ def load(path: str) -> dict:
     import yaml
     with open(path, encoding="utf-8") as f:
       try:
-        doc = yaml.safe_load(f)
+        doc = yaml.load(f, Loader=_yaml_loader())
       except yaml.YAMLError as e:
         raise ValueError(f"{path}: not valid YAML: {e}") from None
     if not isinstance(doc, dict):
       raise ValueError(f"{path}: expected a mapping of keys at the top level")
     return doc
   raise ValueError(f"config file {path!r}: expected a .toml, .yaml or .yml file")
+
+
+def _yaml_loader():
+  """PyYAML's safe loader, with YAML 1.2's numbers (PyYAML follows YAML 1.1, where
+  `1e-3` and `3E5` are strings: a learning rate would arrive as text) and
+  duplicate keys refused (PyYAML keeps the last one silently)."""
+  import re
+  import yaml
+
+  class Loader(yaml.SafeLoader):
+    pass
+
+  Loader.yaml_implicit_resolvers = {k: list(v) for k, v in
+                                    yaml.SafeLoader.yaml_implicit_resolvers.items()}
+  Loader.add_implicit_resolver(
+      "tag:yaml.org,2002:float",
+      re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9][0-9_]*)[eE][-+]?[0-9]+$"),
+      list("-+0123456789."))
+
+  def mapping(loader, node, deep=False):
+    seen = {}
+    for key_node, _ in node.value:
+      key = loader.construct_object(key_node, deep=deep)
+      if key in seen:
+        raise yaml.constructor.ConstructorError(
+            None, None, f"duplicate key {key!r} (first at line {seen[key] + 1})",
+            key_node.start_mark)
+      seen[key] = key_node.start_mark.line
+    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+  Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
+  return Loader
 
 
 def parse(doc: dict, source: str = "config") -> dict:

@@ -105,6 +105,9 @@ def from_json(value: Any, name: str) -> Any:
   return value
 
 
+MAX_CONFIGS = 100_000  # configs one sweep may hold (each is a row of the summary)
+
+
 def expand(space: dict, num_samples: int | None = None, seed: int = 0) -> list[dict]:
   """The list of configs (dicts name -> value) a space stands for.
 
@@ -137,6 +140,13 @@ def expand(space: dict, num_samples: int | None = None, seed: int = 0) -> list[d
       raise ValueError(f"num_samples must be an integer >= 1, got {num_samples!r}")
     if not dists:
       raise ValueError("num_samples is given but space has no distribution to sample")
+  count = math.prod(len(v) for v in grid.values()) * (num_samples or 1)
+  if count > MAX_CONFIGS:
+    sizes = " x ".join(f"{len(v)} ({k})" for k, v in grid.items())
+    raise ValueError(f"the space stands for {count:,} configs ({sizes}"
+                     f"{f' x {num_samples} draws' if num_samples else ''}), more than "
+                     f"the {MAX_CONFIGS:,} a sweep takes: use random search "
+                     "(distributions with num_samples) or a coarser grid")
   points = [dict(zip(grid, combo)) for combo in itertools.product(*grid.values())]
   if not dists:
     return points
