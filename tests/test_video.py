@@ -1,0 +1,81 @@
+"""jaxrl.video: episodes of a policy drawn and written as mp4/gif, read back."""
+
+import imageio.v2 as iio
+import jax
+import numpy as np
+import pytest
+
+import envs
+import jaxrl
+from jaxrl import video
+from jaxrl.algorithms import ALGORITHMS, as_leaves, split_settings
+
+# The shortest walk on the non-slippery 4x4 lake (SFFF/FHFH/FFFH/HFFG), LEFT 0,
+# DOWN 1, RIGHT 2, UP 3: 0 -R-> 1 -R-> 2 -D-> 6 -D-> 10 -D-> 14 -R-> 15 (G).
+ROUTE = [(0, 2), (1, 2), (2, 1), (6, 1), (10, 1), (14, 2)]
+
+
+def untrained(algo, env_name, env_kwargs=None, **settings):
+  """A TrainResult at the learner's initial state (no training)."""
+  spec = ALGORITHMS[algo]
+  env, params = envs.make(env_name, **(env_kwargs or {}))
+  config, hp = split_settings(spec, settings)
+  state = jax.jit(spec.make_program(config, env, params).init)(
+      jax.random.PRNGKey(0), as_leaves(hp))
+  return jaxrl.TrainResult(algo, env_name, config, hp, state, {}, 1, env, params, spec)
+
+
+@pytest.fixture(scope="module")
+def lake():
+  """Greedy on a Q table that prefers exactly the route's actions."""
+  r = untrained("q_learning", "tabular/frozen_lake", {"slippery": False})
+  q = np.zeros((16, 4), np.float32)
+  for x, u in ROUTE:
+    q[x, u] = 1.0
+  r.state = r.state._replace(q=jax.numpy.asarray(q))
+  return r
+
+
+def read_frames(path):
+  return np.stack([f for f in iio.get_reader(path)])   # the mp4 reader has no len
+
+
+def test_mp4_has_one_frame_per_state(lake, tmp_path):
+  path = video.render_episodes(lake, tmp_path / "out" / "lake.mp4", episodes=2)
+  frames = read_frames(path)
+  # 6 steps to G: states x_0 .. x_6, 7 frames per episode, two episodes.
+  assert frames.shape == (14, 240, 320, 3)
+  assert frames.std() > 20   # not blank
+  # Below the caption (its top 32 rows: episode and step numbers) the agent moves
+  # every step, beyond codec noise, and both episodes are the same walk.
+  board = frames[:, 32:].astype(np.int16)
+  moves = np.abs(np.diff(board[:7], axis=0)).mean(axis=(1, 2, 3))
+  assert np.all(moves > 0.2), moves
+  assert np.abs(board[:7] - board[7:]).mean() < 0.1 * moves.min()
+
+
+def test_gif_frames_match_the_episode_length(tmp_path):
+  # CartPole pays 1 per step, so an episode's return is its length T: T + 1 frames.
+  r = untrained("ppo", "gymnax/CartPole-v1", hidden=(16,), num_envs=2)
+  drawn, (ep,) = video.episode_frames(r, episodes=1, seed=3, width=160, height=128)
+  length = int(ep.rewards.sum())
+  assert len(ep.states) == length + 1 and 5 < length < 500
+  path = video.write_video(drawn, str(tmp_path / "cartpole.gif"), fps=30)
+  frames = iio.mimread(path)
+  assert len(frames) == length + 1
+  assert frames[0].shape[:2] == (128, 160)
+  assert min(np.asarray(f)[..., :3].std() for f in frames) > 5
+
+
+def test_bad_arguments_write_nothing(lake, tmp_path):
+  with pytest.raises(ValueError, match="video file extension"):
+    video.render_episodes(lake, tmp_path / "lake.avi")
+  with pytest.raises(ValueError, match="Brax"):
+    video.render_episodes(lake, tmp_path / "lake.html")
+  with pytest.raises(ValueError, match="episodes"):
+    video.render_episodes(lake, tmp_path / "lake.mp4", episodes=0)
+  with pytest.raises(ValueError, match=r"seed_index must be in \[0, 1\)"):
+    video.render_episodes(lake, tmp_path / "lake.mp4", seed_index=1)
+  with pytest.raises(TypeError, match="TrainResult"):
+    video.render_episodes("lake", tmp_path / "lake.mp4")
+  assert list(tmp_path.iterdir()) == []
