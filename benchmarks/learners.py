@@ -2,11 +2,17 @@
 
     python -m benchmarks.learners [--quick] [--out DIR]
 
-1. PPO on gymnax/CartPole-v1 with PureJaxRL's reference settings: compile time,
-   env steps/s for 1 seed and 16 seeds vmapped, final return. Baseline: the
-   reference figures in benchmarks/reference/purejaxrl_ppo_cartpole.json
-   (PureJaxRL cannot be installed beside jaxrl). Target: >= 1.5x its throughput,
-   compile time no longer than its.
+1. PPO on gymnax/CartPole-v1 with PureJaxRL's reference settings, two views:
+   (a) the compiled program only: compile time, env steps/s for 1 seed and 16
+   seeds vmapped, final return; (b) the repeated user call: `jaxrl.train` called
+   as a user calls it (num_envs=4, num_steps=128, 500k steps), the first call and
+   the median of 3 repeated calls with new seeds (0 traces expected: the program
+   is kept in process), once with training's evaluation minimal and once as
+   called, evaluation episodes reported on their own line. Baseline: PureJaxRL's
+   ppo.py run the same day (benchmarks/reference/run_purejaxrl.py writes
+   benchmarks/reference/purejaxrl_same_day.json), else the older reference
+   figures in benchmarks/reference/purejaxrl_ppo_cartpole.json (PureJaxRL cannot
+   be installed beside jaxrl). Target: >= 1.5x its throughput in both views.
 2. PPO on brax/inverted_pendulum: wall time (compile included) to an evaluation
    return of 950, tuned default and 2,048 envs. Target: <= 1/4 of Brax's own PPO
    (~160 s to 1,000 here).
@@ -22,12 +28,30 @@ import time
 import jax
 import numpy as np
 
+import envs
 from benchmarks import common
 import jaxrl
-from jaxrl import algorithms
+from jaxrl import algorithms, compiled
 
 REFERENCE = os.path.join(os.path.dirname(__file__), "reference",
                          "purejaxrl_ppo_cartpole.json")
+SAME_DAY = os.path.join(os.path.dirname(__file__), "reference",
+                        "purejaxrl_same_day.json")
+# PureJaxRL's ppo.py settings as a user passes them (jaxrl's PPO defaults too).
+PUREJAXRL_SETTINGS = {"num_envs": 4, "num_steps": 128, "total_steps": 500_000}
+# Training's evaluation cut to one point of one episode: the call trains only.
+MINIMAL_EVAL = {"num_evals": 1, "eval_episodes": 1}
+
+
+def same_day(view: str, seeds: int):
+  """PureJaxRL's same-day figures for `view` ("compiled_program", "repeated_call")
+  and `seeds`, or None while benchmarks/reference/purejaxrl_same_day.json holds
+  the placeholder."""
+  try:
+    with open(SAME_DAY) as f:
+      return (json.load(f).get(view) or {}).get(f"seeds_{seeds}")
+  except (OSError, ValueError):
+    return None
 
 
 def _compiled(algo, env_name, num_seeds, settings):
@@ -68,6 +92,56 @@ def ppo_cartpole(reps: int, total_steps=None, total_steps_16=None) -> dict:
                   "ratio_compile": compile_s / ref[ref_key]["compile_s"]}
     print(f"  ppo cartpole {seeds} seed(s): {sps:,.0f} steps/s, compile {compile_s:.1f}s",
           flush=True)
+  return out
+
+
+def ppo_cartpole_repeated(reps: int, total_steps=None, seeds_list=(1, 16)) -> dict:
+  """`jaxrl.train` as a user calls it, repeated: per seed count, the first call
+  (trace, compile, run) and the median of `reps` calls with new seeds, with
+  training's evaluation minimal and as called. Evaluation is reported on its own:
+  the env steps it stepped and its seconds (the difference of the two medians)."""
+  out = {"settings": dict(PUREJAXRL_SETTINGS),
+         "persistent_cache_dir": jax.config.jax_compilation_cache_dir or None}
+  env_name = "gymnax/CartPole-v1"
+  env, params = envs.make(env_name)
+  horizon = envs.episode_limit(env, params)
+  for seeds in seeds_list:
+    rows = {}
+    for variant, extra in (("evaluation_minimal", MINIMAL_EVAL), ("as_called", {})):
+      settings = {**PUREJAXRL_SETTINGS, **extra}
+      if total_steps:
+        settings["total_steps"] = total_steps
+      call = lambda i: jaxrl.train("ppo", env_name, seed=1000 * i, num_seeds=seeds,
+                                   **settings)
+      traces = compiled.traces("train")
+      t0 = time.perf_counter()
+      first = call(0)
+      first_s = time.perf_counter() - t0
+      traces_first = compiled.traces("train") - traces
+      times = [common.seconds(lambda: call(i).state) for i in range(1, reps + 1)]
+      steps = int(np.max(first.metrics["step"])) * seeds
+      median = float(np.median(times))
+      c = first.config
+      rows[variant] = {
+          "seeds": seeds, "first_call_s": first_s, "median_s": median,
+          "min_s": min(times), "max_s": max(times), "reps": reps,
+          "traces_first_call": traces_first,
+          "traces_repeated_calls": compiled.traces("train") - traces - traces_first,
+          "train_env_steps": steps, "train_env_steps_per_s": steps / median,
+          "eval_points": c.num_evals, "eval_episodes": c.eval_episodes,
+          # The evaluation scan steps every episode to the env's limit (masked after
+          # its end): these env steps are not in train_env_steps.
+          "eval_env_steps": c.num_evals * c.eval_episodes * horizon * seeds,
+          "final_train_return": float(np.mean(first.metrics["train_return"][..., -1])),
+          "final_eval_return": float(np.mean(first.metrics["eval_return"][..., -1]))}
+      print(f"  ppo cartpole repeated call, {seeds} seed(s), {variant}: "
+            f"{rows[variant]['train_env_steps_per_s']:,.0f} train steps/s, first call "
+            f"{first_s:.1f} s, {rows[variant]['traces_repeated_calls']} traces after "
+            "the first", flush=True)
+    m, a = rows["evaluation_minimal"], rows["as_called"]
+    rows["evaluation"] = {"env_steps": a["eval_env_steps"] - m["eval_env_steps"],
+                          "seconds": a["median_s"] - m["median_s"]}
+    out[f"seeds_{seeds}"] = rows
   return out
 
 
@@ -141,6 +215,9 @@ def plot_curves(data: dict, path: str) -> str:
 def run(quick: bool = False, out: str = ".") -> dict:
   res = {"ppo_cartpole": ppo_cartpole(2 if quick else 3, 131_072 if quick else None,
                                       32_768 if quick else None)}
+  # --quick: one seed, a short run (the 16-seed first call alone is ~1 min here).
+  res["ppo_cartpole_repeated"] = ppo_cartpole_repeated(
+      2 if quick else 3, 32_768 if quick else None, (1,) if quick else (1, 16))
   # One Brax PPO compile costs ~50 s here: full mode only.
   res["brax_ppo"] = [] if quick else brax_time_to_950([None, 2048], 2_000_000)
   res["curves"] = curves(quick)
@@ -161,9 +238,20 @@ def report(res: dict) -> str:
                  "PureJaxRL compile s (ref)": ref[key]["compile_s"],
                  "final train return": r["final_train_return"],
                  "spread s": f"{r['min_s']:.2f}-{r['max_s']:.2f} ({r['reps']} reps)"})
-  lines = ["### PPO on gymnax/CartPole-v1, PureJaxRL settings (baseline: reference "
-           f"figures, {ref['date']}, {ref['machine']})",
+  for row, key in zip(rows, ("one_seed", "sixteen_seeds")):
+    pjr = same_day("compiled_program", c[key]["seeds"])
+    row["PureJaxRL same day steps/s"] = pjr["env_steps_per_s"] if pjr else "not run"
+    row["ratio same day"] = (f"{c[key]['env_steps_per_s'] / pjr['env_steps_per_s']:.2f}x"
+                             if pjr else "")
+  lines = ["### PPO on gymnax/CartPole-v1, PureJaxRL settings: compiled program only "
+           f"(baseline: reference figures, {ref['date']}, {ref['machine']}; same day: "
+           "benchmarks/reference/purejaxrl_same_day.json)",
            common.table(rows, list(rows[0]))]
+  if "ppo_cartpole_repeated" in res:
+    lines += ["\n### PPO on gymnax/CartPole-v1, PureJaxRL settings: repeated user call "
+              "(`jaxrl.train` as a user calls it; median of repeated calls after a "
+              "first one; train steps/s counts training env steps only)",
+              repeated_report(res["ppo_cartpole_repeated"])]
   b = [{"num_envs": r["num_envs"], "compile s": r["compile_s"],
         "env steps/s": r["env_steps_per_s"], "steps to 950": r["steps_to_950"],
         "seconds to 950": r["seconds_to_950"],
@@ -181,6 +269,37 @@ def report(res: dict) -> str:
                 ["run", "final eval return", "steps", "seconds"]),
             f"\nPlot: {res['plot']}"]
   return "\n".join(lines)
+
+
+def repeated_report(r: dict) -> str:
+  """The repeated-user-call table: per seed count, the call with training's
+  evaluation minimal, the call as made, and the evaluation's own line."""
+  rows = []
+  for key in sorted(k for k in r if k.startswith("seeds_")):
+    v = r[key]
+    m = v["evaluation_minimal"]
+    pjr = same_day("repeated_call", m["seeds"])
+    for variant in ("evaluation_minimal", "as_called"):
+      x = v[variant]
+      rows.append({
+          "seeds": x["seeds"], "call": (f"train, evaluation {x['eval_points']} x "
+                                        f"{x['eval_episodes']} episode(s)"),
+          "first call s": x["first_call_s"],
+          "median call s": f"{x['median_s']:.3g} ({x['min_s']:.3g}-{x['max_s']:.3g}, "
+                           f"{x['reps']} reps)",
+          "train env steps": x["train_env_steps"],
+          "train steps/s": x["train_env_steps_per_s"],
+          "eval env steps": x["eval_env_steps"],
+          "traces after first": x["traces_repeated_calls"],
+          "final train return": x["final_train_return"],
+          "PureJaxRL same day steps/s": (pjr["env_steps_per_s"] if pjr else "not run")
+          if variant == "evaluation_minimal" else "",
+          "ratio": f"{x['train_env_steps_per_s'] / pjr['env_steps_per_s']:.2f}x "
+                   "(target >= 1.5x)" if pjr and variant == "evaluation_minimal" else ""})
+    e = v["evaluation"]
+    rows.append({"seeds": m["seeds"], "call": "evaluation alone (as called - minimal)",
+                 "median call s": f"{e['seconds']:.3g}", "eval env steps": e["env_steps"]})
+  return common.table(rows, list(rows[0]))
 
 
 def main() -> None:

@@ -1,0 +1,192 @@
+"""PureJaxRL's PPO on CartPole-v1, timed as `benchmarks.learners` times jaxrl.
+
+  python benchmarks/reference/run_purejaxrl.py SNAPSHOT [--site DIR] [--seeds 1,16]
+    [--total-steps 5e5] [--reps 3] [--out FILE]
+
+SNAPSHOT is PureJaxRL (github:luchris429/purejaxrl): a checkout holding
+purejaxrl/ppo.py, or a bare git directory (the files are read from --rev, HEAD by
+default). Its `make_train(config)` runs unchanged with the settings of its
+``__main__`` (4 envs x 128 steps, 500k steps, 4 epochs x 4 minibatches, lr 2.5e-4
+annealed) and DEBUG off, jitted, vmapped over seeds as in its README. Two views,
+as for jaxrl:
+
+- compiled program only: `jit(...).lower(rng).compile()` timed apart, then the
+ median of --reps runs of the compiled program (after one warm-up run);
+- repeated user call: the first call of the jitted function (trace, compile, run),
+ then the median of --reps more calls with new seeds (the same jitted function,
+ as a PureJaxRL user calls it).
+
+PureJaxRL is not installable. Its ppo.py needs distrax, which needs TensorFlow
+Probability (on jax 0.9 only tfp-nightly imports: tfp 0.25 reads the removed
+`jax.interpreters.xla.pytype_aval_mappings`), and gymnax before 1.0 (it unpacks
+the 5-tuple `step` of gymnax 0.0.x; jaxrl uses gymnax 1.0). Install them apart,
+without touching jaxrl's environment (the --site folder comes first on sys.path):
+
+  pip install --target /tmp/pjr_site --no-deps distrax tfp-nightly dm-tree gast \\
+    cloudpickle decorator "gymnax<1.0"
+  python benchmarks/reference/run_purejaxrl.py /path/to/purejaxrl --site /tmp/pjr_site
+
+Its wrappers.py imports navix at the top (only its navix wrapper uses it): a
+stand-in module is used when navix is not installed. The figures are printed
+and, with --out, written as JSON in the layout of
+benchmarks/reference/purejaxrl_same_day.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import types
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))   # the repository root
+
+import jax  # noqa: E402
+
+from benchmarks import common  # noqa: E402
+
+# PureJaxRL's ppo.py __main__ config, DEBUG off.
+CONFIG = {
+  "LR": 2.5e-4, "NUM_ENVS": 4, "NUM_STEPS": 128, "TOTAL_TIMESTEPS": 5e5,
+  "UPDATE_EPOCHS": 4, "NUM_MINIBATCHES": 4, "GAMMA": 0.99, "GAE_LAMBDA": 0.95,
+  "CLIP_EPS": 0.2, "ENT_COEF": 0.01, "VF_COEF": 0.5, "MAX_GRAD_NORM": 0.5,
+  "ACTIVATION": "tanh", "ENV_NAME": "CartPole-v1", "ANNEAL_LR": True, "DEBUG": False,
+}
+FILES = ("purejaxrl/ppo.py", "purejaxrl/wrappers.py")
+
+
+def source_dir(snapshot: str, rev: str) -> tuple[str, str]:
+  """(folder holding ppo.py and wrappers.py, the commit they come from)."""
+  if os.path.exists(os.path.join(snapshot, FILES[0])):
+    folder = os.path.join(snapshot, "purejaxrl")
+    return folder, _git(["-C", snapshot, "rev-parse", "HEAD"], default="unknown")
+  if not os.path.exists(os.path.join(snapshot, "HEAD")):
+    raise SystemExit(f"{snapshot} is neither a PureJaxRL checkout (no {FILES[0]}) "
+                         "nor a git directory")
+  folder = tempfile.mkdtemp(prefix="purejaxrl_")
+  for path in FILES:
+    text = _git(["--git-dir", snapshot, "show", f"{rev}:{path}"])
+    with open(os.path.join(folder, os.path.basename(path)), "w") as f:
+      f.write(text)
+  return folder, _git(["--git-dir", snapshot, "rev-parse", rev])
+
+
+def _git(args: list, default=None) -> str:
+  out = subprocess.run(["git", *args], capture_output=True, text=True)
+  if out.returncode and default is None:
+    raise SystemExit(f"git {' '.join(args)} failed: {out.stderr.strip()}")
+  return out.stdout.strip() or default
+
+
+def import_ppo(folder: str):
+  """PureJaxRL's ppo module (navix stood in for when it is not installed)."""
+  try:
+    importlib.import_module("distrax")
+  except ImportError as e:
+    raise SystemExit(f"PureJaxRL's ppo.py needs distrax ({e}); see this script's "
+                         "docstring for the install line and pass --site") from None
+  try:
+    importlib.import_module("navix")
+  except ImportError:
+    sys.modules["navix"] = types.ModuleType("navix")
+  sys.path.insert(0, folder)
+  return importlib.import_module("ppo")
+
+
+def train_fn(ppo, seeds: int, total_steps: float):
+  config = {**CONFIG, "TOTAL_TIMESTEPS": total_steps}
+  train = ppo.make_train(dict(config))
+  fn = jax.vmap(train) if seeds > 1 else train
+  return jax.jit(fn), config
+
+
+def rngs(seeds: int, i: int):
+  keys = jax.random.split(jax.random.PRNGKey(30 + i), seeds)
+  return keys if seeds > 1 else keys[0]
+
+
+def env_steps(config: dict, seeds: int) -> int:
+  updates = int(config["TOTAL_TIMESTEPS"]) // config["NUM_STEPS"] // config["NUM_ENVS"]
+  return updates * config["NUM_STEPS"] * config["NUM_ENVS"] * seeds
+
+
+def final_return(out) -> float:
+  """Mean return of the episodes that ended in the last update (all seeds)."""
+  info = out["metrics"]
+  done = jax.device_get(info["returned_episode"])[..., -1, :, :]
+  ret = jax.device_get(info["returned_episode_returns"])[..., -1, :, :]
+  return float(ret[done].mean()) if done.any() else float("nan")
+
+
+def compiled_view(ppo, seeds: int, total_steps: float, reps: int) -> dict:
+  jitted, config = train_fn(ppo, seeds, total_steps)
+  compiled, compile_s = common.compile_timed(jitted, rngs(seeds, 0))
+  t = common.timeit(lambda: compiled(rngs(seeds, 0)), reps=reps)
+  steps = env_steps(config, seeds)
+  return {"seeds": seeds, "compile_s": compile_s, **t, "env_steps": steps,
+      "env_steps_per_s": steps / t["median_s"],
+      "final_train_return": final_return(compiled(rngs(seeds, 0)))}
+
+
+def repeated_call_view(ppo, seeds: int, total_steps: float, reps: int) -> dict:
+  t0 = time.perf_counter()
+  jitted, config = train_fn(ppo, seeds, total_steps)
+  out = jax.block_until_ready(jitted(rngs(seeds, 0)))
+  first_s = time.perf_counter() - t0
+  times = []
+  for i in range(1, reps + 1):
+    times.append(common.seconds(lambda: jitted(rngs(seeds, i))))
+  steps = env_steps(config, seeds)
+  median = statistics.median(times)
+  return {"seeds": seeds, "first_call_s": first_s, "median_s": median,
+      "min_s": min(times), "max_s": max(times), "reps": reps, "env_steps": steps,
+      "env_steps_per_s": steps / median, "final_train_return": final_return(out)}
+
+
+def main(argv=None) -> dict:
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("snapshot", help="PureJaxRL checkout or bare git directory")
+  p.add_argument("--rev", default="HEAD", help="commit to read from a git directory")
+  p.add_argument("--site", help="folder with distrax and tfp-nightly (pip --target)")
+  p.add_argument("--seeds", default="1,16")
+  p.add_argument("--total-steps", type=float, default=CONFIG["TOTAL_TIMESTEPS"])
+  p.add_argument("--reps", type=int, default=3)
+  p.add_argument("--out", help="write the figures to this JSON file")
+  args = p.parse_args(argv)
+  if args.site:
+    sys.path.insert(0, os.path.abspath(args.site))
+  folder, commit = source_dir(args.snapshot, args.rev)
+  ppo = import_ppo(folder)
+  used = {name: getattr(sys.modules.get(name), "__version__", None)
+          for name in ("gymnax", "distrax", "tensorflow_probability", "flax", "optax")}
+  res = {"what": "PureJaxRL ppo.py make_train, CartPole-v1, its __main__ settings, "
+                   "DEBUG off", "purejaxrl_commit": commit,
+           "command": " ".join(["python", "benchmarks/reference/run_purejaxrl.py",
+                *(argv if argv is not None else sys.argv[1:])]),
+           "config": {**CONFIG, "TOTAL_TIMESTEPS": args.total_steps},
+           "imported_versions": used, "machine": common.machine(),
+           "compiled_program": {}, "repeated_call": {}}
+  for seeds in (int(s) for s in args.seeds.split(",")):
+    for view, fn in (("compiled_program", compiled_view),
+                         ("repeated_call", repeated_call_view)):
+      r = fn(ppo, seeds, args.total_steps, args.reps)
+      res[view][f"seeds_{seeds}"] = r
+      print(f"  PureJaxRL {view} {seeds} seed(s): {r['env_steps_per_s']:,.0f} "
+         f"steps/s, final train return {r['final_train_return']:.1f}",
+         flush=True)
+  print(json.dumps({k: res[k] for k in ("compiled_program", "repeated_call")},
+                     indent=2, default=float))
+  if args.out:
+    print("wrote", common.write_json(args.out, res))
+  return res
+
+
+if __name__ == "__main__":
+  main()
