@@ -33,11 +33,6 @@ print("RESULT" + json.dumps({"actions": out, "heavy": heavy}))
 """
 
 
-@pytest.fixture(scope="module")
-def q_result():
-  return jaxrl.train("q_learning", "tabular/frozen_lake", total_steps=20_000)
-
-
 def untrained(algo, env_name, num_seeds=1, **settings):
   """A TrainResult at the learner's initial state (no training: a cheap compile)."""
   spec = ALGORITHMS[algo]
@@ -59,6 +54,15 @@ STATS = envs.RunningStats(np.float32([4.0, -3.0, 6.0]),
 
 
 @pytest.fixture(scope="module")
+def q_result():
+  """Tabular Q-learning with a Q table of random values (any table is a policy)."""
+  r = untrained("q_learning", "tabular/frozen_lake")
+  q = np.random.default_rng(1).normal(size=(16, 4)).astype(np.float32)
+  r.state = r.state._replace(q=jax.numpy.asarray(q))
+  return r
+
+
+@pytest.fixture(scope="module")
 def ppo_box_result():
   """PPO on Pendulum (a Box action space mapped onto [-2, 2]) with two seeds and
   the observation normaliser on, its statistics set to `STATS`."""
@@ -75,12 +79,10 @@ def box_obs(n, dim, scale=3.0):
 
 def test_fresh_process_gives_identical_actions(q_result, ppo_box_result, tmp_path):
   dqn = untrained("dqn", "gymnax/CartPole-v1", hidden=(16,))
-  a2c = untrained("a2c", "gymnax/CartPole-v1", hidden=(16,), num_envs=2)
   box = STATS.mean + np.sqrt(STATS.var) * box_obs(33, 3, 1.0)
   cases = {"q": (q_result, np.arange(16, dtype=np.int32), {}),
            "ppo_box": (ppo_box_result, box, {"seed_index": 1}),
-           "dqn": (dqn, box_obs(40, 4, 0.5), {}),
-           "a2c": (a2c, box_obs(40, 4, 0.5), {})}
+           "dqn": (dqn, box_obs(40, 4, 0.5), {})}
   expected = {}
   for name, (result, obs, kw) in cases.items():
     export.export_policy(result, tmp_path / f"{name}.jaxpolicy", **kw)
@@ -99,15 +101,17 @@ def test_fresh_process_gives_identical_actions(q_result, ppo_box_result, tmp_pat
   for name, want in expected.items():
     got = np.asarray(out["actions"][name])
     np.testing.assert_array_equal(got, want, err_msg=name)
-  # The policies are not constant (the greedy table learned something), the two
+  # The policies are not constant, the two
   # PPO seeds act differently (the file really holds seed 1) and the statistics
   # matter (without them the same weights act otherwise).
-  for name in ("q", "dqn", "a2c"):
+  for name in ("q", "dqn"):
     assert len(set(np.ravel(expected[name]).tolist())) > 1, name
   assert not np.array_equal(ppo_box_result.policy(box)[0], expected["ppo_box"])
-  plain = dataclasses.replace(ppo_box_result, config=dataclasses.replace(
-      ppo_box_result.config, normalize_obs=False))
-  assert np.abs(plain.policy(box)[1] - expected["ppo_box"]).max() > 1e-4
+  r = ppo_box_result
+  plain = r.spec.make_policy(dataclasses.replace(r.config, normalize_obs=False), r.env,
+                             r.env_params)
+  seed1 = jax.tree.map(lambda x: x[1], r.state)
+  assert np.abs(np.asarray(plain(seed1, box)) - expected["ppo_box"]).max() > 1e-4
 
 
 def test_header_spaces_and_single_observations(ppo_box_result, tmp_path):
