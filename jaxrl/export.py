@@ -2,7 +2,8 @@
 
     jaxrl.export_policy(result, "cartpole.jaxpolicy")          # or result.export(path)
     policy = jaxrl.load_policy("cartpole.jaxpolicy")
-    policy(obs)                      # one observation -> one action
+    policy(obs)                      # one observation -> one action (jax + numpy +
+                                     # flatbuffers; no jaxrl, flax or envs)
     policy(obs_batch)                # [B, *obs_shape] -> [B, *action_shape], one dispatch
     policy.observation_space, policy.action_space, policy.metadata
 
@@ -15,8 +16,9 @@ spaces. Layout (all integers little-endian):
     b"JAXRLPOL"  uint32 header_bytes  header (UTF-8 JSON)  the jax.export bytes
 
 This module imports nothing from jaxrl or envs at module level, so the loader
-works without them: `load_policy` needs jax and numpy only, and this file can be
-copied into a project that does not install jaxrl (or loaded by path with
+works without them: `load_policy` needs jax, numpy and flatbuffers (which
+jax.export's serialisation imports but jax does not declare), and this file can
+be copied into a project that does not install jaxrl (or loaded by path with
 importlib, as tests/test_export.py does in a fresh process).
 """
 
@@ -215,6 +217,8 @@ def load_policy(path: str | os.PathLike) -> LoadedPolicy:
   header, payload = _split(data, path)
   try:
     exported = jax.export.deserialize(bytearray(payload))
+  except ImportError:   # flatbuffers missing: jax's own message says so
+    raise
   except Exception as e:  # flatbuffers/MLIR raise assorted types on garbage
     raise PolicyFileError(f"{path!r}: the StableHLO payload is corrupt or was "
                           f"written by an incompatible jax ({header.get('jax_version')}"

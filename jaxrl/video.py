@@ -132,16 +132,22 @@ def _caption(result: Any, episode: int, t: int, ret: float) -> str:
          f"return {ret:.4g}"
 
 
+def check_video_path(path: Any) -> tuple[str, str]:
+  """(path, extension) of a video file name, checked eagerly (for a CLI flag)."""
+  if not isinstance(path, (str, os.PathLike)) or not os.fspath(path):
+    raise TypeError(f"path must be a file path, got {path!r}")
+  path = os.fspath(path)
+  ext = os.path.splitext(path)[1].lower()
+  checks.one_of(ext, "video format (file extension)", FORMATS)
+  return path, ext
+
+
 def _check_path(path: Any, result: Any) -> tuple[str, str]:
   for attr in ("spec", "state", "env", "env_params", "num_seeds"):
     if not hasattr(result, attr):
       raise TypeError(f"render_episodes expects the TrainResult that jaxrl.train "
                       f"returns, got {type(result).__name__}")
-  if not isinstance(path, (str, os.PathLike)) or not os.fspath(path):
-    raise TypeError(f"path must be a file path, got {path!r}")
-  path = os.fspath(path)
-  ext = os.path.splitext(path)[1].lower()
-  checks.one_of(ext, "video file extension", FORMATS)
+  path, ext = check_video_path(path)
   brax = isinstance(rendering.base_env(result.env), BraxEnv)
   if ext == ".html" and not brax:
     raise ValueError(f"an .html viewer is for Brax envs; {result.env_name} is not "

@@ -68,7 +68,7 @@ def test_gif_frames_match_the_episode_length(tmp_path):
 
 
 def test_bad_arguments_write_nothing(lake, tmp_path):
-  with pytest.raises(ValueError, match="video file extension"):
+  with pytest.raises(ValueError, match="video format"):
     video.render_episodes(lake, tmp_path / "lake.avi")
   with pytest.raises(ValueError, match="Brax"):
     video.render_episodes(lake, tmp_path / "lake.html")
