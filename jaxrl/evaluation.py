@@ -17,19 +17,27 @@ def evaluate_policy(env: envs.Environment, params: Any, episodes: int,
   over `episodes` episodes, each run to its end or the env's episode limit.
 
   Jittable; the env must not auto-reset (rewards after an episode's end are
-  masked out).
+  masked out). The loop stops once every episode has ended (at the latest after
+  the episode limit): early in training most episodes are short, and the steps
+  after the last end would only be masked. Step t uses the t-th of `horizon` keys
+  split up front, so the result does not depend on where the loop stops.
   """
   venv = envs.VecEnv(env, episodes)
   horizon = envs.episode_limit(env, params)
   k_reset, key = jax.random.split(key)
   obs, state = venv.reset(k_reset, params)
+  keys = jax.random.split(key, horizon)
 
-  def step(carry, k):
-    obs, state, alive, ret = carry
-    out = venv.step(k, state, act(obs), params)
+  def running(carry):
+    t, _, _, alive, _ = carry
+    return (t < horizon) & alive.any()
+
+  def step(carry):
+    t, obs, state, alive, ret = carry
+    out = venv.step(keys[t], state, act(obs), params)
     ret = ret + jnp.where(alive, out.reward, 0.0)
-    return (out.obs, out.state, alive & ~(out.terminated | out.truncated), ret), None
+    return t + 1, out.obs, out.state, alive & ~(out.terminated | out.truncated), ret
 
-  init = (obs, state, jnp.ones(episodes, bool), jnp.zeros(episodes))
-  (_, _, _, ret), _ = jax.lax.scan(step, init, jax.random.split(key, horizon))
+  init = (jnp.int32(0), obs, state, jnp.ones(episodes, bool), jnp.zeros(episodes))
+  *_, ret = jax.lax.while_loop(running, step, init)
   return ret.mean()

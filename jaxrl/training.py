@@ -127,8 +127,9 @@ class TrainResult:
     env, config, spec, num_seeds = self.env, self.config, self.spec, self.num_seeds
 
     def build(env_params):
+      policy = spec.make_policy(config, env, env_params)
+
       def run(state, seed):
-        policy = spec.make_policy(config, env, env_params)
         return evaluate_policy(env, env_params, episodes, lambda obs: policy(state, obs),
                                jax.random.PRNGKey(seed))
       return jax.vmap(run, in_axes=(0, None)) if num_seeds > 1 else run

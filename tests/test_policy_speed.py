@@ -119,3 +119,10 @@ def test_evaluate_compiles_once_per_episode_count():
     res.evaluate(0)
   with pytest.raises(TypeError, match="seed must be an integer"):
     res.evaluate(6, seed="a")
+
+
+def test_evaluate_on_a_box_action_space():
+  # The policy is built outside the trace: Box bounds stay concrete.
+  res = initial_result("a2c", "gymnax/Pendulum-v1")
+  ret = res.evaluate(2)
+  assert ret.shape == () and np.isfinite(ret) and ret < 0
