@@ -129,9 +129,9 @@ def ppo_cartpole_repeated(reps: int, total_steps=None, seeds_list=(1, 16)) -> di
           "traces_repeated_calls": compiled.traces("train") - traces - traces_first,
           "train_env_steps": steps, "train_env_steps_per_s": steps / median,
           "eval_points": c.num_evals, "eval_episodes": c.eval_episodes,
-          # The evaluation scan steps every episode to the env's limit (masked after
-          # its end): these env steps are not in train_env_steps.
-          "eval_env_steps": c.num_evals * c.eval_episodes * horizon * seeds,
+          # At most: the evaluation loop steps all its episodes until the last one
+          # ends or the env's limit. Not in train_env_steps.
+          "eval_env_steps_at_most": c.num_evals * c.eval_episodes * horizon * seeds,
           "final_train_return": float(np.mean(first.metrics["train_return"][..., -1])),
           "final_eval_return": float(np.mean(first.metrics["eval_return"][..., -1]))}
       print(f"  ppo cartpole repeated call, {seeds} seed(s), {variant}: "
@@ -139,7 +139,8 @@ def ppo_cartpole_repeated(reps: int, total_steps=None, seeds_list=(1, 16)) -> di
             f"{first_s:.1f} s, {rows[variant]['traces_repeated_calls']} traces after "
             "the first", flush=True)
     m, a = rows["evaluation_minimal"], rows["as_called"]
-    rows["evaluation"] = {"env_steps": a["eval_env_steps"] - m["eval_env_steps"],
+    rows["evaluation"] = {"env_steps_at_most": a["eval_env_steps_at_most"]
+                                               - m["eval_env_steps_at_most"],
                           "seconds": a["median_s"] - m["median_s"]}
     out[f"seeds_{seeds}"] = rows
   return out
@@ -289,7 +290,7 @@ def repeated_report(r: dict) -> str:
                            f"{x['reps']} reps)",
           "train env steps": x["train_env_steps"],
           "train steps/s": x["train_env_steps_per_s"],
-          "eval env steps": x["eval_env_steps"],
+          "eval env steps (at most)": x["eval_env_steps_at_most"],
           "traces after first": x["traces_repeated_calls"],
           "final train return": x["final_train_return"],
           "PureJaxRL same day steps/s": (pjr["env_steps_per_s"] if pjr else "not run")
@@ -298,7 +299,8 @@ def repeated_report(r: dict) -> str:
                    "(target >= 1.5x)" if pjr and variant == "evaluation_minimal" else ""})
     e = v["evaluation"]
     rows.append({"seeds": m["seeds"], "call": "evaluation alone (as called - minimal)",
-                 "median call s": f"{e['seconds']:.3g}", "eval env steps": e["env_steps"]})
+                 "median call s": f"{e['seconds']:.3g}",
+                 "eval env steps (at most)": e["env_steps_at_most"]})
   return common.table(rows, list(rows[0]))
 
 

@@ -255,6 +255,7 @@ class _Program:
   computes from the params stays concrete: Box bounds, episode limits)."""
 
   def __init__(self, kind: str, build: Callable, split: SplitParams):
+    split = dataclasses.replace(split, traced=())   # keep no caller's arrays alive
     self.kind, self.split, self.checked = kind, split, not split.positions
     fixed = None if split.positions else build(split.merge(()))
 
