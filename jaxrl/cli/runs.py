@@ -148,7 +148,7 @@ def _launch(kwargs: dict, source: str = "") -> int:
 
 
 _RUN_KEYS = ("out", "resume", "devices", "max_parallel", "checkpoint_every",
-             "tensorboard", "progress", "metrics_via", "compile_cache")
+             "tensorboard", "progress", "metrics_via", "compile_cache", "scheduler")
 # Arguments of `jaxrl train` itself, which a --set key must not shadow.
 _NOT_SETTINGS = set(_RUN_KEYS) | {"algo", "env", "seeds", "space", "env_kwargs",
                                   "num_samples", "sample_seed", "fixed"}

@@ -42,6 +42,7 @@ SCHEMA = {
     "checkpoint_every": ((int,), "learning-curve points between checkpoints"),
     "tensorboard": ((bool,), "true or false"),
     "metrics_via": ((str,), "'return' or 'callback'"),
+    "scheduler": ((str, dict), "'pbt', 'halving' or a table {name = \"pbt\", ...}"),
 }
 REQUIRED = ("algo", "env")
 

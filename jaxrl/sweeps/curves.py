@@ -13,7 +13,8 @@ import numpy as np
 
 from jaxrl.sweeps import summary as summ
 
-_KEYS = ("config", "seed", "eval")  # a metric line's address, not a metric
+# A metric line's address, and what a scheduler records in it: not metrics.
+_KEYS = ("config", "seed", "eval", "hparams", "copied_from", "next_hparams", "stopped")
 
 
 class Curves:

@@ -41,10 +41,13 @@ class MetricsLog:
     if out is not None:
       self.file = open(os.path.join(out, METRICS_FILE), "a", encoding="utf-8")
 
-  def write(self, config: int, seed: int, c: int, values: dict) -> None:
+  def write(self, config: int, seed: int, c: int, values: dict,
+            extra: Optional[dict] = None) -> None:
+    """One point's line; `extra` (JSON values, e.g. a scheduler's hparams and
+    copied_from) goes in as it is."""
     line = {"config": config, "seed": seed, "eval": c,
             **{k: (int(v) if k in ("step", "episodes", "diverged_at") else _clean(v))
-               for k, v in values.items()}}
+               for k, v in values.items()}, **(extra or {})}
     if self.file is not None:
       self.file.write(json.dumps(line) + "\n")
     if self.tensorboard:

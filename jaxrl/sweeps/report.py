@@ -21,6 +21,7 @@ class Report:
     self.batches: list = []         # [layout.Batch], indexed by a program's tag
     self.group_steps: dict = {}     # group -> exact env steps per run (once seen)
     self.log = mlog.MetricsLog(out, tensorboard=tensorboard, labels=self.labels)
+    self.lines: list = []           # lines with a scheduler's record (lineage)
     self.progress = mlog.Progress(self.total(), self.labels, enabled=progress)
 
   def total(self) -> int:
@@ -29,8 +30,9 @@ class Report:
     return sum(self.group_steps.get(g, cfg.total_steps) * len(idx) * S
                for g, (cfg, idx) in enumerate(self.plan.groups))
 
-  def __call__(self, tag, c, m: dict) -> None:
-    """Point c of batch `tag`: m, name -> [B] (padding last)."""
+  def __call__(self, tag, c, m: dict, extra: Optional[dict] = None) -> None:
+    """Point c of batch `tag`: m, name -> [B] (padding last); extra: run index in
+    the batch -> what a scheduler records in its line (hparams, copied_from, ...)."""
     tag, c = int(tag), int(c)
     batch = self.batches[tag]
     m = {k: np.asarray(v) for k, v in m.items()}
@@ -43,7 +45,11 @@ class Report:
       d = int(values.get("diverged_at", -1))
       newly_diverged = d >= 0 and (config, s) not in self.curves.diverged
       self.curves.add(config, s, c, values)
-      self.log.write(config, self.plan.seeds[s], c, values)
+      more = (extra or {}).get(i)
+      self.log.write(config, self.plan.seeds[s], c, values, more)
+      if more:
+        self.lines.append({"config": config, "seed": self.plan.seeds[s], "eval": c,
+                           "step": int(values["step"]), **more})
       if newly_diverged:
         self.progress.message(
             f"[jaxrl] {self.labels[config]} seed {self.plan.seeds[s]}: loss or "

@@ -199,7 +199,7 @@ NOT_RESUMED = Resumed({}, {}, [])
 
 
 def resumed(out: str, layout_of: Callable[[dict], list], seeds: list,
-            writer: bool) -> Resumed:
+            writer: bool, subsets: bool = False) -> Resumed:
   """Batch sizes, checkpoint positions and metric lines of `out`; `layout_of(sizes)`
   gives the [layout.Group] of those sizes.
 
@@ -208,7 +208,9 @@ def resumed(out: str, layout_of: Callable[[dict], list], seeds: list,
   otherwise from an older one, or from the start (said on stderr). metrics.jsonl
   then loses (on process 0) the lines past each batch's restart point: the
   resumed run writes them again. A damaged line other than a torn last one stops
-  the resume before anything is written (`metrics.DamagedMetrics`).
+  the resume before anything is written (`metrics.DamagedMetrics`). With
+  `subsets` (successive halving) a checkpoint may hold only some of its batch's
+  runs: those that went on past a rung.
   """
   sizes = read_layout(out)
   where = layout_mod.batch_of_run(layout_of(sizes))
@@ -224,20 +226,26 @@ def resumed(out: str, layout_of: Callable[[dict], list], seeds: list,
   runs_of: dict = {}
   for run, gb in where.items():
     runs_of.setdefault(gb, []).append(run)
-  done = {gb: _restart_point(out, gb, runs, points) for gb, runs in runs_of.items()}
+  done = {gb: _restart_point(out, gb, runs, points, subsets)
+          for gb, runs in runs_of.items()}
   keep = lambda l: l["eval"] < done[where[(l["config"], seed_index[l["seed"]])]]
   lines = mlog.truncate(out, keep) if writer else [l for l in lines if keep(l)]
   return Resumed(sizes, done, lines)
 
 
-def _restart_point(out: str, gb: tuple, runs: list, points: dict) -> int:
+def _restart_point(out: str, gb: tuple, runs: list, points: dict,
+                   subsets: bool = False) -> int:
   """Learning-curve points done of batch `gb` that the resume can build on."""
-  covered = min(_contiguous(points.get(run, set())) for run in runs)
   want = [list(r) for r in runs]
 
   def accept(step: int, meta: dict) -> Optional[str]:
-    if meta.get("runs") != want or meta.get("next_eval") != step:
-      return f"its record {meta} is not batch {gb[1]} of group {gb[0]} at point {step}"
+    held = meta.get("runs")
+    fits = (isinstance(held, list) and held and all(r in want for r in held)) \
+        if subsets else held == want
+    if not fits or meta.get("next_eval") != step:
+      return (f"its record {str(meta)[:200]} is not batch {gb[1]} of group {gb[0]} "
+              f"at point {step}")
+    covered = min(_contiguous(points.get(tuple(r), set())) for r in held)
     if step > covered:
       return (f"metrics.jsonl has only the first {covered} points of some of its "
               "runs; the missing ones are computed again from an earlier point")

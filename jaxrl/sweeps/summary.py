@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import warnings
 from typing import Any, Sequence
 
 import numpy as np
@@ -140,7 +141,9 @@ def plot(out: str, steps: np.ndarray, curves: np.ndarray, rows: list[dict],
   written = []
   fig, ax = plt.subplots(figsize=(7, 4.5))
   for k in range(curves.shape[0]):
-    mean, lo, hi = curve_band(curves[k], seed=k)
+    with warnings.catch_warnings():  # NaN where halving stopped a config
+      warnings.simplefilter("ignore", RuntimeWarning)
+      mean, lo, hi = curve_band(curves[k], seed=k)
     ax.plot(steps[k], mean, label=labels[k])
     ax.fill_between(steps[k], lo, hi, alpha=0.2)
   ax.set_xlabel("env steps per run")
@@ -178,6 +181,38 @@ def plot(out: str, steps: np.ndarray, curves: np.ndarray, rows: list[dict],
     plt.close(fig)
     written.append("sensitivity.png")
   return written
+
+
+def lineage_plot(out: str, lines: list, swept: Sequence[str]) -> str:
+  """lineage.png: each PBT member's hyperparameters against env steps (one panel
+  per swept name), a dot where it copied another member. Returns the file name."""
+  import matplotlib
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+  names = list(swept)
+  fig, axes = plt.subplots(1, len(names), figsize=(4.8 * len(names), 3.8),
+                           squeeze=False)
+  members = sorted({(l["config"], l["seed"]) for l in lines})
+  for ax, name in zip(axes[0], names):
+    for k, m in enumerate(members):
+      mine = sorted((l for l in lines if (l["config"], l["seed"]) == m),
+                    key=lambda l: l["eval"])
+      xs = [l["step"] for l in mine]
+      ys = [l["hparams"].get(name) for l in mine]
+      ax.step(xs, ys, where="post", color=f"C{k % 10}", lw=1)
+      cp = [(l["step"], l["next_hparams"][name]) for l in mine if l.get("next_hparams")]
+      if cp:
+        ax.scatter(*zip(*cp), color=f"C{k % 10}", s=12)
+    values = [l["hparams"].get(name) for l in lines if l["hparams"].get(name)]
+    if values and min(values) > 0 and max(values) / min(values) > 5:
+      ax.set_yscale("log")
+    ax.set_xlabel("env steps per run")
+    ax.set_ylabel(name)
+  fig.suptitle("PBT lineage: each member's hyperparameters (dots: exploit + explore)")
+  fig.tight_layout()
+  _save(fig, os.path.join(out, "lineage.png"))
+  plt.close(fig)
+  return "lineage.png"
 
 
 def _save(fig, path: str) -> None:

@@ -34,7 +34,8 @@ from jaxrl import cache as compile_cache_mod
 from jaxrl import algorithms, training
 from jaxrl.checkpoint import Checkpoints
 from jaxrl.devices import select_devices
-from jaxrl.sweeps import execute, layout, metrics as mlog, rundir, summary as summ
+from jaxrl.sweeps import execute, layout, metrics as mlog, rundir, schedulers
+from jaxrl.sweeps import summary as summ
 from jaxrl.sweeps.best import BestStates, train_result
 from jaxrl.sweeps.curves import Curves
 from jaxrl.sweeps.plan import Plan, make_plan
@@ -71,6 +72,8 @@ class SweepResult:
   plots: list = dataclasses.field(default_factory=list)
   chunks_run: int = 0      # program calls made by this invocation (0: a resume of a
                            # finished sweep, which recomputes nothing)
+  scheduler: Optional[dict] = None  # PBT: best member and its hyperparameter
+                                    # schedule; halving: rungs and env steps saved
 
   @property
   def configs(self) -> list:
@@ -94,6 +97,7 @@ class RunOptions(NamedTuple):
   tensorboard: bool
   progress: bool
   metrics_via: str
+  scheduler: Any = None    # schedulers.PBT | Halving | None (this one does change them)
 
 
 def sweep(algo: Union[str, Plan], env: Union[str, tuple, None] = None,
@@ -104,7 +108,7 @@ def sweep(algo: Union[str, Plan], env: Union[str, tuple, None] = None,
           resume: bool = False, devices: Any = None, max_parallel: Optional[int] = None,
           checkpoint_every: int = 1, tensorboard: bool = False, progress: bool = True,
           metrics_via: str = "return", compile_cache: Optional[str] = compile_cache_mod.DEFAULT,
-          **fixed: Any) -> SweepResult:
+          scheduler: Any = None, **fixed: Any) -> SweepResult:
   """Runs every config of `space` for every seed, as few compiled programs as the
   static settings allow, sharded over `devices`.
 
@@ -131,6 +135,9 @@ def sweep(algo: Union[str, Plan], env: Union[str, tuple, None] = None,
       through io_callback; JAX does not cache such programs on disk).
     compile_cache: folder of JAX's persistent compilation cache (default:
       `jaxrl.cache.default_dir()`), or None to leave it off.
+    scheduler: None (the whole grid or random search), "pbt" or "halving", a
+      `schedulers.PBT`/`Halving`, or a dict {"name": "pbt", "ready_every": 2, ...}
+      (a sweep file's [scheduler] table): see `jaxrl.sweeps.schedulers`.
     **fixed: settings shared by every config.
   """
   if isinstance(algo, Plan):
@@ -144,6 +151,11 @@ def sweep(algo: Union[str, Plan], env: Union[str, tuple, None] = None,
                      env_kwargs=env_kwargs, **fixed)
   opts = _run_options(out, resume, max_parallel, checkpoint_every, tensorboard,
                       progress, metrics_via)
+  sched = schedulers.make(scheduler, plan)
+  if sched is not None and metrics_via == "callback":
+    raise ValueError("a scheduler decides on each learning-curve point's returns on "
+                     "the host: use metrics_via='return'")
+  opts = opts._replace(scheduler=sched)
   devs = select_devices(devices)
   compile_cache_mod.enable(compile_cache)
   return _run(plan, opts, devs)
@@ -216,6 +228,8 @@ def _locked_run(setup: _Setup) -> SweepResult:
   report = Report(plan, curves, opts.out if setup.writer else None,
                   tensorboard=opts.tensorboard,
                   progress=opts.progress and jax.process_index() == 0)
+  if opts.scheduler is not None:
+    report.lines.extend(setup.resumed.lines)
   report.progress.message(intro(plan, devices=setup.devices))
   best, sizes = BestStates(len(plan.seeds)), dict(setup.resumed.sizes)
   compile_s = run_s = 0.0
@@ -225,12 +239,17 @@ def _locked_run(setup: _Setup) -> SweepResult:
       program, exe, seconds = _build_group(setup, group, report)
       compile_s += seconds
       _record_size(setup, sizes, group.index, exe.batch_size)
-      t, n = _run_group(setup, group.index, group.runs, program.num_evals, exe,
-                        report, best)
+      if opts.scheduler is not None:
+        t, n, more_s = _train_scheduled(setup, group, program, exe, report, best)
+        compile_s += more_s
+      else:
+        t, n = _run_group(setup, group.index, group.runs, program.num_evals, exe,
+                          report, best)
       run_s, chunks = run_s + t, chunks + n
   finally:
     report.close()
-  return _finish(setup, curves, best, compile_s, run_s, report.batches, chunks)
+  return _finish(setup, curves, best, compile_s, run_s, report.batches, chunks,
+                 report.lines)
 
 
 def _layout(setup: _Setup, sizes: dict) -> list:
@@ -248,12 +267,15 @@ def _open_out(setup: _Setup):
   record = {**plan.resolved(), "devices": len(setup.devices),
             "max_parallel": opts.max_parallel, "metrics_via": opts.metrics_via,
             "checkpoint_every": opts.checkpoint_every}
+  if opts.scheduler is not None:
+    record["scheduler"] = schedulers.record(opts.scheduler)
   lock = rundir.open_run(opts.out, record, opts.resume, setup.writer)
   try:
     resumed = rundir.NOT_RESUMED
     if opts.resume:
       resumed = rundir.resumed(opts.out, lambda sizes: _layout(setup, sizes),
-                               plan.seeds, setup.writer)
+                               plan.seeds, setup.writer,
+                               subsets=isinstance(opts.scheduler, schedulers.Halving))
     rundir.barrier("jaxrl-sweep-prepared")
   except BaseException:
     if lock is not None:
@@ -363,28 +385,166 @@ def _inputs(setup: _Setup, batch: list, size: int):
   keys = np.stack([np.asarray(jax.random.PRNGKey(plan.seeds[s])) for _, s in padded])
   hps = jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]),
                      *[algorithms.as_leaves(plan.hparams[c]) for c, _ in padded])
+  return _sharded(setup, keys), _sharded(setup, hps)
+
+
+def _sharded(setup: _Setup, tree: Any) -> Any:
+  """Host arrays [B, ...] as global arrays sharded on "runs"."""
   sh = NamedSharding(setup.mesh, PartitionSpec(execute.RUNS))
-  return (execute.global_array(keys, sh),
-          jax.tree.map(lambda x: execute.global_array(x, sh), hps))
+  return jax.tree.map(lambda x: execute.global_array(np.asarray(x), sh), tree)
+
+
+# --------------------------------------------------------------- schedulers
+def _train_scheduled(setup: _Setup, group: layout.Group, program, exe, report: Report,
+                     best: BestStates) -> tuple[float, int, float]:
+  """A group's runs as one population under a PBT or halving scheduler, acted on
+  between learning-curve points. Returns (run seconds, program calls, compile
+  seconds of the smaller programs halving builds)."""
+  sched, plan, out = setup.opts.scheduler, setup.plan, setup.opts.out
+  g, runs, num_evals = group.index, group.runs, program.num_evals
+  if exe.batch_size < len(runs):
+    raise ValueError(f"a {sched.name} scheduler needs every run in one program; the "
+                     f"{len(runs)} runs were split into batches of {exe.batch_size} "
+                     "(max_parallel, or the memory estimate): use fewer configs or "
+                     "seeds, or give max_parallel >= the number of runs")
+  example = algorithms.as_leaves(plan.hparams[group.runs[0][0]])
+  rebuild_s = 0.0
+
+  def rebuild(size: int):
+    nonlocal rebuild_s
+    new = execute.build(program, example, setup.mesh, size)
+    rebuild_s += new.compile_s
+    return new
+
+  start = setup.resumed.positions.get((g, 0), 0)
+  live = list(runs)
+  seconds, calls = 0.0, 0
+  with (Checkpoints(rundir.checkpoint_dir(out, g, 0)) if out is not None
+        else contextlib.nullcontext()) as ck:
+    if start:
+      meta = ck.meta(start)
+      live = [tuple(r) for r in meta["runs"]]
+      if len(live) < len(runs):
+        exe = rebuild(layout.batch_size(len(live), len(setup.devices), None))
+      states, _ = ck.restore(start, exe.state_shapes)
+      hp_host = _hparams_with(_host_hparams(plan, live, exe.batch_size), meta["hparams"])
+      report.progress.message(f"[jaxrl] resumed at learning-curve point "
+                              f"{start}/{num_evals} ({len(live)} runs)")
+    else:
+      hp_host = _host_hparams(plan, live, exe.batch_size)
+      keys, _ = _inputs(setup, live, exe.batch_size)
+      states = exe.init(keys, _sharded(setup, hp_host))
+    hps = _sharded(setup, hp_host)
+    tag = _new_batch(report, g, live, exe.batch_size)
+    report.progress.start(report.curves.steps_done())
+    runs_sh = NamedSharding(setup.mesh, PartitionSpec(execute.RUNS))
+    t0 = time.perf_counter()
+    for c in range(start, num_evals):
+      states, m = exe.step(states, hps, jnp.int32(c), jnp.int32(tag))
+      calls += 1
+      returns = np.asarray(m["eval_return"])
+      extra = {i: {"hparams": {n: float(getattr(hp_host, n)[i]) for n in plan.swept}}
+               for i in range(len(live))}
+      acted = schedulers.ready(sched, c, num_evals)
+      if acted and isinstance(sched, schedulers.Halving):
+        keep = schedulers.survivors(sched, live, returns[:len(live)])
+        acted = len(keep) < len({r[0] for r in live})   # a rung that stops someone
+      if acted and isinstance(sched, schedulers.PBT):
+        current = {n: np.asarray(getattr(hp_host, n)) for n in plan.swept}
+        src, new, copies = schedulers.pbt_step(sched, plan, c, returns, current,
+                                               len(live))
+        for i, j in copies.items():
+          extra[i]["copied_from"] = [live[j][0], plan.seeds[live[j][1]]]
+          extra[i]["next_hparams"] = {n: float(new[n][i]) for n in plan.swept}
+        report(tag, c, m, extra)
+        salt = np.arange(exe.batch_size, dtype=np.uint32) + np.uint32(
+            (c * exe.batch_size) % 2**31)
+        states = jax.jit(schedulers.exploit, out_shardings=runs_sh)(
+            states, jnp.asarray(src), jnp.asarray(salt))
+        hp_host = dataclasses.replace(hp_host, **new)
+        hps = _sharded(setup, hp_host)
+      elif acted:
+        for i, r in enumerate(live):
+          if r[0] not in keep:
+            extra[i]["stopped"] = True
+        report(tag, c, m, extra)
+        idx = [i for i, r in enumerate(live) if r[0] in keep]
+        live = [live[i] for i in idx]
+        exe = rebuild(layout.batch_size(len(live), len(setup.devices), None))
+        idx = np.asarray(idx + [idx[-1]] * (exe.batch_size - len(idx)))
+        states = jax.jit(lambda st, i: jax.tree.map(lambda x: x[i], st),
+                         out_shardings=runs_sh)(states, jnp.asarray(idx))
+        hp_host = jax.tree.map(lambda x: np.asarray(x)[idx], hp_host)
+        hps = _sharded(setup, hp_host)
+        tag = _new_batch(report, g, live, exe.batch_size)
+      else:
+        report(tag, c, m, extra)
+      done = c + 1
+      if ck is not None and (done % setup.opts.checkpoint_every == 0 or acted
+                             or done == num_evals):
+        ck.save(done, states, {
+            "batch": tag, "next_eval": done, "runs": [list(r) for r in live],
+            "hparams": {n: [float(x) for x in np.asarray(getattr(hp_host, n))]
+                        for n in plan.swept}})
+    jax.block_until_ready(states)
+    seconds = time.perf_counter() - t0
+  host = execute.host_copy(states)
+  best.add(live, jax.tree.map(lambda x: x[:len(live)], host), report.curves.score)
+  return seconds, calls, rebuild_s
+
+
+def _new_batch(report: Report, g: int, live: list, size: int) -> int:
+  report.batches.append(layout.Batch(g, list(live), size))
+  return len(report.batches) - 1
+
+
+def _host_hparams(plan: Plan, runs: list, size: int) -> Any:
+  """The runs' traced hyperparameters as one HParams of numpy [size] arrays."""
+  padded = layout.pad(runs, size)
+  return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]),
+                      *[algorithms.as_leaves(plan.hparams[c]) for c, _ in padded])
+
+
+def _hparams_with(hp: Any, values: dict) -> Any:
+  """`hp` with the swept names' values as a checkpoint recorded them (float32)."""
+  return dataclasses.replace(hp, **{n: np.asarray(v, np.float32)
+                                    for n, v in values.items()})
 
 
 # ------------------------------------------------------------------- finish
 def _finish(setup: _Setup, curves: Curves, best: BestStates, compile_s: float,
-            run_s: float, batches: list, chunks: int) -> SweepResult:
+            run_s: float, batches: list, chunks: int, lines: list) -> SweepResult:
   """Ranks the configs, writes the summary, plots and best/, returns the result.
   A resume that ran nothing (the sweep had finished) keeps the summary and plots
   it finds, so the directory is left as it was."""
   plan, out = setup.plan, setup.opts.out
   K = len(plan.configs)
   arrays = curves.table(range(K), max(s.num_evals for s in plan.statics))
-  steps = np.nanmax(arrays["step"], axis=1)
+  with warnings.catch_warnings():   # NaN past a rung where halving stopped a config
+    warnings.simplefilter("ignore", RuntimeWarning)
+    steps = np.nanmax(arrays["step"], axis=1)
   rows = [{"config": c, "settings": rundir.jsonable(plan.configs[c]),
            "finals": curves.finals(c), **summ.aggregate(curves.finals(c), seed=c),
            "diverged": curves.num_diverged(c)} for c in range(K)]
-  ranking = summ.rank(rows)
+  sched = setup.opts.scheduler
+  if isinstance(sched, schedulers.Halving):   # survivors first, then by rung
+    stopped = {l["config"]: l["eval"] for l in lines if l.get("stopped")}
+    for r in rows:
+      r["stopped_at"] = stopped.get(r["config"])
+    ranking = summ.rank([r for r in rows if r["stopped_at"] is None])
+    later = sorted([r for r in rows if r["stopped_at"] is not None],
+                   key=lambda r: (-r["stopped_at"], -(r["iqm"] if r["iqm"] is not None
+                                                      else -np.inf)))
+    for i, r in enumerate(later):
+      r["rank"] = len(ranking) + i + 1
+    ranking += later
+  else:
+    ranking = summ.rank(rows)
   b = ranking[0]["config"]
   best_result = _best_result(plan, b, best, curves)
   summary = _summary(setup, ranking, b, compile_s, run_s, curves.steps_done())
+  if sched is not None:
+    summary["scheduler"] = _scheduler_summary(setup, curves, lines)
   kept = summ.read(out) if (out is not None and chunks == 0 and setup.opts.resume) \
       else None
   if kept is not None and kept.get("ranking") == json.loads(json.dumps(
@@ -393,6 +553,8 @@ def _finish(setup: _Setup, curves: Curves, best: BestStates, compile_s: float,
   elif setup.writer:
     summary["plots"] = summ.plot(out, steps, arrays["eval_return"], rows,
                                  plan.configs, plan.swept, plan.labels())
+    if isinstance(sched, schedulers.PBT):
+      summary["plots"].append(summ.lineage_plot(out, lines, plan.swept))
     summ.write(out, summary)
   if out is not None and best_result is not None:  # orbax: every process saves
     rundir.save_best(out, int(best_result.config.num_evals), best_result.state,
@@ -403,7 +565,34 @@ def _finish(setup: _Setup, curves: Curves, best: BestStates, compile_s: float,
   return SweepResult(plan=plan, steps=steps, metrics=arrays, ranking=ranking, best=b,
                      best_result=best_result, out=out, compile_s=compile_s,
                      run_s=run_s, devices=len(setup.devices), batches=batches,
-                     plots=summary.get("plots", []), chunks_run=chunks)
+                     plots=summary.get("plots", []), chunks_run=chunks,
+                     scheduler=summary.get("scheduler"))
+
+
+def _scheduler_summary(setup: _Setup, curves: Curves, lines: list) -> dict:
+  """What the scheduler did, for summary.json and SweepResult.scheduler."""
+  plan, sched = setup.plan, setup.opts.scheduler
+  out = dict(schedulers.record(sched))
+  if isinstance(sched, schedulers.PBT):
+    scores = {run: (v if v is not None and np.isfinite(v) else -np.inf)
+              for run, v in curves.latest.items()}
+    member = max(scores, key=lambda r: (scores[r], -r[0], -r[1]))
+    out["best_member"] = {"config": member[0], "seed": plan.seeds[member[1]],
+                          "final_return": curves.latest.get(member)}
+    out["exploits"] = sum(1 for l in lines if l.get("copied_from") is not None)
+    out["schedule"] = schedulers.lineage(lines, member, plan.seeds)
+  else:
+    rungs: dict = {}
+    for l in lines:
+      if l.get("stopped"):
+        rungs.setdefault(l["eval"], set()).add(l["config"])
+    out["rungs"] = [{"eval": e, "stopped": sorted(v)} for e, v in sorted(rungs.items())]
+    done = curves.steps_done()
+    per_run = max(curves.latest_step.values(), default=0)
+    full = per_run * len(plan.configs) * len(plan.seeds)
+    out["env_steps"], out["grid_env_steps"] = done, full
+    out["saved_fraction"] = 1 - done / full if full else None
+  return out
 
 
 def _best_result(plan: Plan, b: int, best: BestStates, curves: Curves):

@@ -1,0 +1,187 @@
+"""Adaptive sweeps: PBT's exploit/explore and successive halving inside the sweep's
+one program; lineage, resume through an exploit step, bad input."""
+
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxrl
+from jaxrl.checkpoint import Checkpoints
+from jaxrl.sweeps import LogUniform, schedulers
+from jaxrl.sweeps.metrics import read_lines
+
+QL = dict(total_steps=6_000, num_envs=4, num_evals=6, eval_episodes=8, progress=False,
+          compile_cache=None)
+SPACE = {"alpha": [0.02, 0.05, 0.2, 0.5]}
+PBT = schedulers.PBT(ready_every=2, fraction=0.25)
+
+
+def _pbt(out, **kw):
+  return jaxrl.sweep("q_learning", "tabular/frozen_lake", SPACE, seeds=2, out=str(out),
+                     scheduler=PBT, **{**QL, **kw})
+
+
+@pytest.fixture(scope="module")
+def pbt_run(tmp_path_factory):
+  """A PBT sweep's directory and result; checkpoint 4 (written just after the
+  exploit at point 3) is kept aside in SAVED_AT_4 (only the last two stay on disk)."""
+  out = tmp_path_factory.mktemp("pbt") / "run"
+  orig = Checkpoints.save
+
+  def save(self, step, state, meta):
+    if step == 4:
+      SAVED_AT_4.update(state=jax.tree.map(np.asarray, state), meta=meta)
+    orig(self, step, state, meta)
+  with pytest.MonkeyPatch.context() as m:
+    m.setattr(Checkpoints, "save", save)
+    result = _pbt(out)
+  return out, result
+
+
+SAVED_AT_4: dict = {}
+
+
+def test_exploit_copies_the_chosen_state_bit_for_bit_and_folds_the_key():
+  from typing import NamedTuple
+
+  class State(NamedTuple):
+    q: jax.Array
+    buf: jax.Array
+    key: jax.Array
+  rng = np.random.default_rng(0)
+  st = State(jnp.asarray(rng.normal(size=(4, 3, 2)), jnp.float32),
+             jnp.asarray(rng.integers(0, 9, size=(4, 5)), jnp.int32),
+             jax.vmap(jax.random.PRNGKey)(jnp.arange(4)))
+  src = jnp.asarray([0, 3, 2, 3])
+  new = schedulers.exploit(st, src, jnp.arange(4, dtype=jnp.uint32) + 40)
+  for a, b in [(new.q, st.q), (new.buf, st.buf)]:
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b)[[0, 3, 2, 3]])
+  keys = np.asarray(new.key)
+  np.testing.assert_array_equal(keys[[0, 2, 3]], np.asarray(st.key)[[0, 2, 3]])
+  assert not np.array_equal(keys[1], np.asarray(st.key)[3])   # the copier explores apart
+
+
+def test_pbt_lines_carry_a_consistent_lineage_inside_the_bounds(pbt_run):
+  out, result = pbt_run
+  lines = read_lines(str(out))
+  assert len(lines) == 4 * 2 * 6
+  by = {(l["config"], l["seed"], l["eval"]): l for l in lines}
+  copies = [l for l in lines if l.get("copied_from")]
+  # bottom quarter of 8 members = 2 copies at each of the points 1 and 3 (not at 5,
+  # the end)
+  assert sorted({l["eval"] for l in copies}) == [1, 3]
+  assert len(copies) == 4
+  lo, hi = np.float32(min(SPACE["alpha"])), np.float32(max(SPACE["alpha"]))
+  for l in lines:
+    a = np.float32(l["hparams"]["alpha"])
+    assert lo <= a <= hi
+    prev = by.get((l["config"], l["seed"], l["eval"] - 1))
+    if prev is None:
+      assert l["hparams"]["alpha"] == pytest.approx(SPACE["alpha"][l["config"]])
+    elif prev.get("copied_from"):
+      assert l["hparams"] == prev["next_hparams"]
+    else:
+      assert l["hparams"] == prev["hparams"]
+  for l in copies:   # a copier was among the 2 worst at that point, its source the 2 best
+    at = {(m["config"], m["seed"]): m["eval_return"] for m in lines
+          if m["eval"] == l["eval"]}
+    r = sorted(at.values())
+    assert at[(l["config"], l["seed"])] <= r[1]
+    assert at[tuple(l["copied_from"])] >= r[-2]
+  sched = result.scheduler
+  assert sched["exploits"] == 4 and os.path.exists(out / "lineage.png")
+  best = sched["best_member"]
+  assert best["final_return"] == max(l["eval_return"] for l in lines if l["eval"] == 5)
+  assert [s["eval"] for s in sched["schedule"]] == list(range(6))
+
+
+def test_the_checkpoint_after_an_exploit_holds_the_copied_state(pbt_run):
+  out, _ = pbt_run
+  lines = read_lines(str(out))
+  state, meta = SAVED_AT_4["state"], SAVED_AT_4["meta"]
+  runs = [tuple(r) for r in meta["runs"]]
+  copied = [l for l in lines if l["eval"] == 3 and l.get("copied_from")]
+  assert len(copied) == 2
+  for l in copied:
+    i, j = runs.index((l["config"], l["seed"])), runs.index(tuple(l["copied_from"]))
+    # after the exploit at point 3, before any further step: every leaf but the key
+    # is the source's, bit for bit
+    for name, leaf in state._asdict().items():
+      if name != "key":
+        for a in jax.tree.leaves(leaf):
+          np.testing.assert_array_equal(np.asarray(a)[i], np.asarray(a)[j])
+    assert not np.array_equal(state.key[i], state.key[j])
+    assert meta["hparams"]["alpha"][i] == l["next_hparams"]["alpha"]
+
+
+class _Stop(Exception):
+  pass
+
+
+def test_resume_through_an_exploit_step_equals_an_uninterrupted_run(pbt_run, tmp_path,
+                                                                    monkeypatch):
+  full_out, full = pbt_run
+  out = tmp_path / "cut"
+  saves = {"n": 0}
+  orig = Checkpoints.save
+
+  def save(self, step, state, meta):
+    orig(self, step, state, meta)
+    saves["n"] += 1
+    if step == 4:   # just after the second exploit
+      raise _Stop()
+  with monkeypatch.context() as m:
+    m.setattr(Checkpoints, "save", save)
+    with pytest.raises(_Stop):
+      _pbt(out)
+  resumed = _pbt(out, resume=True)
+  assert resumed.chunks_run == 2
+  assert open(out / "metrics.jsonl").read() == open(full_out / "metrics.jsonl").read()
+  np.testing.assert_array_equal(resumed.best_result.q, full.best_result.q)
+  assert resumed.scheduler == full.scheduler
+
+
+def test_halving_stops_the_worst_configs_at_each_rung(tmp_path):
+  r = jaxrl.sweep("q_learning", "tabular/frozen_lake", SPACE, seeds=2,
+                  out=str(tmp_path / "h"), scheduler={"name": "halving", "eta": 2}, **QL)
+  lines = read_lines(str(tmp_path / "h"))
+  rungs = r.scheduler["rungs"]
+  assert [g["eval"] for g in rungs] == [0, 1]       # rungs at points 1, 2 (and 4: one left)
+  live = set(range(4))
+  for rung in rungs:
+    mean = {c: np.mean([l["eval_return"] for l in lines
+                        if l["config"] == c and l["eval"] == rung["eval"]]) for c in live}
+    kept = live - set(rung["stopped"])
+    assert len(kept) == max(1, len(live) // 2)
+    assert min(mean[c] for c in kept) >= max(mean[c] for c in rung["stopped"])
+    for c in rung["stopped"]:   # no point after its rung
+      assert max(l["eval"] for l in lines if l["config"] == c) == rung["eval"]
+    live = kept
+  assert r.best in live and r.ranking[0]["config"] == r.best
+  assert [len(b.runs) for b in r.batches] == [8, 4, 2]
+  assert r.scheduler["env_steps"] == (8 * 1 + 4 * 1 + 2 * 4) * 1000
+  assert r.scheduler["saved_fraction"] == pytest.approx(1 - 20 / 48)
+
+
+@pytest.mark.parametrize("space, sched, match", [
+    ({"hidden": [[8], [16]]}, "pbt", "static settings"),
+    ({}, "pbt", "sweeps none"),
+    (SPACE, {"name": "pbt", "fraction": 0.7}, "fraction must lie in"),
+    (SPACE, {"name": "pbt", "ready_every": 6}, "not before the run's end"),
+    (SPACE, {"name": "pbt", "ready": 2}, "unknown pbt setting 'ready'"),
+    (SPACE, {"name": "halving", "eta": 5}, "has 4 config"),
+    (SPACE, "asha", "unknown scheduler 'asha'"),
+    ({"gamma": LogUniform(0.5, 1.0)}, "pbt", "gamma=1.0 is not valid"),
+])
+def test_bad_scheduler_settings_are_refused_before_anything_runs(tmp_path, space, sched,
+                                                                 match):
+  kw = dict(QL, num_samples=4) if any(isinstance(v, LogUniform)
+                                      for v in space.values()) else QL
+  with pytest.raises((ValueError, TypeError), match=match):
+    jaxrl.sweep("dqn" if "hidden" in space else "q_learning",
+                "gymnax/CartPole-v1" if "hidden" in space else "tabular/frozen_lake",
+                space, seeds=2, out=str(tmp_path / "r"), scheduler=sched, **kw)
+  assert not (tmp_path / "r").exists()
