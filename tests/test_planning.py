@@ -150,6 +150,23 @@ def test_batched_equals_one_by_one(garnets, chunk_size):
   np.testing.assert_allclose(pi.V[2], jaxrl.policy_iteration(dense[2]).V, atol=1e-6)
 
 
+def test_check_every_does_not_change_the_answer(garnets):
+  # The stopping test runs once per block of check_every sweeps, but each sweep's
+  # change is measured, so V, the sweep count and the residual are bit for bit
+  # those of testing after every sweep; also when max_iters ends mid-block.
+  dense, _ = garnets
+  for kw in ({}, {"max_iters": 13}):
+    ref = jaxrl.value_iteration(dense, check_every=1, **kw)
+    for k in (5, 8):
+      res = jaxrl.value_iteration(dense, check_every=k, **kw)
+      for a, b in zip(res, ref):
+        if a is not None:
+          np.testing.assert_array_equal(a, b)
+  assert (np.asarray(jaxrl.value_iteration(dense, max_iters=13).iterations) == 13).all()
+  with pytest.raises(ValueError, match="check_every must be >= 1"):
+    jaxrl.value_iteration(dense, check_every=0)
+
+
 def test_two_batch_axes(garnets):
   dense, _ = garnets
   grid = jax.tree.map(lambda x: x.reshape((2, 4) + x.shape[1:]), dense)

@@ -8,14 +8,18 @@ from typing import Any, Optional
 import jax
 import jax.numpy as jnp
 
-from envs import TabularMDP
+from envs import TabularMDP, checks
 from jaxrl.planning import _checks, proper
 from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh
 from jaxrl.planning.result import DPResult
 
+# Sweeps per test of the stopping rule (see `_iterate`); results do not depend on it.
+CHECK_EVERY = 8
+
 
 def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_000,
-                    chunk_size: Optional[int] = None, devices: Any = None) -> DPResult:
+                    chunk_size: Optional[int] = None, devices: Any = None,
+                    check_every: int = CHECK_EVERY) -> DPResult:
   """Value iteration: V_{k+1}(x) = max_u [R(x,u) + gamma sum_x' p(x'|x,u) V_k(x')].
 
   Lecture notes, Bellman equation (3.8) iterated from V_0 = 0 until
@@ -34,6 +38,11 @@ def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_0
     devices: spread a batch of MDPs over devices: None (one device), "all" (every
       local device), a count, or a list of devices or ids; each device solves
       its share of the MDPs (results are the same, up to float rounding).
+    check_every: sweeps per test of the stopping rule (>= 1). Each sweep's change
+      is still measured and the first within tol stops the count, so V,
+      iterations and residual do not depend on it; a larger value runs the
+      loop's test less often, at the cost of up to check_every - 1 dropped
+      sweeps at the end.
   Returns:
     DPResult: V [..., S] (the last iterate), Q [..., S, A] (one backup of V),
     greedy policy [..., S] (lowest index on ties; with gamma = 1, a proper one
@@ -45,12 +54,14 @@ def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_0
   _checks.mdp(mdp, discounted=True)
   tol, max_iters = _checks.tol_iters(tol, max_iters)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
+  k = checks.int_at_least(check_every, "check_every", 1)
   return _value_iteration(mdp, jnp.asarray(tol, mdp.R.dtype), max_iters, chunk,
-                          mdp_mesh(devices, mdp), proper.episodic(mdp))
+                          mdp_mesh(devices, mdp), proper.episodic(mdp), k)
 
 
 def q_value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_000,
-                      chunk_size: Optional[int] = None, devices: Any = None) -> DPResult:
+                      chunk_size: Optional[int] = None, devices: Any = None,
+                      check_every: int = CHECK_EVERY) -> DPResult:
   """Q-value iteration: Q_{k+1}(x,u) = R(x,u) + gamma sum p(x'|x,u) max_u' Q_k(x',u').
 
   The Q form of the Bellman optimality equation in the lecture notes (3.1.2),
@@ -60,8 +71,9 @@ def q_value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10
   _checks.mdp(mdp, discounted=True)
   tol, max_iters = _checks.tol_iters(tol, max_iters)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
+  k = checks.int_at_least(check_every, "check_every", 1)
   return _q_value_iteration(mdp, jnp.asarray(tol, mdp.R.dtype), max_iters, chunk,
-                            mdp_mesh(devices, mdp), proper.episodic(mdp))
+                            mdp_mesh(devices, mdp), proper.episodic(mdp), k)
 
 
 def rounding_floor(x):
@@ -69,46 +81,71 @@ def rounding_floor(x):
   return 4 * jnp.finfo(x.dtype).eps * jnp.max(jnp.abs(x))
 
 
-def _iterate(backup, x0, tol, max_iters):
+def _iterate(backup, x0, tol, max_iters, check_every=CHECK_EVERY):
   """Runs x <- backup(x) until the sup-norm change is <= tol or max_iters sweeps.
 
   The threshold is floored at a few float-epsilons of the values' magnitude: below
   that the change is rounding noise (float32 values near 17 cannot move by less
   than 2e-6), and waiting for it would run to max_iters.
+
+  The loop body is a block of `check_every` plain sweeps (unrolled, as a fixed
+  count of sweeps would be); the block's iterates are kept, and after it the
+  change of each of its sweeps is measured at once: the first sweep within the
+  threshold (or the max_iters-th) ends the loop and its iterate is the result.
+  So x, iterations and residual are those of testing after every sweep, while
+  the test (and the loop's condition) runs once per block; at most
+  check_every - 1 sweeps are computed and dropped at the end.
   Returns (iterations, x, residual, converged); converged implies x is finite.
   """
-  def cond(carry):
-    i, x, res = carry
-    return (i < max_iters) & (res > jnp.maximum(tol, rounding_floor(x)))
+  k = check_every
 
-  def body(carry):
-    i, x, _ = carry
-    x_new = backup(x)
-    return i + 1, x_new, jnp.max(jnp.abs(x_new - x))
+  def threshold(x):
+    return jnp.maximum(tol, rounding_floor(x))
 
-  init = (jnp.int32(0), x0, jnp.asarray(jnp.inf, x0.dtype))
-  i, x, res = jax.lax.while_loop(cond, body, init)
+  def block(carry):
+    i, x, _, _ = carry
+    def sweep(x, _):
+      x_new = backup(x)
+      return x_new, x_new
+    _, xs = jax.lax.scan(sweep, x, None, length=k, unroll=True)
+    X = jnp.concatenate([x[None], xs])                 # [k + 1, ...]
+    axes = tuple(range(1, X.ndim))
+    change = jnp.max(jnp.abs(X[1:] - X[:-1]), axis=axes)                 # [k]
+    floor = 4 * jnp.finfo(X.dtype).eps * jnp.max(jnp.abs(X[1:]), axis=axes)
+    count = i + jnp.arange(1, k + 1, dtype=i.dtype)  # sweeps done after each
+    # `~(change > ...)`: an overflow (inf or NaN change) also stops, as before.
+    ends = (count <= max_iters) & (~(change > jnp.maximum(tol, floor))
+                                   | (count == max_iters))
+    n = jnp.where(jnp.any(ends), jnp.argmax(ends) + 1, k)
+    return i + n, X[n], change[n - 1], jnp.any(ends)
+
+  init = (jnp.int32(0), x0, jnp.asarray(jnp.inf, x0.dtype), jnp.bool_(False))
+  i, x, res, _ = jax.lax.while_loop(lambda carry: ~carry[3], block, init)
   # An overflow to inf also stops the loop (its floor is inf): not convergence.
-  ok = (res <= jnp.maximum(tol, rounding_floor(x))) & jnp.all(jnp.isfinite(x))
+  ok = (res <= threshold(x)) & jnp.all(jnp.isfinite(x))
   return i, x, res, ok
 
 
-@functools.partial(jax.jit, static_argnames=("chunk", "mesh", "episodic"))
-def _value_iteration(mdp, tol, max_iters, chunk, mesh, episodic):
+@functools.partial(jax.jit, static_argnames=("chunk", "mesh", "episodic",
+                                             "check_every"))
+def _value_iteration(mdp, tol, max_iters, chunk, mesh, episodic,
+                     check_every=CHECK_EVERY):
   def solve(m):
     V0 = jnp.zeros(m.num_states, m.R.dtype)
     i, V, res, ok = _iterate(lambda V: jnp.max(m.q_values(V), axis=-1), V0, tol,
-                             max_iters)
+                             max_iters, check_every)
     Q = m.q_values(V)
     return DPResult(V, Q, proper.greedy_policy(m, Q, episodic), i, res, ok)
   return map_mdps(solve, mdp, chunk_size=chunk, mesh=mesh)
 
 
-@functools.partial(jax.jit, static_argnames=("chunk", "mesh", "episodic"))
-def _q_value_iteration(mdp, tol, max_iters, chunk, mesh, episodic):
+@functools.partial(jax.jit, static_argnames=("chunk", "mesh", "episodic",
+                                             "check_every"))
+def _q_value_iteration(mdp, tol, max_iters, chunk, mesh, episodic,
+                       check_every=CHECK_EVERY):
   def solve(m):
     Q0 = jnp.zeros(m.R.shape, m.R.dtype)
     i, Q, res, ok = _iterate(lambda Q: m.q_values(jnp.max(Q, axis=-1)), Q0, tol,
-                             max_iters)
+                             max_iters, check_every)
     return DPResult(jnp.max(Q, axis=-1), Q, proper.greedy_policy(m, Q, episodic), i, res, ok)
   return map_mdps(solve, mdp, chunk_size=chunk, mesh=mesh)
