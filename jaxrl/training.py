@@ -54,9 +54,13 @@ class TrainResult:
   env_params: Any = dataclasses.field(repr=False, default=None)
   spec: AlgoSpec = dataclasses.field(repr=False, default=None)
   env_key: Any = dataclasses.field(repr=False, default=None)
-  _key: Any = dataclasses.field(repr=False, compare=False, default=None)
-  _policy_fn: Any = dataclasses.field(repr=False, compare=False, default=None)
-  _obs_space: Any = dataclasses.field(repr=False, compare=False, default=None)
+  # Built on first use; not constructor arguments, so `dataclasses.replace` starts
+  # them afresh (a replaced config, env or params must not reuse them).
+  _key: Any = dataclasses.field(init=False, repr=False, compare=False, default=None)
+  _policy_fn: Any = dataclasses.field(init=False, repr=False, compare=False,
+                                      default=None)
+  _obs_space: Any = dataclasses.field(init=False, repr=False, compare=False,
+                                      default=None)
 
   @property
   def diverged_at(self) -> Optional[int]:

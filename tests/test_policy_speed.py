@@ -45,8 +45,7 @@ def initial_result(algo: str, env_name: str, num_seeds: int = 1) -> TrainResult:
   res = _initial(algo, env_name)
   state = res.state if num_seeds == 1 else jax.tree.map(
       lambda x: jnp.stack([x] * num_seeds), res.state)
-  return dataclasses.replace(res, state=state, num_seeds=num_seeds, _key=None,
-                             _policy_fn=None, _obs_space=None)
+  return dataclasses.replace(res, state=state, num_seeds=num_seeds)
 
 
 def observations(env_name: str, n: int) -> list:
@@ -126,3 +125,15 @@ def test_evaluate_on_a_box_action_space():
   res = initial_result("a2c", "gymnax/Pendulum-v1")
   ret = res.evaluate(2)
   assert ret.shape == () and np.isfinite(ret) and ret < 0
+
+
+def test_a_replaced_result_does_not_reuse_the_old_policy():
+  res = initial_result("q_learning", "tabular/chain")
+  res.policy(np.int32(0))
+  q = np.zeros_like(np.asarray(res.state.q))
+  q[:, 1] = 1.0                                  # action 1 everywhere
+  other = dataclasses.replace(res, state=res.state._replace(q=q), num_seeds=1)
+  np.testing.assert_array_equal(other.policy(np.arange(6)), np.ones(6))
+  two = dataclasses.replace(other, state=jax.tree.map(lambda x: jnp.stack([x, x]),
+                                                      other.state), num_seeds=2)
+  assert two.policy(np.int32(3)).shape == (2,)
