@@ -5,8 +5,11 @@
 
 `train` looks the algorithm up in `jaxrl.algorithms.ALGORITHMS`, validates every
 setting eagerly, vmaps the learner's pure `train(key, hparams)` over seeds and
-jits it once. (This module is `jaxrl.training`, so that the name `jaxrl.train` is
-only ever the function.)
+jits it. The jitted program is kept in process (`jaxrl.compiled`), keyed by
+everything static, so a later call that changes only traced hyperparameters (lr,
+gamma, ...) or the seed runs it again without a trace or a compile; so are the
+policy and evaluation programs of `TrainResult`. (This module is
+`jaxrl.training`, so that the name `jaxrl.train` is only ever the function.)
 """
 
 from __future__ import annotations
@@ -165,6 +168,11 @@ def train(algo: str, env: Union[str, tuple], *, seed: int = 0, num_seeds: int = 
     env_kwargs: arguments for `envs.make`.
     **settings: the algorithm's static config and traced hyperparameters by name
       (e.g. num_envs, alpha, epsilon, epsilon_schedule, gamma).
+
+  The first call of a static setting (algorithm, env, static config, num_seeds,
+  env params' structure) traces and compiles; later calls that differ only in
+  traced hyperparameters, seed or env param arrays of the same shapes reuse that
+  executable (`jaxrl.compiled`: size, clearing).
   """
   checks.one_of(algo, "algorithm", ALGORITHMS)
   spec = ALGORITHMS[algo]
