@@ -18,11 +18,20 @@ from envs.wrappers import (AutoReset, ClipAction, EpisodeStats, NormalizeObserva
                            RescaleAction, RunningStats, TimeLimit, VecEnv, Wrapper,
                            episode_limit, normalize, update_stats)
 
+
+
+def to_gymnasium(name: str, **kwargs):
+  """`envs.make(name, **kwargs)` as a `gymnasium.Env` (needs the `gymnasium` extra);
+  see `envs.gymnasium_env` (also `to_gymnasium_vector` for N envs in one call)."""
+  from envs.gymnasium_env import to_gymnasium as _to_gymnasium  # gymnasium: optional
+  return _to_gymnasium(name, **kwargs)
+
+
 __all__ = [
     "AutoReset", "Box", "ClipAction", "Discrete", "Environment", "EpisodeStats",
     "MDPMeta", "NormalizeObservation", "NormalizeReward", "RescaleAction", "RunningStats", "Step",
     "TabularMDP", "TimeLimit", "VecEnv", "Wrapper", "check_action", "episode_limit",
     "from_brax",
     "from_gymnax", "from_mdp", "make", "names", "normalize", "stack", "tabular",
-    "update_stats",
+    "to_gymnasium", "update_stats",
 ]

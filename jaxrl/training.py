@@ -126,6 +126,19 @@ class TrainResult:
     fn = self.spec.make_policy(self.config, self.env, env_params)
     return jax.vmap(fn, in_axes=(0, None)) if self.num_seeds > 1 else fn
 
+  def export(self, path: str, seed_index: int = 0) -> str:
+    """The deterministic policy (normaliser included) as a StableHLO file that
+    `jaxrl.load_policy(path)` runs with jax and numpy only; see `jaxrl.export`."""
+    from jaxrl.export import export_policy
+    return export_policy(self, path, seed_index=seed_index)
+
+  def render(self, path: str, episodes: int = 1, *, seed: int = 0,
+             seed_index: int = 0) -> str:
+    """Episodes of the deterministic policy as .mp4/.gif (.html for Brax envs);
+    see `jaxrl.video`."""
+    from jaxrl.video import render_episodes
+    return render_episodes(self, path, episodes, seed=seed, seed_index=seed_index)
+
   def evaluate(self, episodes: int = 100, seed: int = 0) -> np.ndarray:
     """Mean undiscounted return of the deterministic policy over `episodes` episodes
     (per seed with num_seeds > 1). Compiled once per static setting and episodes."""

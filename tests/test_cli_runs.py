@@ -41,9 +41,14 @@ def test_sweep_from_a_toml_file_then_eval(tmp_path, capsys):
   assert "curves.png" in text and "sensitivity.png" in text
   rec = json.load(open(os.path.join(out, "config.json")))
   assert rec["configs"] == [{"alpha": 0.1}, {"alpha": 0.5}] and rec["seeds"] == [0, 1]
-  assert main(["eval", out, "--episodes", "10"]) == 0
+  video = str(tmp_path / "best.gif")
+  assert main(["eval", out, "--episodes", "10", "--video", video]) == 0
   text = capsys.readouterr().out
   assert "seed 0:" in text and "seed 1:" in text and "mean over seeds" in text
+  import imageio.v3 as iio
+  frames = iio.imread(video, index=None)
+  assert "video: " + video in text and len(frames) >= 2 and frames.std() > 0
+  assert main(["eval", out, "--video", str(tmp_path / "x.avi")]) == 2  # before loading
   # --resume of a finished sweep recomputes nothing and reprints the table.
   assert main(["sweep", "--config", path, "--out", out, "--resume", "--no-progress",
                "--no-compile-cache"]) == 0

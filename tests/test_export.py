@@ -85,7 +85,7 @@ def test_fresh_process_gives_identical_actions(q_result, ppo_box_result, tmp_pat
            "dqn": (dqn, box_obs(40, 4, 0.5), {})}
   expected = {}
   for name, (result, obs, kw) in cases.items():
-    export.export_policy(result, tmp_path / f"{name}.jaxpolicy", **kw)
+    result.export(str(tmp_path / f"{name}.jaxpolicy"), **kw)   # TrainResult.export
     np.save(tmp_path / f"{name}.obs.npy", obs)
     acts = result.policy(obs)
     expected[name] = acts[kw["seed_index"]] if "seed_index" in kw else acts

@@ -7,13 +7,16 @@ import jaxrl
 
 def test_jaxrl_exports():
   for name in ["value_iteration", "q_value_iteration", "policy_evaluation",
-               "policy_iteration", "finite_horizon", "DPResult", "greedy"]:
+               "policy_iteration", "finite_horizon", "DPResult", "greedy",
+               "modified_policy_iteration", "gauss_seidel_value_iteration",
+               "relative_value_iteration", "lp_solve", "export_policy", "load_policy",
+               "PBT", "Halving"]:
     assert name in jaxrl.__all__
     assert callable(getattr(jaxrl, name))
 
 
 def test_envs_exports():
-  assert {"TabularMDP", "MDPMeta", "stack", "tabular"} <= set(envs.__all__)
+  assert {"TabularMDP", "MDPMeta", "stack", "tabular", "to_gymnasium"} <= set(envs.__all__)
   for name in ["inventory", "gridworld", "frozen_lake", "garnet", "chain"]:
     assert callable(getattr(envs.tabular, name))
   assert callable(envs.TabularMDP.from_dense)

@@ -41,7 +41,7 @@ def read_frames(path):
 
 
 def test_mp4_has_one_frame_per_state(lake, tmp_path):
-  path = video.render_episodes(lake, tmp_path / "out" / "lake.mp4", episodes=2)
+  path = lake.render(tmp_path / "out" / "lake.mp4", episodes=2)   # TrainResult.render
   frames = read_frames(path)
   # 6 steps to G: states x_0 .. x_6, 7 frames per episode, two episodes.
   assert frames.shape == (14, 240, 320, 3)

@@ -43,6 +43,10 @@ def add_parsers(sub) -> None:
   e.add_argument("dir")
   e.add_argument("--episodes", type=int, default=100)
   e.add_argument("--seed", type=int, default=0)
+  e.add_argument("--video", metavar="FILE", default=None,
+                 help="also write episodes of the best config's policy (first seed) "
+                 "as FILE.mp4 or .gif (.html for Brax envs)")
+  e.add_argument("--video-episodes", type=int, default=1)
   e.set_defaults(run=run_eval)
 
   n = sub.add_parser("envs", help="list environment names and Brax backends")
@@ -198,13 +202,22 @@ def run_train(args, extra) -> int:
 
 def run_eval(args, extra) -> int:
   _no_extra(args, extra)
-  from jaxrl.sweeps import evaluate_run
+  from jaxrl import video
+  from jaxrl.sweeps import evaluate_run, load_best
+  if args.video is not None:   # checked before anything is loaded or compiled
+    video.check_video_path(args.video)
+    if args.video_episodes < 1:
+      raise ValueError(f"--video-episodes must be >= 1, got {args.video_episodes}")
   res = evaluate_run(args.dir, episodes=args.episodes, seed=args.seed)
   print(f"{res['algo']} on {res['env']}, config {res['config']} "
         f"{res['settings_swept'] or ''}: mean return over {args.episodes} episodes")
   for s, v in zip(res["seeds"], res["returns"]):
     print(f"  seed {s}: {v:.4g}")
   print(f"  mean over seeds: {res['mean']:.4g}")
+  if args.video is not None:
+    result, _, _ = load_best(args.dir)
+    path = video.render_episodes(result, args.video, args.video_episodes, seed=args.seed)
+    print(f"video: {path}")
   return 0
 
 

@@ -23,6 +23,7 @@ def load_best(out: str):
   """(TrainResult of the best config over all seeds, its config index, the Plan)."""
   plan = load_plan(out)
   state, best = rundir.restore_best(out, lambda c: _states_like(plan, c))
+  state = jax.tree.map(jnp.asarray, state)  # device arrays, as jaxrl.train returns
   curves = Curves(len(plan.seeds))
   curves.add_lines([l for l in mlog.read_lines(out) if l["config"] == best], plan.seeds)
   metrics = curves.of_config(best, plan.statics[best].num_evals)
