@@ -8,6 +8,13 @@ calls, as a user's Python loop would make them (each compiles its own program).
 Both: total wall time, compile included, persistent compilation cache off.
 Target: the sweep of 16 at least 3x faster than 16 sequential runs. Also a plot
 of sweep wall time against K.
+
+Schedulers (issue 18): on the same space (lr in [1e-4, 1e-2], 16 members = 16
+configs x 1 seed), the grid (16 log-spaced lrs), random search (16 log-uniform
+draws), PBT (starting from the grid; also at half the budget per member) and
+successive halving (eta 2), R repetitions with different seeds. Per method: the
+best member's final evaluation return (median and IQM over repetitions with
+bootstrap 95% CIs), wall time (compile included) and env steps.
 """
 
 from __future__ import annotations
@@ -72,6 +79,62 @@ def plot(rows: list[dict], path: str) -> str:
   return common.save_plot(fig, path)
 
 
+METHODS = ("grid", "random", "pbt", "pbt_half", "halving")
+
+
+def schedulers_race(total_steps: int, reps: int, members: int = 16,
+                    env: str = ENV) -> list[dict]:
+  """One row per (method, repetition): best final return, wall time, env steps."""
+  import jax
+  import jaxrl
+  jax.config.update("jax_compilation_cache_dir", None)
+  base = {"num_evals": 8, "eval_episodes": 8, "progress": False, "compile_cache": None}
+  grid = {"lr": _lrs(members)}
+  rows = []
+  for rep in range(reps):
+    seeds = [100 * rep]
+    runs = {
+        "grid": dict(space=grid, total_steps=total_steps),
+        "random": dict(space={"lr": jaxrl.LogUniform(1e-4, 1e-2)},
+                       num_samples=members, sample_seed=rep, total_steps=total_steps),
+        "pbt": dict(space=grid, total_steps=total_steps,
+                    scheduler=jaxrl.PBT(ready_every=2, seed=rep)),
+        "pbt_half": dict(space=grid, total_steps=total_steps // 2,
+                         scheduler=jaxrl.PBT(ready_every=2, seed=rep)),
+        "halving": dict(space=grid, total_steps=total_steps,
+                        scheduler=jaxrl.Halving(ready_every=1, eta=2)),
+    }
+    for method, kw in runs.items():
+      t0 = time.perf_counter()
+      res = jaxrl.sweep("ppo", env, seeds=seeds, **base, **kw)
+      wall = time.perf_counter() - t0
+      finals = res.metrics["eval_return"][:, 0, -1]
+      if method == "halving":   # the survivor, not a config stopped early
+        best = res.ranking[0]["mean"]
+        steps = res.scheduler["env_steps"]
+      else:
+        best = float(np.nanmax(finals))
+        steps = int(np.nansum(res.metrics["step"][:, :, -1]))
+      rows.append({"method": method, "rep": rep, "best_return": best, "wall_s": wall,
+                   "compile_s": res.compile_s, "env_steps": steps})
+  return rows
+
+
+def summarise_race(rows: list[dict]) -> list[dict]:
+  from jaxrl.sweeps import summary as summ
+  out = []
+  for m in METHODS:
+    mine = [r for r in rows if r["method"] == m]
+    if not mine:
+      continue
+    agg = summ.aggregate([r["best_return"] for r in mine])
+    out.append({"method": m, "reps": len(mine), "median": agg["median"],
+                "median_ci": agg["median_ci"], "iqm": agg["iqm"], "iqm_ci": agg["iqm_ci"],
+                "wall_s": float(np.median([r["wall_s"] for r in mine])),
+                "env_steps": int(np.median([r["env_steps"] for r in mine]))})
+  return out
+
+
 def run(quick: bool = False, out: str = ".") -> dict:
   ks = (4, 16) if quick else (1, 4, 16, 64)
   steps = 32_768 if quick else 131_072
@@ -83,10 +146,14 @@ def run(quick: bool = False, out: str = ".") -> dict:
         r["sequential_s"] = seq4 * r["K"] / 4
         r["speedup"] = r["sequential_s"] / r["sweep_s"]
         r["sequential_estimated"] = True
+  race_steps, reps = (16_384, 2) if quick else (32_768, 5)
+  race = schedulers_race(race_steps, reps)
   return {"rows": rows, "total_steps": steps,
           "plot": plot(rows, os.path.join(out, "sweep_time.png")),
           "target": "sweep of 16 >= 3x faster than 16 sequential runs",
-          "repetitions": 1}
+          "repetitions": 1,
+          "schedulers": {"rows": race, "summary": summarise_race(race),
+                         "total_steps": race_steps, "repetitions": reps}}
 
 
 def report(res: dict) -> str:
@@ -104,7 +171,33 @@ def report(res: dict) -> str:
     lines.append(f"Target (sweep of 16 >= 3x faster than 16 sequential runs): "
                  f"{r16['speedup']:.2f}x, {ok}{est}.")
   lines.append(f"Plot: {res['plot']}")
+  race = res.get("schedulers")
+  if race:
+    lines += ["", f"### Schedulers: PPO on {ENV}, 16 members (lr in [1e-4, 1e-2]), "
+              f"{race['total_steps']} env steps per member (pbt_half: half), "
+              f"{race['repetitions']} repetitions", "",
+              common.table([{**r, "median_ci": _ci(r["median_ci"]),
+                             "iqm_ci": _ci(r["iqm_ci"])} for r in race["summary"]],
+                           ["method", "reps", "median", "median_ci", "iqm", "iqm_ci",
+                            "wall_s", "env_steps"]), ""]
+    by = {r["method"]: r for r in race["summary"]}
+    if "grid" in by and "pbt_half" in by:
+      g, p = by["grid"], by["pbt_half"]
+      ok = p["median"] >= g["median"] and p["wall_s"] <= g["wall_s"] / 2
+      lines.append(f"Goal (PBT's best >= the grid's best at <= half the grid's wall "
+                   f"time): PBT at half budget {p['median']:.4g} in {p['wall_s']:.1f} s "
+                   f"vs grid {g['median']:.4g} in {g['wall_s']:.1f} s: "
+                   f"{'met' if ok else 'NOT met'}.")
+    if "grid" in by and "halving" in by:
+      saved = 1 - by["halving"]["env_steps"] / by["grid"]["env_steps"]
+      lines.append(f"Halving used {100 * saved:.0f}% fewer env steps than the grid "
+                   f"(goal >= 40%), best {by['halving']['median']:.4g} vs "
+                   f"{by['grid']['median']:.4g}.")
   return "\n".join(lines)
+
+
+def _ci(ci) -> str:
+  return "-" if ci[0] is None else f"[{ci[0]:.4g}, {ci[1]:.4g}]"
 
 
 def main() -> None:
