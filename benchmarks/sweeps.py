@@ -105,6 +105,7 @@ def schedulers_race(total_steps: int, reps: int, members: int = 16,
                         scheduler=jaxrl.Halving(ready_every=1, eta=2)),
     }
     for method, kw in runs.items():
+      jaxrl.compiled.clear()   # compile included in every wall time
       t0 = time.perf_counter()
       res = jaxrl.sweep("ppo", env, seeds=seeds, **base, **kw)
       wall = time.perf_counter() - t0

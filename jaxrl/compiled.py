@@ -296,6 +296,17 @@ def _lookup(full_key: Hashable, make: Callable[[], _Program]) -> _Program:
   return program
 
 
+def keep(kind: str, key: Hashable, make: Callable[[], Any]) -> tuple[Any, bool]:
+  """(the kept object for (`kind`, `key`), whether it was kept already): `make()`
+  builds it on a miss. For programs compiled elsewhere (a sweep's executables),
+  sharing this cache's size, LRU order and `clear()`. The key must hold
+  everything the object depends on (`context_key()` is added here)."""
+  full_key = ("keep", kind, key, context_key())
+  with _lock:
+    hit = full_key in _programs
+  return _lookup(full_key, make), hit
+
+
 class Bound:
   """The kept program for (`kind`, `key`, params' static part), bound to `params`:
   `bound(*args)` runs jit(build(params))(*args) without a new trace whenever a

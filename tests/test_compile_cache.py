@@ -216,3 +216,21 @@ def test_seeds_are_checked_before_anything_runs():
     jaxrl.train("q_learning", "tabular/chain", seed=2**31 - 1, num_seeds=2)
   with pytest.raises(TypeError, match="seed must be an integer"):
     jaxrl.train("q_learning", "tabular/chain", seed=0.5)
+
+
+def test_a_second_sweep_of_the_same_static_setting_compiles_nothing():
+  import jaxrl
+  kw = dict(total_steps=4000, num_envs=4, num_evals=4, eval_episodes=8, progress=False,
+            compile_cache=None, seeds=2)
+  compiled.clear()
+  jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.3]}, **kw)
+  again = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.2, 0.5]}, **kw)
+  assert again.compile_s == 0.0
+  other_env = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.2, 0.5]},
+                          env_kwargs={"slippery": False}, **kw)
+  assert other_env.compile_s > 0          # another env is another program
+  compiled.clear()
+  fresh = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.2, 0.5]}, **kw)
+  assert fresh.compile_s > 0
+  for k in fresh.metrics:
+    np.testing.assert_array_equal(fresh.metrics[k], again.metrics[k])

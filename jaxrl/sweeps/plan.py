@@ -12,7 +12,7 @@ import json
 from typing import Any, Optional, Sequence, Union
 
 from envs import checks
-from jaxrl import algorithms
+from jaxrl import algorithms, training
 from jaxrl.sweeps import space as space_mod, summary as summ
 from jaxrl.sweeps.rundir import jsonable
 
@@ -37,6 +37,7 @@ class Plan:
   statics: list            # Config per config
   hparams: list            # HParams per config
   groups: list             # [(Config, [config indices])]
+  env_key: Any = None      # the env's key in jaxrl.compiled (name + kwargs, or value)
 
   @property
   def swept(self) -> list:
@@ -87,7 +88,8 @@ def make_plan(algo: str, env: Union[str, tuple], space: Optional[dict] = None, *
               spec=spec, env=env_obj, env_params=params, seeds=seeds, space=space,
               num_samples=num_samples, sample_seed=sample_seed, total_steps=total_steps,
               fixed=dict(fixed), configs=configs, settings=settings, statics=statics,
-              hparams=hps, groups=list(groups.items()))
+              hparams=hps, groups=list(groups.items()),
+              env_key=training.env_identity(env, env_kwargs, env_obj))
 
 
 def _check_names(spec, algo: str, space: dict, fixed: dict) -> None:
