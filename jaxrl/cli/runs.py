@@ -66,6 +66,11 @@ def _run_options(p) -> None:
                  help="learning-curve points between checkpoints (default 1)")
   p.add_argument("--tensorboard", action="store_true",
                  help="also write TensorBoard event files, one run per (config, seed)")
+  p.add_argument("--wandb", action="store_true",
+                 help="also log to Weights & Biases, one W&B run per (config, seed) "
+                 "(needs the wandb extra; WANDB_MODE=offline logs without network)")
+  p.add_argument("--wandb-project", default=None, metavar="NAME",
+                 help="W&B project (implies --wandb; default $WANDB_PROJECT or jaxrl)")
   p.add_argument("--metrics-via", choices=("return", "callback"), default=None)
   p.add_argument("--no-progress", action="store_true")
   p.add_argument("--compile-cache", default=None, help="persistent compilation cache "
@@ -94,6 +99,12 @@ def _options(args, doc: dict) -> dict:
       opts[name] = v
   if args.tensorboard:
     opts["tensorboard"] = True
+  if args.wandb_project is not None:
+    opts["wandb"] = args.wandb_project
+  elif args.wandb:
+    opts["wandb"] = True
+  if "wandb" in opts:   # a missing wandb is reported before the run folder is made
+    _check_wandb(opts["wandb"])
   opts["devices"] = _devices(args.devices)
   opts["progress"] = not args.no_progress
   opts["resume"] = args.resume
@@ -106,6 +117,15 @@ def _options(args, doc: dict) -> dict:
     out = default_out(doc)
   opts["out"] = out
   return opts
+
+
+def _check_wandb(value) -> None:
+  """The W&B option checked, and wandb importable (a missing extra: one line)."""
+  from jaxrl.sweeps import wandb_log
+  try:
+    wandb_log.options(value)
+  except ImportError as e:
+    raise ValueError(str(e)) from None
 
 
 def default_out(doc: dict) -> str:
@@ -152,7 +172,8 @@ def _launch(kwargs: dict, source: str = "") -> int:
 
 
 _RUN_KEYS = ("out", "resume", "devices", "max_parallel", "checkpoint_every",
-             "tensorboard", "progress", "metrics_via", "compile_cache", "scheduler")
+             "tensorboard", "progress", "metrics_via", "compile_cache", "scheduler",
+             "wandb")
 # Arguments of `jaxrl train` itself, which a --set key must not shadow.
 _NOT_SETTINGS = set(_RUN_KEYS) | {"algo", "env", "seeds", "space", "env_kwargs",
                                   "num_samples", "sample_seed", "fixed"}
@@ -164,8 +185,18 @@ def run_sweep(args, extra) -> int:
   path = args.config or cfg.DEFAULT_FILE
   doc = cfg.load(path)
   kwargs = cfg.parse(doc, os.path.basename(path))
+  if kwargs.get("wandb"):
+    try:
+      _check_wandb(kwargs["wandb"])
+    except (ValueError, TypeError) as e:
+      raise type(e)(f"{os.path.basename(path)}: {e}") from None
   run_opts = _options(args, doc)
-  for k in ("max_parallel", "checkpoint_every", "tensorboard", "metrics_via"):
+  if isinstance(kwargs.get("wandb"), dict) and "wandb" in run_opts:
+    # --wandb keeps the file's W&B table; --wandb-project replaces its project only
+    flag = run_opts["wandb"]
+    run_opts["wandb"] = {**kwargs.pop("wandb"),
+                         **({"project": flag} if isinstance(flag, str) else {})}
+  for k in ("max_parallel", "checkpoint_every", "tensorboard", "metrics_via", "wandb"):
     if k in kwargs and k in run_opts:
       kwargs.pop(k)  # the command line wins over the file
   kwargs.update(run_opts)

@@ -43,6 +43,8 @@ SCHEMA = {
     "tensorboard": ((bool,), "true or false"),
     "metrics_via": ((str,), "'return' or 'callback'"),
     "scheduler": ((str, dict), "'pbt', 'halving' or a table {name = \"pbt\", ...}"),
+    "wandb": ((bool, str, dict), "true, a W&B project name or a table "
+              "{project = \"...\", entity = \"...\", mode = \"offline\", ...}"),
 }
 REQUIRED = ("algo", "env")
 

@@ -1,4 +1,4 @@
-"""Host side of a sweep's metrics: JSONL lines, TensorBoard runs and progress.
+"""Host side of a sweep's metrics: JSONL lines, TensorBoard and W&B runs, progress.
 
 Every evaluation point of every (config, seed) becomes one JSON line,
 
@@ -29,15 +29,17 @@ def _clean(v: float) -> Optional[float]:
 
 
 class MetricsLog:
-  """Appends metric lines to `<out>/metrics.jsonl` and optional TensorBoard runs."""
+  """Appends metric lines to `<out>/metrics.jsonl`, and to optional TensorBoard
+  runs and W&B runs (`wandb`: a `wandb_log.WandbRuns`, which needs no `out`)."""
 
   def __init__(self, out: Optional[str], *, tensorboard: bool = False,
-               labels: Sequence[str] = ()):
+               labels: Sequence[str] = (), wandb=None):
     self.out = out
     self.file = None
     self.labels = list(labels)
     self.tensorboard = tensorboard and out is not None
     self.writers: dict = {}
+    self.wandb = wandb
     if out is not None:
       self.file = open(os.path.join(out, METRICS_FILE), "a", encoding="utf-8")
 
@@ -55,6 +57,8 @@ class MetricsLog:
       for k, v in values.items():
         if k not in ("step", "diverged_at") and math.isfinite(float(v)):
           w.add_scalar(k, float(v), int(values["step"]))
+    if self.wandb is not None:
+      self.wandb.log(config, seed, c, values, extra)
 
   def flush(self) -> None:
     if self.file is not None:
@@ -72,13 +76,20 @@ class MetricsLog:
     return self.writers[key]
 
   def close(self) -> None:
-    self.flush()
-    if self.file is not None:
-      self.file.close()
-      self.file = None
-    for w in self.writers.values():
-      w.close()
-    self.writers.clear()
+    """Flushes and closes every sink; W&B runs still open are finished (as failed:
+    the sweep stopped before their last point) even when a file fails to close."""
+    try:
+      self.flush()
+      if self.file is not None:
+        self.file.close()
+        self.file = None
+      for w in self.writers.values():
+        w.close()
+      self.writers.clear()
+    finally:
+      if self.wandb is not None:
+        wandb, self.wandb = self.wandb, None
+        wandb.close()
 
 
 class DamagedMetrics(ValueError):

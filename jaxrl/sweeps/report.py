@@ -12,17 +12,25 @@ from jaxrl.sweeps.curves import Curves
 
 class Report:
   """Takes one chunk's metrics of one batch (from a step's return or io_callback)
-  into the curves, metrics.jsonl/TensorBoard and the progress line."""
+  into the curves, metrics.jsonl/TensorBoard/W&B and the progress line."""
 
   def __init__(self, plan, curves: Curves, out: Optional[str], *, tensorboard: bool,
-               progress: bool):
-    """out: where metrics.jsonl goes (None: only this process's memory)."""
+               progress: bool, wandb: Optional[dict] = None):
+    """out: where metrics.jsonl goes (None: only this process's memory); wandb:
+    W&B run options (`wandb_log.options`), None on every process but 0."""
     self.plan, self.curves, self.labels = plan, curves, plan.labels()
     self.batches: list = []         # [layout.Batch], indexed by a program's tag
     self.group_steps: dict = {}     # group -> exact env steps per run (once seen)
-    self.log = mlog.MetricsLog(out, tensorboard=tensorboard, labels=self.labels)
+    runs = None
+    if wandb is not None:
+      from jaxrl.sweeps import wandb_log
+      runs = wandb_log.WandbRuns(plan, wandb, out)
+    self.log = mlog.MetricsLog(out, tensorboard=tensorboard, labels=self.labels,
+                               wandb=runs)
     self.lines: list = []           # lines with a scheduler's record (lineage)
     self.progress = mlog.Progress(self.total(), self.labels, enabled=progress)
+    if runs is not None:
+      self.progress.message(runs.describe())
 
   def total(self) -> int:
     """Env steps of the whole sweep (exact for the groups seen so far)."""
@@ -59,8 +67,10 @@ class Report:
     self.progress.update(self.curves.steps_done(), mlog.best_so_far(self.curves.latest))
 
   def close(self) -> None:
-    self.progress.close()
-    self.log.close()
+    try:
+      self.progress.close()
+    finally:
+      self.log.close()
 
 
 def intro(plan, devices: list) -> str:

@@ -31,10 +31,11 @@ from jax.sharding import NamedSharding, PartitionSpec
 
 from envs import checks
 from jaxrl import cache as compile_cache_mod
-from jaxrl import algorithms, training
+from jaxrl import algorithms, compiled, training
 from jaxrl.checkpoint import Checkpoints
 from jaxrl.devices import select_devices
 from jaxrl.sweeps import execute, layout, metrics as mlog, rundir, schedulers
+from jaxrl.sweeps import wandb_log
 from jaxrl.sweeps import summary as summ
 from jaxrl.sweeps.best import BestStates, train_result
 from jaxrl.sweeps.curves import Curves
@@ -98,6 +99,7 @@ class RunOptions(NamedTuple):
   progress: bool
   metrics_via: str
   scheduler: Any = None    # schedulers.PBT | Halving | None (this one does change them)
+  wandb: Optional[dict] = None   # wandb.init arguments (wandb_log.options); None: off
 
 
 def sweep(algo: Union[str, Plan], env: Union[str, tuple, None] = None,
@@ -108,7 +110,8 @@ def sweep(algo: Union[str, Plan], env: Union[str, tuple, None] = None,
           resume: bool = False, devices: Any = None, max_parallel: Optional[int] = None,
           checkpoint_every: int = 1, tensorboard: bool = False, progress: bool = True,
           metrics_via: str = "return", compile_cache: Optional[str] = compile_cache_mod.DEFAULT,
-          scheduler: Any = None, **fixed: Any) -> SweepResult:
+          scheduler: Any = None, wandb: Union[bool, str, dict, None] = False,
+          **fixed: Any) -> SweepResult:
   """Runs every config of `space` for every seed, as few compiled programs as the
   static settings allow, sharded over `devices`.
 
@@ -138,6 +141,10 @@ def sweep(algo: Union[str, Plan], env: Union[str, tuple, None] = None,
     scheduler: None (the whole grid or random search), "pbt" or "halving", a
       `schedulers.PBT`/`Halving`, or a dict {"name": "pbt", "ready_every": 2, ...}
       (a sweep file's [scheduler] table): see `jaxrl.sweeps.schedulers`.
+    wandb: also log to Weights & Biases, one W&B run per (config, seed) with its
+      settings, seed, algo and env as the run's config, metrics against env
+      steps (process 0 only; the `wandb` extra): True, a project name, or a dict
+      of project/entity/group/tags/notes/mode/dir. See `jaxrl.sweeps.wandb_log`.
     **fixed: settings shared by every config.
   """
   if isinstance(algo, Plan):
@@ -150,7 +157,7 @@ def sweep(algo: Union[str, Plan], env: Union[str, tuple, None] = None,
                      num_samples=num_samples, sample_seed=sample_seed,
                      env_kwargs=env_kwargs, **fixed)
   opts = _run_options(out, resume, max_parallel, checkpoint_every, tensorboard,
-                      progress, metrics_via)
+                      progress, metrics_via)._replace(wandb=wandb_log.options(wandb))
   sched = schedulers.make(scheduler, plan)
   if sched is not None and metrics_via == "callback":
     raise ValueError("a scheduler decides on each learning-curve point's returns on "
@@ -227,7 +234,8 @@ def _locked_run(setup: _Setup) -> SweepResult:
   curves.add_lines(setup.resumed.lines, plan.seeds)
   report = Report(plan, curves, opts.out if setup.writer else None,
                   tensorboard=opts.tensorboard,
-                  progress=opts.progress and jax.process_index() == 0)
+                  progress=opts.progress and jax.process_index() == 0,
+                  wandb=opts.wandb if jax.process_index() == 0 else None)
   if opts.scheduler is not None:
     report.lines.extend(setup.resumed.lines)
   report.progress.message(intro(plan, devices=setup.devices))
@@ -305,20 +313,19 @@ def _build_group(setup: _Setup, group: layout.Group, report: Report):
   # A resumed group keeps the batch size it ran with, whatever the memory now.
   budget = None if (opts.max_parallel or group.index in setup.resumed.sizes) \
       else execute.memory_budget(setup.devices)
-  exe, seconds = _compile(setup, program, example, group.size, per_call,
+  exe, seconds = _compile(setup, config, program, example, group.size, per_call,
                           report if callback else None, budget, report.progress)
   return program, exe, seconds
 
 
-def _compile(setup: _Setup, program, example, size: int, per_call: int, sink,
+def _compile(setup: _Setup, config, program, example, size: int, per_call: int, sink,
              budget: Optional[int], progress: mlog.Progress):
   """(Executables, compile seconds): halves the batch until XLA's memory estimate
   fits `budget` (None: no limit) or one run per device is left."""
   n_dev = len(setup.devices)
   seconds = 0.0
   while True:
-    exe = execute.build(program, example, setup.mesh, size, evals_per_call=per_call,
-                        sink=sink)
+    exe = _executables(setup, config, program, example, size, per_call, sink)
     seconds += exe.compile_s
     fits = budget is None or exe.memory_bytes is None or exe.memory_bytes <= budget
     if fits or size <= n_dev:
@@ -330,6 +337,28 @@ def _compile(setup: _Setup, program, example, size: int, per_call: int, sink,
                    f"{exe.compile_s:.1f} s (tracing and lowering {exe.lower_s:.1f} "
                    f"s, XLA {exe.xla_s:.1f} s)")
   return exe, seconds
+
+
+def _executables(setup: _Setup, config, program, example, size: int, per_call: int,
+                 sink):
+  """A program's compiled init and step for `size` runs, kept in process
+  (`jaxrl.compiled`): a later sweep of the same static setting, batch size and
+  devices (other traced values, seeds or scheduler) reuses them, compile_s 0.
+  Programs with a host callback (metrics_via="callback") are never shared."""
+  build = lambda: execute.build(program, example, setup.mesh, size,
+                                evals_per_call=per_call, sink=sink)
+  if sink is not None:
+    return build()
+  plan = setup.plan
+  key = (compiled.Identity(plan.spec), plan.env_key,
+         compiled.fingerprint(plan.env_params), compiled.fingerprint(config),
+         tuple((x.shape, str(x.dtype)) for x in jax.tree.leaves(example)),
+         str(jax.tree.structure(example)), size, per_call,
+         tuple(d.id for d in setup.devices), jax.process_count())
+  exe, hit = compiled.keep("sweep", key, build)
+  if hit:
+    exe = dataclasses.replace(exe, compile_s=0.0, lower_s=0.0, xla_s=0.0)
+  return exe
 
 
 def _run_group(setup: _Setup, g: int, runs: list, num_evals: int, exe,
@@ -412,7 +441,7 @@ def _train_scheduled(setup: _Setup, group: layout.Group, program, exe, report: R
 
   def rebuild(size: int):
     nonlocal rebuild_s
-    new = execute.build(program, example, setup.mesh, size)
+    new = _executables(setup, plan.groups[g][0], program, example, size, 1, None)
     rebuild_s += new.compile_s
     return new
 
