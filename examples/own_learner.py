@@ -40,9 +40,8 @@ def train(key, num_envs=16, num_steps=20_000, alpha=0.1, gamma=0.99, epsilon=0.2
     q = q.at[x, u].add(alpha * (target - q[x, u]))        # bootstrap on truncation
     return (q, x_next, state), r.mean()
 
-  q0 = jnp.zeros((S, A))
   keys = jax.random.split(key, num_steps // num_envs)
-  (q, _, _), rewards = jax.lax.scan(step, (q0, x, state), keys)
+  (q, _, _), rewards = jax.lax.scan(step, (jnp.zeros((S, A)), x, state), keys)
   return q, rewards
 # ------------------------------------------------------------------------
 
