@@ -46,7 +46,9 @@ def offline(tmp_path, monkeypatch):
   monkeypatch.setenv("WANDB_MODE", "offline")
   monkeypatch.setenv("WANDB_DIR", str(wdir))
   monkeypatch.setenv("WANDB_SILENT", "true")
-  return wdir
+  yield wdir
+  import wandb
+  wandb.teardown()   # wandb's process-wide settings keep the mode of their first setup
 
 
 def _records(path):
@@ -168,6 +170,22 @@ def test_missing_wandb_names_the_extra_before_anything_is_written(tmp_path,
              "--wandb", "--no-progress"])
   assert rc != 0 and "jaxrl[wandb]" in capsys.readouterr().err
   assert not (tmp_path / "runs").exists() or not os.listdir(tmp_path / "runs")
+
+
+def test_online_mode_without_credentials_is_refused_before_anything_is_written(
+    tmp_path, monkeypatch):
+  for name in ("WANDB_API_KEY", "WANDB_MODE", "WANDB_DISABLED", "WANDB_IDENTITY_TOKEN_FILE"):
+    monkeypatch.delenv(name, raising=False)
+  monkeypatch.setenv("HOME", str(tmp_path))              # no ~/.netrc
+  monkeypatch.setenv("WANDB_CONFIG_DIR", str(tmp_path / "wandb-config"))
+  monkeypatch.setenv("NETRC", str(tmp_path / "no-netrc"))
+  import wandb
+  wandb.teardown()
+  out = tmp_path / "run"
+  with pytest.raises(ValueError, match="wandb login.*WANDB_MODE=offline"):
+    jaxrl.sweep("q_learning", "tabular/frozen_lake", {}, seeds=1, out=str(out),
+                wandb="p", **TINY)
+  assert not out.exists()
 
 
 @pytest.mark.parametrize("value, error, match", [

@@ -15,8 +15,10 @@ sweep appends to the same W&B runs. W&B's own files go under `$WANDB_DIR`, else
 under the run directory (`<out>/wandb/`), else the working directory.
 
 wandb is imported only when asked for (the `wandb` extra:
-`pip install 'jaxrl[wandb]'`). Offline logging, for machines without network or
-for tests: `WANDB_MODE=offline` (later `wandb sync <out>/wandb/offline-run-*`).
+`pip install 'jaxrl[wandb]'`). Online mode needs credentials (`wandb login` or
+`WANDB_API_KEY`), looked up before anything is written. Offline logging, for
+machines without network or for tests: `WANDB_MODE=offline` (later
+`wandb sync <out>/wandb/offline-run-*`).
 """
 
 from __future__ import annotations
@@ -62,8 +64,33 @@ def options(value: Any) -> Optional[dict]:
   else:
     raise TypeError(f"wandb must be True/False, a project name or a dict of "
                     f"{sorted(INIT_KEYS)}, got {value!r}")
-  require()
+  wandb = require()
+  _check_credentials(wandb, opts)
   return opts
+
+
+def _mode(opts: dict) -> str:
+  """The W&B mode a run will get: the option, else $WANDB_MODE, else online."""
+  mode = opts.get("mode") or os.environ.get("WANDB_MODE") or "online"
+  if os.environ.get("WANDB_DISABLED", "").lower() in ("true", "1"):
+    mode = "disabled"
+  return "offline" if mode == "dryrun" else mode
+
+
+def _check_credentials(wandb, opts: dict) -> None:
+  """Online mode needs W&B credentials: looked up now (on process 0, the one that
+  logs), not after the sweep has compiled. `wandb.login` fails at once when there
+  are none (on a terminal it asks for a key)."""
+  import jax
+  if _mode(opts) != "online" or jax.process_index() != 0:
+    return
+  try:
+    wandb.login(verify=False)
+  except wandb.errors.UsageError as e:
+    raise ValueError(f"W&B logging in online mode needs credentials ({e}): run "
+                     "`wandb login` or set WANDB_API_KEY, or log offline with "
+                     "WANDB_MODE=offline (or wandb={'mode': 'offline'}) and "
+                     "`wandb sync` later") from None
 
 
 def _checked_dict(value: dict) -> dict:
@@ -125,7 +152,7 @@ class WandbRuns:
   def describe(self) -> str:
     """One line for the progress output."""
     project = self.opts.get("project") or os.environ.get("WANDB_PROJECT", DEFAULT_PROJECT)
-    mode = self.opts.get("mode") or os.environ.get("WANDB_MODE", "online")
+    mode = _mode(self.opts)
     return (f"[jaxrl] W&B: one run per (config, seed) in project {project!r}, "
             f"group {self.group!r} ({mode})")
 
