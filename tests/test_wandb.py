@@ -157,6 +157,34 @@ def test_runs_still_open_when_a_sweep_fails_are_finished_as_failed(offline, tmp_
     assert len(rows) == 2 and exit_code == 1
 
 
+def test_a_resumed_sweep_logs_to_the_same_wandb_runs(offline, tmp_path, monkeypatch):
+  out = str(tmp_path / "run")
+  kw = dict(seeds=[0, 7], out=out, wandb="p", **TINY)
+  calls = {"n": 0}
+  flush = mlog.MetricsLog.flush
+
+  def failing_flush(self):
+    flush(self)
+    calls["n"] += 1
+    if calls["n"] == 2:
+      raise KeyboardInterrupt
+
+  with monkeypatch.context() as m:
+    m.setattr(mlog.MetricsLog, "flush", failing_flush)
+    with pytest.raises(KeyboardInterrupt):
+      jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.5]}, **kw)
+  first = {r[0]: r for r in _runs(offline)}
+  jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.5]}, resume=True,
+              **kw)
+  runs = _runs(offline)
+  later = [r for r in runs if r[5] == 0]
+  assert len(first) == 4 and len(runs) == 8 and len(later) == 4
+  for run_id, _, _, config, rows, _ in later:   # the same W&B run, continued
+    assert run_id in first and first[run_id][3]["seed"] == config["seed"]
+    assert [r["env_step"] for r in rows][-1] == 4000
+    assert [r["env_step"] for r in first[run_id][4]] == [1000, 2000]
+
+
 def test_missing_wandb_names_the_extra_before_anything_is_written(tmp_path,
                                                                   monkeypatch, capsys):
   monkeypatch.setitem(sys.modules, "wandb", None)   # import wandb -> ImportError
