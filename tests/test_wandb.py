@@ -90,10 +90,15 @@ def _read_run(folder):
                    for i in rec.history.item})
     elif kind == "exit":
       exit_code = rec.exit.exit_code
+  assert run is not None, f"{path} holds no run record"
   return run.run_id, run.project, list(run.tags), config, rows, exit_code
 
 
 def _runs(wdir):
+  import wandb
+  # run.finish() returns before wandb's service has flushed every record of the
+  # runs it just closed to disk; shutting the service down waits for that.
+  wandb.teardown()
   folders = sorted(glob.glob(os.path.join(wdir, "wandb", "offline-run-*")))
   return [_read_run(f) for f in folders]
 
