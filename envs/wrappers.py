@@ -116,20 +116,37 @@ class AutoReset(Wrapper):
   The observation returned at the step that ends an episode is the first of the
   next one; the last observation of the finished episode is in
   ``info["final_obs"]`` (bootstrap from it on truncation). ``terminated`` and
-  ``truncated`` describe the finished episode.
+  ``truncated`` describe the finished episode. Every episode starts from its own
+  independent draw, never a cached state. Two ways to draw (`mode`, static):
 
-  On a batch of N envs, new episodes start from a pool of N initial states drawn
-  by one batched reset, each handed out once, in order, and the pool is redrawn
-  (with a new key) when the next step's finished episodes would exhaust it. So
-  every episode starts from its own independent draw, never a cached state, and
-  the batched reset runs once per ~N finished episodes instead of on every step
-  where any env finished (which, with many envs, is nearly every step). Unbatched,
-  a finished episode is reset under one `lax.cond`.
+  - ``"pool"`` (default): on a batch of N envs, new episodes start from a pool of
+    N initial states drawn by one batched reset, each handed out once, in order,
+    and the pool is redrawn (with a new key) when the next step's finished
+    episodes would exhaust it. So the batched reset runs once per ~N finished
+    episodes instead of on every step where any env finished (which, with many
+    envs, is nearly every step). Unbatched, a finished episode is reset under one
+    `lax.cond`. For envs whose reset is dear (Brax's physics initialisation).
+  - ``"every_step"``: every step also draws a fresh initial state for every env
+    (one batched reset) and a finished env takes its own. No branch and no
+    bookkeeping: it fuses with the step, and under `vmap` (seeds) it does not
+    turn a branch into running both sides on every step, as the pool's
+    `lax.cond` does. For envs whose reset costs no more than a step (gymnax
+    classic control, tabular MDPs). The draws differ from the pool's, so a run
+    differs from a pooled one with the same key.
   """
+
+  MODES = ("pool", "every_step")
+
+  def __init__(self, env: Environment, mode: str = "pool"):
+    super().__init__(env)
+    self.mode = checks.one_of(mode, "AutoReset mode", self.MODES)
+
+  def _pooled(self) -> bool:
+    return self.mode == "pool" and bool(self.batch_shape)
 
   def _reset(self, key, params):
     obs, inner = self.env.reset(key, params)
-    if not self.batch_shape:
+    if not self._pooled():
       return obs, AutoResetState(inner, None, None, jnp.int32(0))
     pool_obs, pool_state = self.env.reset(jax.random.fold_in(key, 1), params)
     return obs, AutoResetState(inner, pool_obs, pool_state, jnp.int32(0))
@@ -139,10 +156,18 @@ class AutoReset(Wrapper):
     out = self.env.step(k_step, state.inner, action, params)
     done = out.terminated | out.truncated
     info = {**out.info, "final_obs": out.obs}
+    if self.mode == "every_step":
+      obs, inner = self.env.reset(k_reset, params)
+      return out._replace(obs=_where(done, obs, out.obs),
+                          state=state._replace(inner=_where(done, inner, out.state)),
+                          info=info)
     if not self.batch_shape:
       obs, inner = jax.lax.cond(done, lambda _: self.env.reset(k_reset, params),
                                 lambda _: (out.obs, out.state), None)
       return out._replace(obs=obs, state=state._replace(inner=inner), info=info)
+    return self._step_pooled(k_reset, state, out, done, info, params)
+
+  def _step_pooled(self, k_reset, state, out, done, info, params):
     flat = done.reshape(-1)
     n = flat.shape[0]
     finished = flat.sum(dtype=jnp.int32)

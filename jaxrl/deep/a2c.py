@@ -102,7 +102,8 @@ def a2c_loss(ac: ro.ActorCritic, config: Config, p: Any, data: ppo.Batch, hp: HP
 def update(ac: ro.ActorCritic, config: Config, num_updates: int, hp: HParams,
            state: TrainState) -> tuple[TrainState, dict]:
   """Rollout, advantages, one gradient step, guard: one A2C update."""
-  carry, traj = common.rollout(ac, state, config.num_steps)
+  # The loss recomputes log-probabilities: the rollout's are not kept.
+  carry, traj = common.rollout(ac, state, config.num_steps, drop=("log_prob",))
   adv, target = ppo.advantages(ac, state.params, traj, hp)
   data = ppo.flatten(traj, adv, target)
   return common.gradient_step(config, num_updates, hp, state, carry, traj,

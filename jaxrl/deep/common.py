@@ -72,9 +72,15 @@ def clipped_adam(hp: Any) -> optax.GradientTransformation:
 
 def clipped_adam_direction(hp: Any) -> optax.GradientTransformation:
   """Clipped Adam without the step size (eps 1e-5, as PureJaxRL): the caller scales
-  by a learning rate that may be annealed, see `apply_lr`."""
-  return optax.chain(optax.clip_by_global_norm(hp.max_grad_norm),
-                     optax.scale_by_adam(eps=1e-5))
+  by a learning rate that may be annealed, see `apply_lr`.
+
+  It runs on the parameters raveled into one vector (`optax.flatten`; its state
+  holds the moments as vectors): one kernel per operation instead of one per
+  layer's kernel and bias (PPO on CartPole: 104 kernels per minibatch step
+  instead of 162). The same per-element arithmetic; the global norm sums in
+  another order, so results agree with per-leaf Adam to float tolerance."""
+  return optax.flatten(optax.chain(optax.clip_by_global_norm(hp.max_grad_norm),
+                                   optax.scale_by_adam(eps=1e-5)))
 
 
 def apply_lr(opt: optax.GradientTransformation, grads: Any, opt_state: Any,
@@ -125,11 +131,12 @@ def guarded(state: TrainState, loss: chex.Array, params: Any, opt_state: Any,
                     diverged_at)
 
 
-def rollout(ac: ro.ActorCritic, state: TrainState,
-            num_steps: int) -> tuple[ro.Carry, ro.Transition]:
-  """The rollout of `num_steps` from where `state`'s envs are, under its policy."""
+def rollout(ac: ro.ActorCritic, state: TrainState, num_steps: int,
+            drop: tuple = ()) -> tuple[ro.Carry, ro.Transition]:
+  """The rollout of `num_steps` from where `state`'s envs are, under its policy
+  (`drop`: fields not read, see `rollout.rollout`)."""
   return ro.rollout(ac, state.params, ro.Carry(state.obs, state.env_state, state.key),
-                    num_steps)
+                    num_steps, drop)
 
 
 def gradient_step(config: Any, num_updates: int, hp: Any, state: TrainState,

@@ -168,7 +168,8 @@ def update_epochs(ac, config, opt, hp, lr, p, opt_state, data: Batch, key):
     return jax.lax.scan(lambda c, mb: minibatch_step(ac, config, opt, hp, lr, c, mb),
                         carry, mbs)
 
-  return jax.lax.scan(epoch, (p, opt_state), jax.random.split(key, config.update_epochs))
+  keys = jax.random.split(ro.fused_key(key), config.update_epochs)
+  return jax.lax.scan(epoch, (p, opt_state), keys)
 
 
 def update(ac: ro.ActorCritic, config: Config, num_updates: int, hp: HParams,

@@ -194,7 +194,8 @@ def loss_fn(ac: ro.ActorCritic, config: Config, p: Any, traj: ro.Transition,
 def update(ac: ro.ActorCritic, config: Config, num_updates: int, hp: HParams,
            state: TrainState) -> tuple[TrainState, dict]:
   """Rollout, Monte-Carlo returns, one gradient step, guard: one REINFORCE update."""
-  carry, traj = common.rollout(ac, state, config.num_steps)
+  # The loss recomputes log-probabilities and values: the rollout's are not kept.
+  carry, traj = common.rollout(ac, state, config.num_steps, drop=("log_prob", "value"))
   g = returns(traj, ro.next_values(ac, state.params, traj), hp.gamma)
   return common.gradient_step(config, num_updates, hp, state, carry, traj,
                               lambda q: loss_fn(ac, config, q, traj, g, hp))
