@@ -50,6 +50,44 @@ def test_pooled_resets_hand_out_every_fresh_draw_once():
                                 np.asarray(outs.obs)[~done])
 
 
+def test_every_step_resets_take_each_envs_own_fresh_draw():
+  # Mode "every_step" draws N initial states each step (the batched reset of
+  # the step's second key) and a finished env takes its own: the first obs of
+  # each new episode is exactly that draw, never a reused one; running episodes
+  # follow the step. CartPole, 8 envs, random actions, 400 steps.
+  env, params = envs.make("gymnax/CartPole-v1")
+  inner = envs.VecEnv(env, 8)
+  venv = envs.AutoReset(inner, "every_step")
+  policy = lambda k, o: jax.random.randint(k, (8,), 0, 2)
+  obs0, outs = jax.jit(lambda: _rollout(venv, params, policy, 400))()
+  done = np.asarray(outs.terminated | outs.truncated)
+  assert done.sum() > 60
+  keys = jax.random.split(jax.random.PRNGKey(1), 400)
+  drawn = jax.vmap(lambda k: inner.reset(jax.random.split(k)[1], params)[0])(keys)
+  np.testing.assert_array_equal(np.asarray(outs.obs)[done], np.asarray(drawn)[done])
+  np.testing.assert_array_equal(np.asarray(outs.info["final_obs"])[~done],
+                                np.asarray(outs.obs)[~done])
+  firsts = np.concatenate([np.asarray(obs0), np.asarray(outs.obs)[done]])
+  assert len(np.unique(firsts, axis=0)) == len(firsts)
+  # No branch in the step: it stays one straight-line program under vmap.
+  jaxpr = jax.make_jaxpr(lambda k, s, a: venv.step(k, s, a, params))(
+      jax.random.PRNGKey(0), venv.reset(jax.random.PRNGKey(0), params)[1],
+      jnp.zeros(8, jnp.int32))
+  assert "cond" not in str(jaxpr)
+  with pytest.raises(ValueError, match="unknown AutoReset mode 'every'"):
+    envs.AutoReset(inner, "every")
+
+
+def test_every_step_unbatched_matches_the_episode_logic():
+  # Unbatched, mode "every_step" ends and restarts episodes as the branching
+  # default does (deterministic lake: the restart state is always 0).
+  env, params = envs.make("tabular/frozen_lake", slippery=False, max_steps=2)
+  _, outs = _rollout(envs.AutoReset(env, "every_step"), params, lambda k, o: jnp.int32(2), 6)
+  np.testing.assert_array_equal(outs.truncated, [0, 1, 0, 1, 0, 1])
+  np.testing.assert_array_equal(outs.info["final_obs"], [1, 2, 1, 2, 1, 2])
+  np.testing.assert_array_equal(outs.obs, [1, 0, 1, 0, 1, 0])
+
+
 def test_final_obs_at_episode_end_and_truncation_not_termination():
   # Deterministic lake, 2-step limit, always RIGHT: 0 -> 1 -> 2, truncated at 2.
   env, params = envs.make("tabular/frozen_lake", slippery=False, max_steps=2)
