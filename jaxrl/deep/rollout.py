@@ -11,9 +11,9 @@ at a time-limit cut and at the rollout's end, never at a termination.
 
 The rollout draws its random numbers with `fused_key`s: the same Threefry-2x32
 bits as `jax.random` (bit for bit), computed by plain integer ops that XLA fuses
-with their neighbours. (jax lowers its own Threefry on CPU as a five-trip loop:
-one per split or sample, four of them per step, 5 x ~17 small kernels each when
-vmapped over seeds. That loop was most of a rollout step's kernels.)
+with their neighbours. (jax lowers its own Threefry on CPU as a five-trip loop,
+one per split or draw, three to five per step, each 5 x ~17 small kernels when
+vmapped over seeds: most of a rollout step's kernels.)
 """
 
 from __future__ import annotations
@@ -147,7 +147,8 @@ def cheap_reset(env: envs.Environment) -> bool:
   about a step. Their training envs draw fresh initial states on every step
   (`envs.AutoReset` mode "every_step": no branch, fuses with the step); any other
   env (Brax, a user's own) keeps the pool of initial states, as its reset may be
-  dear (Brax: a physics initialisation)."""
+  dear (Brax: a physics initialisation). The draws differ from the pool's, so a
+  gymnax or tabular run differs from a pooled run of the same seed."""
   base = env.unwrapped if isinstance(env, envs.Wrapper) else env
   return isinstance(base, (GymnaxEnv, TabularEnv))
 
