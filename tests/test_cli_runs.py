@@ -78,6 +78,8 @@ def test_yaml_files_parse_like_toml(tmp_path):
 def test_bad_config_files_are_rejected_naming_the_key(tmp_path, capsys, monkeypatch, patch,
                                                       match):
   import jaxrl.sweeps.execute as execute
+  import jaxrl
+  jaxrl.compiled.clear()   # a kept program would not go through build
   monkeypatch.setattr(execute, "build", lambda *a, **k: pytest.fail("compiled"))
   base = SMALL_TOML.replace("[space]\nalpha = [0.1, 0.5]\n", "")
   base = base.replace("[fixed]\nnum_envs = 4\nnum_evals = 4\neval_episodes = 8\n", "")

@@ -30,6 +30,7 @@ def _sweep(out, **kw):
 def calls(monkeypatch):
   """The learning-curve point each program call starts at, in this process."""
   seen = []
+  jaxrl.compiled.clear()   # every sweep below builds its programs (and is counted)
   build = execute.build
 
   def counting_build(*a, **k):
