@@ -137,8 +137,8 @@ def test_sweep_command_logs_one_offline_run_per_config_and_seed(offline, tmp_pat
   assert seen == {(0, 0), (0, 7), (1, 0), (1, 7)}
 
 
-def test_runs_still_open_when_a_sweep_fails_are_finished_as_failed(offline, tmp_path,
-                                                                   monkeypatch):
+def _interrupted_after_two_points():
+  """MetricsLog.flush that raises KeyboardInterrupt after the second point's flush."""
   calls = {"n": 0}
   flush = mlog.MetricsLog.flush
 
@@ -146,9 +146,13 @@ def test_runs_still_open_when_a_sweep_fails_are_finished_as_failed(offline, tmp_
     flush(self)
     calls["n"] += 1
     if calls["n"] == 2:
-      raise KeyboardInterrupt  # after the second learning-curve point
+      raise KeyboardInterrupt
+  return failing_flush
 
-  monkeypatch.setattr(mlog.MetricsLog, "flush", failing_flush)
+
+def test_runs_still_open_when_a_sweep_fails_are_finished_as_failed(offline, tmp_path,
+                                                                   monkeypatch):
+  monkeypatch.setattr(mlog.MetricsLog, "flush", _interrupted_after_two_points())
   with pytest.raises(KeyboardInterrupt):
     # the shape of the sweep above: its compiled programs are reused
     jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.5]},
@@ -165,17 +169,8 @@ def test_runs_still_open_when_a_sweep_fails_are_finished_as_failed(offline, tmp_
 def test_a_resumed_sweep_logs_to_the_same_wandb_runs(offline, tmp_path, monkeypatch):
   out = str(tmp_path / "run")
   kw = dict(seeds=[0, 7], out=out, wandb="p", **TINY)
-  calls = {"n": 0}
-  flush = mlog.MetricsLog.flush
-
-  def failing_flush(self):
-    flush(self)
-    calls["n"] += 1
-    if calls["n"] == 2:
-      raise KeyboardInterrupt
-
   with monkeypatch.context() as m:
-    m.setattr(mlog.MetricsLog, "flush", failing_flush)
+    m.setattr(mlog.MetricsLog, "flush", _interrupted_after_two_points())
     with pytest.raises(KeyboardInterrupt):
       jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.5]}, **kw)
   first = {r[0]: r for r in _runs(offline)}

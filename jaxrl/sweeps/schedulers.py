@@ -38,6 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs import checks
+from jaxrl import algorithms
 from jaxrl.sweeps import space as space_mod
 
 NAMES = ("pbt", "halving")
@@ -151,7 +152,6 @@ def _check_bounds(plan, name: str) -> None:
     return
   for x in ends:
     try:
-      from jaxrl import algorithms
       config, hp = algorithms.split_settings(plan.spec, {**plan.settings[0], name: x})
       plan.spec.validate(config, hp, plan.env, plan.env_params)
     except (ValueError, TypeError) as e:

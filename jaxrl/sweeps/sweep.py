@@ -467,6 +467,8 @@ def _train_scheduled(setup: _Setup, group: layout.Group, program, exe, report: R
     tag = _new_batch(report, g, live, exe.batch_size)
     report.progress.start(report.curves.steps_done())
     runs_sh = NamedSharding(setup.mesh, PartitionSpec(execute.RUNS))
+    exploit = jax.jit(schedulers.exploit, out_shardings=runs_sh)
+    gather = jax.jit(_take_runs, out_shardings=runs_sh)
     t0 = time.perf_counter()
     for c in range(start, num_evals):
       states, m = exe.step(states, hps, jnp.int32(c), jnp.int32(tag))
@@ -488,8 +490,7 @@ def _train_scheduled(setup: _Setup, group: layout.Group, program, exe, report: R
         report(tag, c, m, extra)
         salt = np.arange(exe.batch_size, dtype=np.uint32) + np.uint32(
             (c * exe.batch_size) % 2**31)
-        states = jax.jit(schedulers.exploit, out_shardings=runs_sh)(
-            states, jnp.asarray(src), jnp.asarray(salt))
+        states = exploit(states, jnp.asarray(src), jnp.asarray(salt))
         hp_host = dataclasses.replace(hp_host, **new)
         hps = _sharded(setup, hp_host)
       elif acted:
@@ -501,8 +502,7 @@ def _train_scheduled(setup: _Setup, group: layout.Group, program, exe, report: R
         live = [live[i] for i in idx]
         exe = rebuild(layout.batch_size(len(live), len(setup.devices), None))
         idx = np.asarray(idx + [idx[-1]] * (exe.batch_size - len(idx)))
-        states = jax.jit(lambda st, i: jax.tree.map(lambda x: x[i], st),
-                         out_shardings=runs_sh)(states, jnp.asarray(idx))
+        states = gather(states, jnp.asarray(idx))
         hp_host = jax.tree.map(lambda x: np.asarray(x)[idx], hp_host)
         hps = _sharded(setup, hp_host)
         tag = _new_batch(report, g, live, exe.batch_size)
@@ -520,6 +520,11 @@ def _train_scheduled(setup: _Setup, group: layout.Group, program, exe, report: R
   host = execute.host_copy(states)
   best.add(live, jax.tree.map(lambda x: x[:len(live)], host), report.curves.score)
   return seconds, calls, rebuild_s
+
+
+def _take_runs(states: Any, idx: jax.Array) -> Any:
+  """The runs `idx` of a batch of states (leaves [B, ...] -> [len(idx), ...])."""
+  return jax.tree.map(lambda x: x[idx], states)
 
 
 def _new_batch(report: Report, g: int, live: list, size: int) -> int:
