@@ -46,26 +46,41 @@ from jaxrl import algorithms
 
 
 class Rung(NamedTuple):
-  """One rung of the ladder: a backend, a return threshold, seeds per trainer."""
+  """One rung of the ladder: a backend, a return threshold, seeds per trainer.
+
+  cap_s: wall seconds after which each run stops at its next curve point (None:
+  the whole budget), for rungs whose published Brax budget takes hours here.
+  brax_seeds: Brax's seeds when fewer than jaxrl's (its runs are the long ones).
+  brax_evals: Brax's num_evals when its published count leaves too few curve points
+  inside cap_s (training is unchanged: Brax only evaluates more often)."""
   backend: str
   threshold: float
   seeds: int = 3
+  cap_s: Optional[float] = None
+  brax_seeds: Optional[int] = None
+  brax_evals: Optional[int] = None
 
 
-# Targets to be confirmed: the thresholds are first guesses (inverted_pendulum's
-# 950 is the learners suite's; the notebook plots reacher on [-100, 5]), and spring
-# is chosen for speed where Brax accepts it (envs.registry.brax_backends: every rung
-# takes all four backends in brax 0.14.2); ant on mjx. inverted_pendulum stays on
-# generalized, the registry's default: on spring (3x faster stepping) neither
-# trainer reached 950 in its first 120 s (measured 2026-12-13: jaxrl 599 after its
-# 1M default steps, Brax 103 after 1.6M), the spring joints change the task.
+# Thresholds: inverted_pendulum's 950 is the learners suite's; inverted_double
+# pendulum's 9000 is ~96% of its ~9340 maximum; reacher's -5 is where the notebook's
+# plot ([-100, 5]) flattens; the locomotion ones are first guesses. Spring is chosen
+# for speed where Brax accepts it (envs.registry.brax_backends: every rung takes all
+# four backends in brax 0.14.2); ant on mjx. inverted_pendulum stays on generalized,
+# the registry's default: on spring (3x faster stepping) neither trainer reached 950
+# in its first 120 s (measured 2026-12-13: jaxrl 599 after its 1M default steps,
+# Brax 103 after 1.6M), the spring joints change the task.
+# Caps: Brax's published budgets (20M-60M steps) take 20 min to hours per run here
+# (2.6k steps/s on halfcheetah), so those rungs stop each run at a wall cap, run
+# Brax on one seed, and evaluate Brax more often (same training) so that its curve
+# has points inside the cap. inverted_double_pendulum's cap lets Brax pass its 9000
+# (585 s on 2026-12-13) and stops its oscillating tail (1,330 s whole).
 RUNGS = {
     "inverted_pendulum": Rung("generalized", 950.0),
-    "inverted_double_pendulum": Rung("spring", 9000.0),
-    "reacher": Rung("spring", -5.0),
-    "hopper": Rung("spring", 1000.0),
-    "halfcheetah": Rung("spring", 2000.0),
-    "ant": Rung("mjx", 2000.0),
+    "inverted_double_pendulum": Rung("spring", 9000.0, cap_s=720.0, brax_seeds=1),
+    "reacher": Rung("spring", -5.0, cap_s=900.0, brax_seeds=1, brax_evals=100),
+    "hopper": Rung("spring", 1000.0, cap_s=900.0, brax_seeds=1, brax_evals=120),
+    "halfcheetah": Rung("spring", 2000.0, cap_s=600.0, brax_seeds=1, brax_evals=100),
+    "ant": Rung("mjx", 2000.0, cap_s=900.0, brax_seeds=1, brax_evals=100),
 }
 
 # Brax's published PPO hyperparameters. NOTEBOOK is notebooks/training.ipynb of
@@ -112,7 +127,7 @@ BRAX_PPO = {
         num_minibatches=32, num_updates_per_batch=4, discounting=0.97,
         learning_rate=3e-4, entropy_cost=1e-2, num_envs=4096, batch_size=2048)),
 }
-JAXRL_SOURCE = "jaxrl.deep.ppo.defaults('brax/...') (documented defaults, unchanged)"
+JAXRL_SOURCE = "jaxrl.deep.ppo.defaults('brax/<env>') (documented defaults, unchanged)"
 
 QUICK_CAP_S = 180.0
 # --smoke: a few updates each, to check JSON, report and plot come out.
@@ -264,13 +279,21 @@ def _rung_record(env: str, rung: Rung, runs: dict, brax_source: str, complete: b
 
 def run_rung(env: str, rung: Rung, out: str, tag: str, cap_s=None,
              jaxrl_settings=None, brax_overrides=None) -> dict:
-  """Both trainers on one rung, seed by seed (order alternating), the rung's JSON
-  rewritten after every run and its plot drawn at the end."""
+  """Both trainers on one rung, seed by seed (order alternating; past
+  `rung.brax_seeds`, jaxrl alone), the rung's JSON rewritten after every run and its
+  plot drawn at the end. `cap_s` (--quick) replaces the rung's own cap."""
   source, hyper = BRAX_PPO[env]
+  if rung.brax_evals and not brax_overrides:
+    hyper = {**hyper, "num_evals": rung.brax_evals}
+    source += f"; num_evals={rung.brax_evals} (more curve points, same training)"
   hyper = {**hyper, **(brax_overrides or {})}
+  cap_s = cap_s or rung.cap_s
+  brax_seeds = min(rung.seeds, rung.brax_seeds or rung.seeds)
   runs = {"jaxrl": [], "brax": []}
   for seed in range(rung.seeds):
     order = ("jaxrl", "brax") if seed % 2 == 0 else ("brax", "jaxrl")
+    if seed >= brax_seeds:
+      order = ("jaxrl",)
     for who in order:
       if who == "jaxrl":
         r = jaxrl_run(env, rung.backend, seed, jaxrl_settings or {}, cap_s)

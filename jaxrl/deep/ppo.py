@@ -64,13 +64,42 @@ class HParams:
   log_std_init: Any = 0.0       # Gaussian policies: initial log standard deviation
 
 
+# Continuous control (Brax). One set for every `brax/*` env, tuned on
+# inverted_pendulum (`jaxrl/sweeps/default.toml` reruns its lr axis), and per env,
+# over it, the settings where that set falls short, each found with `jaxrl sweep`
+# (benchmarks/tuning/ppo_brax_<env>*.toml).
+_BRAX = {"total_steps": 1_000_000, "num_envs": 64, "num_steps": 32,
+         "update_epochs": 4, "num_minibatches": 4, "normalize_obs": True,
+         "lr": 1e-3, "ent_coef": 0.0, "gae_lambda": 0.95, "num_evals": 10}
+_BRAX_ENV = {
+    # Five stages (ppo_brax_double_pendulum*.toml, spring, 2-3 seeds): the pendulum
+    # set ended at 1137; gamma 0.97 (Brax's notebook) and lr 2e-3-3e-3 reach the
+    # ~9340 maximum; with normalised advantages every such run fell back once
+    # balanced (near-equal advantages scaled up to noise), raw advantages with
+    # reward normalisation and clip 0.1 reached 9336+ on 3 of 3 seeds by 1.0M steps
+    # (stage 4), two of them holding it to the end.
+    "inverted_double_pendulum": {
+        "total_steps": 2_000_000, "num_envs": 128, "normalize_reward": True,
+        "normalize_advantages": False, "gamma": 0.97, "clip_eps": 0.1, "lr": 3e-3,
+        "num_evals": 20},
+    # Brax's notebook set for halfcheetah scaled to this machine: 2,048 envs, gamma
+    # 0.97 (Brax 0.95), 8 epochs; 256x256 networks (PureJaxRL's Brax size; the
+    # physics, not the networks, dominates a step here); reward normalisation and a
+    # smaller initial std (log_std_init -0.5). Measured: 1527 after 0.98M steps.
+    "halfcheetah": {
+        "total_steps": 3_000_000, "num_envs": 2048, "num_steps": 16,
+        "update_epochs": 8, "num_minibatches": 16, "hidden": (256, 256),
+        "normalize_reward": True, "lr": 3e-4, "gamma": 0.97, "log_std_init": -0.5,
+        "num_evals": 12, "eval_episodes": 4},
+}
+
+
 def defaults(env_name: str) -> dict:
   """Tuned settings per env family: PureJaxRL's CartPole settings (the Config and
-  HParams defaults) for gymnax; a Brax-tuned set for `brax/*`."""
+  HParams defaults) for gymnax; for `brax/<env>`, `_BRAX` updated by
+  `_BRAX_ENV[env]` where that env has its own."""
   if env_name.startswith("brax/"):
-    return {"total_steps": 1_000_000, "num_envs": 64, "num_steps": 32,
-            "update_epochs": 4, "num_minibatches": 4, "normalize_obs": True,
-            "lr": 1e-3, "ent_coef": 0.0, "gae_lambda": 0.95, "num_evals": 10}
+    return {**_BRAX, **_BRAX_ENV.get(env_name[len("brax/"):], {})}
   return {}
 
 

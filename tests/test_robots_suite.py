@@ -1,0 +1,96 @@
+"""The robots suite's bookkeeping (benchmarks/robots.py) and PPO's per-env Brax
+defaults. The trainers themselves are replaced by fakes: a real rung takes minutes."""
+
+import json
+
+import numpy as np
+import pytest
+
+from benchmarks import robots
+from jaxrl.deep import ppo
+
+
+def _fake(who, calls, returns):
+  def run(env, backend, seed, settings_or_hyper, cap_s=None):
+    calls.append((who, seed, cap_s, dict(settings_or_hyper)))
+    rets = returns[who]
+    return {"trainer": who, "seed": seed, "stopped": None, "total_s": 1.0,
+            "steps_per_s": 10.0, "settings": dict(settings_or_hyper), "warnings": [],
+            "curve": {"step": [10 * (i + 1) for i in range(len(rets))],
+                      "eval_return": list(rets), "seconds": [1.0 + i for i in
+                                                              range(len(rets))]}}
+  return run
+
+
+def test_rung_runs_brax_on_fewer_seeds_with_its_cap_and_eval_count(tmp_path, monkeypatch):
+  calls = []
+  returns = {"jaxrl": [0.0, 5.0, 12.0], "brax": [0.0, 3.0, 4.0, 11.0]}
+  monkeypatch.setattr(robots, "jaxrl_run", _fake("jaxrl", calls, returns))
+  monkeypatch.setattr(robots, "brax_run", _fake("brax", calls, returns))
+  monkeypatch.setattr(robots, "plot_rung", lambda rec, path: path)
+  monkeypatch.setitem(robots.BRAX_PPO, "hopper",
+                      ("src", dict(num_timesteps=100, num_evals=20)))
+  rung = robots.Rung("spring", 10.0, seeds=3, cap_s=42.0, brax_seeds=1, brax_evals=50)
+  rec = robots.run_rung("hopper", rung, str(tmp_path), "")
+  assert [(w, s) for w, s, _, _ in calls] == [("jaxrl", 0), ("brax", 0), ("jaxrl", 1),
+                                             ("jaxrl", 2)]
+  assert {c for _, _, c, _ in calls} == {42.0}
+  brax_hyper = [h for w, _, _, h in calls if w == "brax"][0]
+  assert brax_hyper == {"num_timesteps": 100, "num_evals": 50}
+  assert "num_evals=50" in rec["brax_source"]
+  s = rec["summary"]
+  assert (s["jaxrl"]["runs"], s["jaxrl"]["reached"]) == (3, 3)
+  assert s["jaxrl"]["seconds_to_threshold"] == 3.0
+  assert s["brax"]["seconds_to_threshold"] == 4.0
+  assert rec["ratio_jaxrl_over_brax"] == pytest.approx(0.75)
+  with open(robots.rung_path(str(tmp_path), "hopper", "")) as f:
+    assert json.load(f)["complete"] is True
+
+
+def test_quick_cap_replaces_the_rungs_cap(tmp_path, monkeypatch):
+  calls = []
+  returns = {"jaxrl": [1.0], "brax": [1.0]}
+  monkeypatch.setattr(robots, "jaxrl_run", _fake("jaxrl", calls, returns))
+  monkeypatch.setattr(robots, "brax_run", _fake("brax", calls, returns))
+  monkeypatch.setattr(robots, "plot_rung", lambda rec, path: path)
+  rung = robots.Rung("spring", 10.0, seeds=1, cap_s=900.0)
+  rec = robots.run_rung("inverted_pendulum", rung, str(tmp_path), "_quick", cap_s=5.0)
+  assert {c for _, _, c, _ in calls} == {5.0}
+  assert rec["summary"]["jaxrl"]["reached"] == 0
+  assert rec["ratio_jaxrl_over_brax"] is None
+
+
+def test_time_to_is_the_first_point_at_or_past_the_threshold():
+  curve = {"step": [1, 2, 3, 4], "eval_return": [0.0, 9.0, 8.0, 10.0],
+           "seconds": [0.5, 1.5, 2.5, 3.5]}
+  assert robots.time_to(curve, 9.0) == (2, 1.5)
+  assert robots.time_to(curve, 10.0) == (4, 3.5)
+  assert robots.time_to(curve, 11.0) == (None, None)
+
+
+def test_every_rung_is_a_known_env_with_a_brax_set_and_a_valid_backend():
+  from envs import registry
+  assert set(robots.RUNGS) == set(robots.BRAX_PPO)
+  for env, rung in robots.RUNGS.items():
+    assert rung.backend in registry.brax_backends(env)
+    assert rung.brax_seeds is None or 1 <= rung.brax_seeds <= rung.seeds
+
+
+def test_ppo_brax_defaults_are_per_env_over_the_family_set():
+  base = ppo.defaults("brax/inverted_pendulum")
+  assert base == ppo._BRAX
+  idp = ppo.defaults("brax/inverted_double_pendulum")
+  assert idp["lr"] == 3e-3 and idp["normalize_advantages"] is False
+  assert idp["num_steps"] == base["num_steps"]  # inherited from the family set
+  cheetah = ppo.defaults("brax/halfcheetah")
+  assert cheetah["num_envs"] >= 2048
+  assert ppo.defaults("gymnax/CartPole-v1") == {}
+  # the per-env entries name only real Config / HParams fields
+  fields = set(ppo.Config.__dataclass_fields__) | set(ppo.HParams.__dataclass_fields__)
+  for env, over in ppo._BRAX_ENV.items():
+    assert set(over) <= fields, env
+    assert env in robots.RUNGS, env
+  # a defaults dict is a copy: changing it does not change the next call's
+  ppo.defaults("brax/halfcheetah")["lr"] = 1.0
+  assert ppo.defaults("brax/halfcheetah")["lr"] == 3e-4
+  assert np.isfinite(cheetah["lr"])
