@@ -19,8 +19,10 @@ first evaluation >= threshold, the ratio jaxrl / Brax, final returns, steps/s,
 robots_<env>.png (return against wall seconds) and robots_<env>.json, rewritten
 after every run so a ladder split across sessions keeps what finished;
 robots.json gathers every rung file of the same mode found in --out.
---quick: inverted_pendulum only, one seed, each trainer stopped at its first curve
-point past QUICK_CAP_S seconds (about 5 minutes in all). --smoke: tiny budgets
+Rungs whose published Brax budget takes hours here (RUNGS: cap_s, brax_seeds,
+brax_evals) stop each run at its first curve point past a wall cap and run Brax on
+fewer seeds than jaxrl. --quick: inverted_pendulum only, one seed, each trainer
+stopped at its first curve point past QUICK_CAP_S seconds (about 5 minutes in all). --smoke: tiny budgets
 that only check the plumbing (figures meaningless).
 """
 
@@ -65,7 +67,9 @@ class Rung(NamedTuple):
 # pendulum's 9000 is ~96% of its ~9340 maximum; reacher's -5 is where the notebook's
 # plot ([-100, 5]) flattens; the locomotion ones are first guesses. Spring is chosen
 # for speed where Brax accepts it (envs.registry.brax_backends: every rung takes all
-# four backends in brax 0.14.2); ant on mjx. inverted_pendulum stays on generalized,
+# four backends in brax 0.14.2). ant is on spring too: raw random-action stepping
+# of 2,048 envs measured 14.0k steps/s on spring against 9.4k on mjx (1,024 envs:
+# 7.9k spring, 6.2k mjx, 4.4k positional; 2026-12-13). inverted_pendulum stays on generalized,
 # the registry's default: on spring (3x faster stepping) neither trainer reached 950
 # in its first 120 s (measured 2026-12-13: jaxrl 599 after its 1M default steps,
 # Brax 103 after 1.6M), the spring joints change the task.
@@ -80,7 +84,7 @@ RUNGS = {
     "reacher": Rung("spring", -5.0, cap_s=900.0, brax_seeds=1, brax_evals=100),
     "hopper": Rung("spring", 1000.0, cap_s=900.0, brax_seeds=1, brax_evals=120),
     "halfcheetah": Rung("spring", 2000.0, cap_s=600.0, brax_seeds=1, brax_evals=100),
-    "ant": Rung("mjx", 2000.0, cap_s=900.0, brax_seeds=1, brax_evals=100),
+    "ant": Rung("spring", 2000.0, cap_s=600.0, brax_seeds=1, brax_evals=100),
 }
 
 # Brax's published PPO hyperparameters. NOTEBOOK is notebooks/training.ipynb of
@@ -417,7 +421,8 @@ def report(res: dict) -> str:
 
 _JAXRL_SHOWN = ("total_steps", "num_envs", "num_steps", "update_epochs",
                 "num_minibatches", "num_evals", "eval_episodes", "hidden",
-                "normalize_obs", "lr", "gamma", "gae_lambda", "clip_eps", "ent_coef")
+                "normalize_obs", "normalize_reward", "normalize_advantages", "lr",
+                "gamma", "gae_lambda", "clip_eps", "ent_coef", "log_std_init")
 
 
 def _settings_row(rec: dict) -> dict:
@@ -431,7 +436,6 @@ def _settings_row(rec: dict) -> dict:
 
 
 def _notes(recs: list) -> list:
-  caps = {r["cap_s"] for r in recs if r["cap_s"]}
   warns = sorted({w for r in recs for b in r["runs"]["brax"] for w in b["warnings"]})
   out = ["Evaluation differs by trainer's own protocol: jaxrl's eval_return is the "
          "deterministic policy over eval_episodes fresh episodes; Brax's "
@@ -439,10 +443,11 @@ def _notes(recs: list) -> list:
          "of its stochastic "
          "policy (deterministic_eval=False). Brax also evaluates once before training "
          "(its step-0 point)."]
-  if caps:
-    out.append(f"--quick: each trainer stopped at its first curve point past "
-               f"{', '.join(f'{c:.0f}' for c in caps)} s (final return and steps are "
-               "where it stopped).")
+  for r in recs:
+    if r["cap_s"]:
+      out.append(f"{r['env']}: each run stopped at its first curve point past "
+                 f"{r['cap_s']:.0f} s (final return and steps are where it stopped; "
+                 "'stopped early' says which runs the cap cut).")
   if warns:
     out.append("Warnings while Brax's trainer ran: " + "; ".join(warns))
   return [x for line in out for x in (line, "")]

@@ -91,6 +91,13 @@ _BRAX_ENV = {
         "update_epochs": 8, "num_minibatches": 16, "hidden": (256, 256),
         "normalize_reward": True, "lr": 3e-4, "gamma": 0.97, "log_std_init": -0.5,
         "num_evals": 12, "eval_episodes": 4},
+    # The halfcheetah set (Brax's notebook trains ant with gamma 0.97 too).
+    # Measured in one trial (spring, 1.57M steps): 1998 at 0.79M, 2304 at 1.31M.
+    "ant": {
+        "total_steps": 3_000_000, "num_envs": 2048, "num_steps": 16,
+        "update_epochs": 8, "num_minibatches": 16, "hidden": (256, 256),
+        "normalize_reward": True, "lr": 3e-4, "gamma": 0.97, "log_std_init": -0.5,
+        "num_evals": 12, "eval_episodes": 4},
 }
 
 
