@@ -22,8 +22,8 @@ robots.json gathers every rung file of the same mode found in --out.
 Rungs whose published Brax budget takes hours here (RUNGS: cap_s, brax_seeds,
 brax_evals) stop each run at its first curve point past a wall cap and run Brax on
 fewer seeds than jaxrl. --quick: inverted_pendulum only, one seed, each trainer
-stopped at its first curve point past QUICK_CAP_S seconds (about 5 minutes in all). --smoke: tiny budgets
-that only check the plumbing (figures meaningless).
+stopped at its first curve point past QUICK_CAP_S seconds (about 5 minutes in
+all). --smoke: tiny budgets that only check the plumbing (figures meaningless).
 """
 
 from __future__ import annotations
@@ -69,10 +69,11 @@ class Rung(NamedTuple):
 # for speed where Brax accepts it (envs.registry.brax_backends: every rung takes all
 # four backends in brax 0.14.2). ant is on spring too: raw random-action stepping
 # of 2,048 envs measured 14.0k steps/s on spring against 9.4k on mjx (1,024 envs:
-# 7.9k spring, 6.2k mjx, 4.4k positional; 2026-12-13). inverted_pendulum stays on generalized,
-# the registry's default: on spring (3x faster stepping) neither trainer reached 950
-# in its first 120 s (measured 2026-12-13: jaxrl 599 after its 1M default steps,
-# Brax 103 after 1.6M), the spring joints change the task.
+# 7.9k spring, 6.2k mjx, 4.4k positional; 2026-12-13). inverted_pendulum stays on
+# generalized, the registry's default: on spring (3x faster stepping) neither
+# trainer reached 950 in its first 120 s (measured 2026-12-13: jaxrl 599 after its
+# 1M default steps, Brax 103 after 1.6M), the spring joints change the task.
+# hopper's and reacher's caps are unmeasured guesses (no rung run yet).
 # Caps: Brax's published budgets (20M-60M steps) take 20 min to hours per run here
 # (2.6k steps/s on halfcheetah), so those rungs stop each run at a wall cap, run
 # Brax on one seed, and evaluate Brax more often (same training) so that its curve

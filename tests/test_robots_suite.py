@@ -17,12 +17,12 @@ def _fake(who, calls, returns):
     return {"trainer": who, "seed": seed, "stopped": None, "total_s": 1.0,
             "steps_per_s": 10.0, "settings": dict(settings_or_hyper), "warnings": [],
             "curve": {"step": [10 * (i + 1) for i in range(len(rets))],
-                      "eval_return": list(rets), "seconds": [1.0 + i for i in
-                                                              range(len(rets))]}}
+                      "eval_return": list(rets),
+                      "seconds": [1.0 + i for i in range(len(rets))]}}
   return run
 
 
-def test_rung_runs_brax_on_fewer_seeds_with_its_cap_and_eval_count(tmp_path, monkeypatch):
+def test_rung_runs_brax_on_fewer_seeds_with_its_cap_and_evals(tmp_path, monkeypatch):
   calls = []
   returns = {"jaxrl": [0.0, 5.0, 12.0], "brax": [0.0, 3.0, 4.0, 11.0]}
   monkeypatch.setattr(robots, "jaxrl_run", _fake("jaxrl", calls, returns))
