@@ -73,7 +73,9 @@ class Rung(NamedTuple):
 # generalized, the registry's default: on spring (3x faster stepping) neither
 # trainer reached 950 in its first 120 s (measured 2026-12-13: jaxrl 599 after its
 # 1M default steps, Brax 103 after 1.6M), the spring joints change the task.
-# hopper's and reacher's caps are unmeasured guesses (no rung run yet).
+# hopper is on positional: on spring PPO stalled at 380-490 after 1.57M steps in
+# every config of benchmarks/tuning/ppo_brax_hopper.toml, on positional one trial
+# passed 1000 by 0.79M (2026-12-13). reacher's cap is a guess (no rung run yet).
 # Caps: Brax's published budgets (20M-60M steps) take 20 min to hours per run here
 # (2.6k steps/s on halfcheetah), so those rungs stop each run at a wall cap, run
 # Brax on one seed, and evaluate Brax more often (same training) so that its curve
@@ -83,7 +85,7 @@ RUNGS = {
     "inverted_pendulum": Rung("generalized", 950.0),
     "inverted_double_pendulum": Rung("spring", 9000.0, cap_s=720.0, brax_seeds=1),
     "reacher": Rung("spring", -5.0, cap_s=900.0, brax_seeds=1, brax_evals=100),
-    "hopper": Rung("spring", 1000.0, cap_s=900.0, brax_seeds=1, brax_evals=120),
+    "hopper": Rung("positional", 1000.0, cap_s=600.0, brax_seeds=1, brax_evals=120),
     "halfcheetah": Rung("spring", 2000.0, cap_s=600.0, brax_seeds=1, brax_evals=100),
     "ant": Rung("spring", 2000.0, cap_s=600.0, brax_seeds=1, brax_evals=100),
 }

@@ -71,6 +71,15 @@ class HParams:
 _BRAX = {"total_steps": 1_000_000, "num_envs": 64, "num_steps": 32,
          "update_epochs": 4, "num_minibatches": 4, "normalize_obs": True,
          "lr": 1e-3, "ent_coef": 0.0, "gae_lambda": 0.95, "num_evals": 10}
+# Brax's notebook set for halfcheetah scaled to this machine: 2,048 envs, gamma 0.97
+# (Brax 0.95), 8 epochs; 256x256 networks (PureJaxRL's Brax size; the physics, not
+# the networks, dominates a step here); reward normalisation and a smaller initial
+# std (log_std_init -0.5). Measured on halfcheetah: 1527 after 0.98M steps.
+_LOCOMOTION = {
+    "total_steps": 3_000_000, "num_envs": 2048, "num_steps": 16, "update_epochs": 8,
+    "num_minibatches": 16, "hidden": (256, 256), "normalize_reward": True,
+    "lr": 3e-4, "gamma": 0.97, "log_std_init": -0.5, "num_evals": 12,
+    "eval_episodes": 4}
 _BRAX_ENV = {
     # Five stages (ppo_brax_double_pendulum*.toml, spring, 2-3 seeds): the pendulum
     # set ended at 1137; gamma 0.97 (Brax's notebook) and lr 2e-3-3e-3 reach the
@@ -82,22 +91,16 @@ _BRAX_ENV = {
         "total_steps": 2_000_000, "num_envs": 128, "normalize_reward": True,
         "normalize_advantages": False, "gamma": 0.97, "clip_eps": 0.1, "lr": 3e-3,
         "num_evals": 20},
-    # Brax's notebook set for halfcheetah scaled to this machine: 2,048 envs, gamma
-    # 0.97 (Brax 0.95), 8 epochs; 256x256 networks (PureJaxRL's Brax size; the
-    # physics, not the networks, dominates a step here); reward normalisation and a
-    # smaller initial std (log_std_init -0.5). Measured: 1527 after 0.98M steps.
-    "halfcheetah": {
-        "total_steps": 3_000_000, "num_envs": 2048, "num_steps": 16,
-        "update_epochs": 8, "num_minibatches": 16, "hidden": (256, 256),
-        "normalize_reward": True, "lr": 3e-4, "gamma": 0.97, "log_std_init": -0.5,
-        "num_evals": 12, "eval_episodes": 4},
+    "halfcheetah": _LOCOMOTION,
+    # The halfcheetah set with Brax's hopper discount (0.99) and std 1 at start, on
+    # positional: on spring every config of benchmarks/tuning/ppo_brax_hopper.toml
+    # stalled at 380-490 after 1.57M steps; one trial on positional reached 1084 at
+    # 0.79M steps (920 at 1.05M).
+    "hopper": {**_LOCOMOTION, "total_steps": 2_000_000, "gamma": 0.99,
+               "log_std_init": 0.0, "num_evals": 8},
     # The halfcheetah set (Brax's notebook trains ant with gamma 0.97 too).
     # Measured in one trial (spring, 1.57M steps): 1998 at 0.79M, 2304 at 1.31M.
-    "ant": {
-        "total_steps": 3_000_000, "num_envs": 2048, "num_steps": 16,
-        "update_epochs": 8, "num_minibatches": 16, "hidden": (256, 256),
-        "normalize_reward": True, "lr": 3e-4, "gamma": 0.97, "log_std_init": -0.5,
-        "num_evals": 12, "eval_episodes": 4},
+    "ant": _LOCOMOTION,
 }
 
 
