@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 
 from envs.core import Environment, Step
@@ -26,11 +27,13 @@ class BraxEnv(Environment):
 
   def __init__(self, env, name: str = "custom"):
     for attr in ("reset", "step", "observation_size", "action_size"):
-      if not hasattr(env, attr):
+      # On the class: Brax's observation_size is a property that runs a reset eagerly.
+      if not hasattr(type(env), attr):
         raise TypeError(f"from_brax expects a brax.envs.Env, got {type(env).__name__} "
                         f"(no attribute {attr!r})")
     self.brax_env = env
     self._name = name
+    self._obs_size = None
 
   @property
   def name(self) -> str:
@@ -40,7 +43,13 @@ class BraxEnv(Environment):
     return NoParams()
 
   def observation_space(self, params):
-    return Box(-jnp.inf, jnp.inf, (int(self.brax_env.observation_size),))
+    if self._obs_size is None:
+      # Brax's observation_size runs reset op by op (8 s on generalized here): the
+      # shape alone, traced once, costs a fraction of that.
+      reset = getattr(self.brax_env, "unwrapped", self.brax_env).reset
+      obs = jax.eval_shape(reset, jax.random.PRNGKey(0)).obs
+      self._obs_size = int(obs.shape[-1])
+    return Box(-jnp.inf, jnp.inf, (self._obs_size,))
 
   def action_space(self, params):
     return Box(-1.0, 1.0, (int(self.brax_env.action_size),))

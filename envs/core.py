@@ -13,6 +13,7 @@ are kept apart everywhere.
 from __future__ import annotations
 
 import abc
+import threading
 from typing import Any, NamedTuple
 
 import chex
@@ -37,7 +38,10 @@ class Environment(abc.ABC):
 
   `step` checks, at trace time, that the action has the action space's shape
   (plus `batch_shape`) and kind of dtype, and that the state has the structure and
-  batch shape of this environment's states; then it calls `_step`.
+  batch shape of this environment's states; then it calls `_step`. The state is
+  checked by the outermost `step` only: a wrapper hands its inner env a state it
+  took from its own (checked) one, and each check traces `reset` once
+  (`jax.eval_shape`), which on a Brax pipeline costs about a second per layer.
   """
 
   batch_shape: tuple = ()
@@ -75,8 +79,14 @@ class Environment(abc.ABC):
            params: Any) -> Step:
     """One transition: (obs, state, reward, terminated, truncated, info)."""
     action = check_action(self.action_space(params), action, self.batch_shape, self.name)
-    self._check_state(state, key, params)
-    return self._step(key, state, action, params)
+    depth = getattr(_NESTING, "depth", 0)
+    if depth == 0:
+      self._check_state(state, key, params)
+    _NESTING.depth = depth + 1
+    try:
+      return self._step(key, state, action, params)
+    finally:
+      _NESTING.depth = depth
 
   def _check_state(self, state: Any, key: chex.PRNGKey, params: Any) -> None:
     expected = self._state_shapes(key, params)
@@ -100,6 +110,11 @@ class Environment(abc.ABC):
     if sig not in cache:
       cache[sig] = jax.eval_shape(lambda k, p: self._reset(k, p)[1], key, params)
     return cache[sig]
+
+
+# How many `Environment.step` calls are being traced on this thread, one inside the
+# other (a wrapper's step calling its inner env's): only the outermost checks state.
+_NESTING = threading.local()
 
 
 def _short(treedef) -> str:

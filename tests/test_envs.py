@@ -129,3 +129,32 @@ def test_spaces():
   x = b.sample(jax.random.PRNGKey(0))
   assert x.shape == (2,) and b.contains(x) and b.bounded
   assert repr(d) == "Discrete(3)"
+
+
+def test_wrapped_step_traces_reset_once_for_its_state_check():
+  """Only the outermost step checks its state (one jax.eval_shape of reset), not
+  every wrapper layer: on a Brax pipeline each reset trace costs about a second."""
+  env, params = envs.make("gymnax/CartPole-v1")
+  calls = []
+  base = env.unwrapped if isinstance(env, envs.Wrapper) else env
+
+  class Counting(type(base)):
+    def _reset(self, key, params):
+      calls.append(1)
+      return super()._reset(key, params)
+
+  base.__class__ = Counting
+  venv = envs.NormalizeObservation(envs.EpisodeStats(envs.AutoReset(
+      envs.VecEnv(env, 4), "pool")))
+  _, s = venv.reset(jax.random.PRNGKey(0), params)
+  calls.clear()
+  jax.jit(venv.step).trace(jax.random.PRNGKey(1), s, jnp.zeros(4, jnp.int32), params)
+  # The outermost state check traces the stack's reset once (AutoReset's reset draws
+  # the first states and the pool: 2 base resets), the pool's refill 1 more. Every
+  # layer checking its own state traced 9.
+  assert len(calls) == 3, len(calls)
+  # and a state of another batch size is still caught, at the outermost layer
+  _, s8 = envs.NormalizeObservation(envs.EpisodeStats(envs.AutoReset(
+      envs.VecEnv(env, 8), "pool"))).reset(jax.random.PRNGKey(0), params)
+  with pytest.raises(ValueError, match="mismatched batch sizes"):
+    venv.step(jax.random.PRNGKey(1), s8, jnp.zeros(4, jnp.int32), params)

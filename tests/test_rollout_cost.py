@@ -174,3 +174,37 @@ def test_rollout_draws_as_with_raw_keys():
   # A dropped field is neither computed nor returned.
   _, traj = ro.rollout(ac, state.params, carry, 4, drop=("log_prob", "value"))
   assert traj.log_prob is None and traj.value is None and traj.reward.shape == (4, 4)
+
+
+# ------------------------------------------------------------- tracing cost
+def test_rollout_and_brax_env_trace_the_physics_once(monkeypatch):
+  """Tracing is most of a Brax program's compile time (a generalized pipeline
+  step costs seconds to trace): a rollout traces the env's step once (not once
+  more for its output shapes), and building a Brax env runs no reset eagerly
+  (Brax's observation_size does one op by op, 8 s on generalized)."""
+  env, params = envs.make("brax/inverted_pendulum", backend="spring")
+  brax_env = env.unwrapped.brax_env
+  counts = {"reset": 0, "step": 0}
+  cls = type(brax_env)
+
+  def counted(name):
+    orig = getattr(cls, name)
+    def f(self, *a, **k):
+      counts[name] += 1
+      return orig(self, *a, **k)
+    return f
+  monkeypatch.setattr(cls, "reset", counted("reset"))
+  monkeypatch.setattr(cls, "step", counted("step"))
+  env2, _ = envs.make("brax/inverted_pendulum", backend="spring")
+  assert env2.observation_space(params).shape == (4,)
+  env2.observation_space(params)
+  assert counts["reset"] == 1 and counts["step"] == 0   # one trace, shape only
+  spec = algorithms.ALGORITHMS["ppo"]
+  config, hp = algorithms.split_settings(spec, {"num_envs": 4, "num_steps": 8})
+  ac = ro.make_actor_critic(env, params, config)
+  hp = algorithms.as_leaves(hp)
+  state = common.init_actor_critic(ac, common.clipped_adam_direction(hp),
+                                   jax.random.PRNGKey(0), hp)
+  counts.update(reset=0, step=0)
+  jax.jit(lambda s: common.rollout(ac, s, 8)).trace(state)
+  assert counts["step"] == 1, counts

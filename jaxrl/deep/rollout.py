@@ -206,10 +206,18 @@ def rollout(ac: ActorCritic, net_params: Any, carry: Carry, num_steps: int,
     c, tr = env_step(ac, net_params, c)
     return c, tr._replace(**{name: None for name in drop})
 
-  packing = _packing(jax.eval_shape(step, carry)[1])
-  carry, stacked = jax.lax.scan(lambda c, _: _packed(packing, step(c)), carry, None,
-                                num_steps)
-  return carry._replace(key=unfused_key(carry.key)), _unpack(packing, stacked)
+  # The packing is read off the step's outputs while scan traces the body (once),
+  # not by a separate jax.eval_shape of the step: on a Brax pipeline each trace of
+  # the step costs seconds.
+  packing = []
+
+  def body(c, _):
+    c, tr = step(c)
+    packing[:] = [_packing(tr)]
+    return _packed(packing[0], (c, tr))
+
+  carry, stacked = jax.lax.scan(body, carry, None, num_steps)
+  return carry._replace(key=unfused_key(carry.key)), _unpack(packing[0], stacked)
 
 
 # A step's Transition leaves of one dtype and shape (the [N] floats: log-prob,
