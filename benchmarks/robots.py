@@ -54,13 +54,17 @@ class Rung(NamedTuple):
   the whole budget), for rungs whose published Brax budget takes hours here.
   brax_seeds: Brax's seeds when fewer than jaxrl's (its runs are the long ones).
   brax_evals: Brax's num_evals when its published count leaves too few curve points
-  inside cap_s (training is unchanged: Brax only evaluates more often)."""
+  inside cap_s (training is unchanged: Brax only evaluates more often).
+  brax_alt: (label, overrides of the published set) for a second Brax run per
+  Brax seed, trainer "brax_alt", where another set is known to be faster here; the
+  rung's "fastest Brax" ratio takes the faster of the two."""
   backend: str
   threshold: float
   seeds: int = 3
   cap_s: Optional[float] = None
   brax_seeds: Optional[int] = None
   brax_evals: Optional[int] = None
+  brax_alt: Optional[tuple] = None
 
 
 # Thresholds: inverted_pendulum's 950 is the learners suite's; inverted_double
@@ -81,8 +85,12 @@ class Rung(NamedTuple):
 # Brax on one seed, and evaluate Brax more often (same training) so that its curve
 # has points inside the cap. inverted_double_pendulum's cap lets Brax pass its 9000
 # (585 s on 2026-12-13) and stops its oscillating tail (1,330 s whole).
+# inverted_pendulum: Brax's notebook set with 256 envs instead of 2,048 reached 950
+# sooner here (93 s against 140 s, issue 11), so Brax runs both; each run stops at
+# its first point past 150 s (Brax passed 950 at ~98 s; the rest is its plateau).
 RUNGS = {
-    "inverted_pendulum": Rung("generalized", 950.0),
+    "inverted_pendulum": Rung("generalized", 950.0, cap_s=150.0,
+                              brax_alt=("num_envs=256", {"num_envs": 256})),
     "inverted_double_pendulum": Rung("spring", 9000.0, cap_s=720.0, brax_seeds=1),
     "reacher": Rung("spring", -5.0, cap_s=900.0, brax_seeds=1, brax_evals=100),
     "hopper": Rung("positional", 1000.0, cap_s=600.0, brax_seeds=1, brax_evals=120),
@@ -276,11 +284,16 @@ def rung_path(out: str, env: str, tag: str, ext: str = "json") -> str:
 def _rung_record(env: str, rung: Rung, runs: dict, brax_source: str, complete: bool,
                  cap_s) -> dict:
   s = {k: summarize(v, rung.threshold) for k, v in runs.items()}
-  a, b = s["jaxrl"]["seconds_to_threshold"], s["brax"]["seconds_to_threshold"]
+  a = s["jaxrl"]["seconds_to_threshold"]
+  braxes = [s[k]["seconds_to_threshold"] for k in ("brax", "brax_alt") if k in s]
+  b, fastest = braxes[0], min((t for t in braxes if t), default=None)
   return {"env": env, "backend": rung.backend, "threshold": rung.threshold,
           "complete": complete, "cap_s": cap_s, "brax_source": brax_source,
+          "brax_alt": rung.brax_alt[0] if rung.brax_alt else None,
           "jaxrl_source": JAXRL_SOURCE, "summary": s,
           "ratio_jaxrl_over_brax": a / b if a is not None and b else None,
+          "ratio_jaxrl_over_fastest_brax":
+              a / fastest if a is not None and fastest else None,
           "date": datetime.datetime.now().isoformat(timespec="seconds"), "runs": runs}
 
 
@@ -297,15 +310,21 @@ def run_rung(env: str, rung: Rung, out: str, tag: str, cap_s=None,
   cap_s = cap_s or rung.cap_s
   brax_seeds = min(rung.seeds, rung.brax_seeds or rung.seeds)
   runs = {"jaxrl": [], "brax": []}
+  trainers = ("jaxrl", "brax")
+  if rung.brax_alt:
+    runs["brax_alt"], trainers = [], ("jaxrl", "brax", "brax_alt")
   for seed in range(rung.seeds):
-    order = ("jaxrl", "brax") if seed % 2 == 0 else ("brax", "jaxrl")
+    order = trainers if seed % 2 == 0 else trainers[::-1]
     if seed >= brax_seeds:
       order = ("jaxrl",)
     for who in order:
       if who == "jaxrl":
         r = jaxrl_run(env, rung.backend, seed, jaxrl_settings or {}, cap_s)
-      else:
+      elif who == "brax":
         r = brax_run(env, rung.backend, seed, hyper, cap_s)
+      else:
+        r = brax_run(env, rung.backend, seed,
+                     {**hyper, **rung.brax_alt[1], **(brax_overrides or {})}, cap_s)
       runs[who].append(r)
       hit = time_to(r["curve"], rung.threshold)[1]
       print(f"  {env} {who} seed {seed}: final {r['curve']['eval_return'][-1]:.1f} at "
@@ -322,11 +341,14 @@ def run_rung(env: str, rung: Rung, out: str, tag: str, cap_s=None,
 def plot_rung(rec: dict, path: str) -> str:
   """Evaluation return against wall seconds (compile included), both trainers."""
   fig, ax = common.pyplot().subplots(figsize=(6, 3.8))
-  for who, color in (("jaxrl", "tab:blue"), ("brax", "tab:orange")):
-    for i, r in enumerate(rec["runs"][who]):
+  for who, color in (("jaxrl", "tab:blue"), ("brax", "tab:orange"),
+                     ("brax_alt", "tab:green")):
+    label = (f"brax PPO, {rec.get('brax_alt')}" if who == "brax_alt" else
+             f"{who} PPO")
+    for i, r in enumerate(rec["runs"].get(who, [])):
       c = r["curve"]
       ax.plot(c["seconds"], c["eval_return"], "o-", ms=3, color=color, alpha=0.8,
-              label=f"{who} PPO" if i == 0 else None)
+              label=label if i == 0 else None)
   ax.axhline(rec["threshold"], ls="--", color="gray", lw=1,
              label=f"threshold {rec['threshold']:g}")
   ax.set_xlim(left=0)
@@ -387,10 +409,14 @@ def _fmt_s(s: dict) -> str:
 
 def _rung_row(rec: dict) -> dict:
   a, b = rec["summary"]["jaxrl"], rec["summary"]["brax"]
-  ratio = rec["ratio_jaxrl_over_brax"]
+  alt = rec["summary"].get("brax_alt")
+  ratio, fastest = rec["ratio_jaxrl_over_brax"], rec.get("ratio_jaxrl_over_fastest_brax")
   return {"env": rec["env"], "backend": rec["backend"], "threshold": rec["threshold"],
           "jaxrl s to thr (reached)": _fmt_s(a), "Brax s to thr (reached)": _fmt_s(b),
           "jaxrl / Brax": f"{ratio:.2f}x" if ratio else "-",
+          "Brax alt set: s to thr (reached)":
+              f"{rec['brax_alt']}: {_fmt_s(alt)}" if alt else "-",
+          "jaxrl / fastest Brax": f"{fastest:.2f}x" if alt and fastest else "-",
           "jaxrl final": a["final_return"], "Brax final": b["final_return"],
           "jaxrl steps": a["final_step"], "Brax steps": b["final_step"],
           "jaxrl steps/s": a["steps_per_s"], "Brax steps/s": b["steps_per_s"],
@@ -411,7 +437,9 @@ def report(res: dict) -> str:
   lines += ["### PPO on Brax robots: wall seconds to the threshold, compile included "
             "(median over seeds; a seed that never reached it counts as infinite)",
             common.table(rows, list(rows[0])), "",
-            "Ratio < 1: jaxrl reaches the threshold sooner. Steps/s: env steps per "
+            "Ratio < 1: jaxrl reaches the threshold sooner; 'fastest Brax' takes the "
+            "faster of Brax's published set and the rung's alternative set (Brax alt; "
+            "Brax final and steps are the published set's). Steps/s: env steps per "
             "wall second after compile, evaluation included (jaxrl: chunks' run time; "
             "Brax: from its second trained curve point to its last, past its two "
             "compiles).", "",
@@ -433,9 +461,10 @@ def _settings_row(rec: dict) -> dict:
   fmt = lambda d: ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
                             for k, v in d.items())
   j, b = rec["runs"]["jaxrl"], rec["runs"]["brax"]
-  js = {k: j[0]["settings"][k] for k in _JAXRL_SHOWN} if j else {}
+  js = {k: j[0]["settings"][k] for k in _JAXRL_SHOWN if k in j[0]["settings"]} if j else {}
+  alt = f"; alternative set (Brax alt): {rec['brax_alt']}" if rec.get("brax_alt") else ""
   return {"env": rec["env"], "jaxrl": f"{rec['jaxrl_source']}: {fmt(js)}",
-          "Brax": f"{rec['brax_source']}: {fmt(b[0]['settings']) if b else ''}"}
+          "Brax": f"{rec['brax_source']}: {fmt(b[0]['settings']) if b else ''}{alt}"}
 
 
 def _notes(recs: list) -> list:

@@ -29,10 +29,10 @@ def test_policy_numpy_in_numpy_out(cartpole):
 
 
 def test_ppo_brax_inverted_pendulum_defaults_learn():
-  # Tuned Brax defaults (64 envs x 32 steps, obs normalisation, lr 1e-3): eval
-  # return 1000 after 200k steps here; the test allows 400k of the 1M budget.
-  res = jaxrl.train("ppo", "brax/inverted_pendulum", seed=0, total_steps=400_000,
-                    num_evals=4)
+  # Tuned defaults (128 envs x 8 steps, obs normalisation, lr 1e-3): 1000 from
+  # 100k steps on 10 of 10 seeds in the tuning sweep; the test allows 300k of 500k.
+  res = jaxrl.train("ppo", "brax/inverted_pendulum", seed=0, total_steps=300_000,
+                    num_evals=3)
   assert res.metrics["eval_return"].max() >= 950, res.metrics["eval_return"]
   a = res.policy(np.zeros(4, np.float32))
   assert a.shape == (1,) and -3.0 <= float(a[0]) <= 3.0

@@ -78,10 +78,12 @@ def test_every_rung_is_a_known_env_with_a_brax_set_and_a_valid_backend():
 
 def test_ppo_brax_defaults_are_per_env_over_the_family_set():
   base = ppo.defaults("brax/inverted_pendulum")
-  assert base == ppo._BRAX
+  assert base == {**ppo._BRAX, **ppo._BRAX_ENV["inverted_pendulum"]}
+  assert base["num_steps"] == 8 and base["lr"] == ppo._BRAX["lr"]
+  assert ppo.defaults("brax/humanoid") == ppo._BRAX   # no entry: the family set
   idp = ppo.defaults("brax/inverted_double_pendulum")
   assert idp["lr"] == 3e-3 and idp["normalize_advantages"] is False
-  assert idp["num_steps"] == base["num_steps"]  # inherited from the family set
+  assert idp["gae_lambda"] == ppo._BRAX["gae_lambda"]  # inherited from the family set
   cheetah = ppo.defaults("brax/halfcheetah")
   assert cheetah["num_envs"] >= 2048
   assert ppo.defaults("gymnax/CartPole-v1") == {}
@@ -94,3 +96,34 @@ def test_ppo_brax_defaults_are_per_env_over_the_family_set():
   ppo.defaults("brax/halfcheetah")["lr"] = 1.0
   assert ppo.defaults("brax/halfcheetah")["lr"] == 3e-4
   assert np.isfinite(cheetah["lr"])
+
+
+def test_alternative_brax_set_runs_per_brax_seed_and_the_faster_counts(tmp_path,
+                                                                       monkeypatch):
+  calls = []
+  returns = {"jaxrl": [0.0, 12.0], "brax": [0.0, 3.0, 4.0, 11.0]}
+
+  def brax(env, backend, seed, hyper, cap_s=None):
+    # the alternative set (num_envs=256) reaches the threshold at its second point
+    who = "brax_alt" if hyper.get("num_envs") == 256 else "brax"
+    rets = [0.0, 11.0] if who == "brax_alt" else returns["brax"]
+    return _fake(who, calls, {who: rets})(env, backend, seed, hyper, cap_s)
+  monkeypatch.setattr(robots, "jaxrl_run", _fake("jaxrl", calls, returns))
+  monkeypatch.setattr(robots, "brax_run", brax)
+  monkeypatch.setattr(robots, "plot_rung", lambda rec, path: path)
+  monkeypatch.setitem(robots.BRAX_PPO, "inverted_pendulum",
+                      ("src", dict(num_timesteps=100, num_envs=2048)))
+  rung = robots.Rung("spring", 10.0, seeds=2, brax_alt=("256 envs", {"num_envs": 256}))
+  rec = robots.run_rung("inverted_pendulum", rung, str(tmp_path), "")
+  assert [(w, s) for w, s, _, _ in calls] == [
+      ("jaxrl", 0), ("brax", 0), ("brax_alt", 0),
+      ("brax_alt", 1), ("brax", 1), ("jaxrl", 1)]
+  s = rec["summary"]
+  assert s["brax"]["seconds_to_threshold"] == 4.0
+  assert s["brax_alt"]["seconds_to_threshold"] == 2.0
+  assert rec["ratio_jaxrl_over_brax"] == pytest.approx(0.5)
+  assert rec["ratio_jaxrl_over_fastest_brax"] == pytest.approx(1.0)
+  row = robots._rung_row(rec)
+  assert row["jaxrl / fastest Brax"] == "1.00x" and "256 envs" in row[
+      "Brax alt set: s to thr (reached)"]
+  assert "256 envs" in robots.report({"rungs": {"inverted_pendulum": rec}})

@@ -81,6 +81,12 @@ _LOCOMOTION = {
     "lr": 3e-4, "gamma": 0.97, "log_std_init": -0.5, "num_evals": 12,
     "eval_episodes": 4}
 _BRAX_ENV = {
+    # benchmarks/tuning/ppo_brax_pendulum*.toml (generalized, 5 + 10 seeds): 8-step
+    # rollouts hold 1000 where 32 steps dip until the annealed lr is small; with 128
+    # envs every one of 10 seeds was at 1000 from 100k steps to the end of 500k
+    # (64 envs: one seed stalled to 450k). 43k steps/s here against 30k for the
+    # family's 64 x 32, so the whole run takes ~36 s with its compile.
+    "inverted_pendulum": {"num_envs": 128, "num_steps": 8, "total_steps": 500_000},
     # Five stages (ppo_brax_double_pendulum*.toml, spring, 2-3 seeds): the pendulum
     # set ended at 1137; gamma 0.97 (Brax's notebook) and lr 2e-3-3e-3 reach the
     # ~9340 maximum; with normalised advantages every such run fell back once
@@ -88,7 +94,8 @@ _BRAX_ENV = {
     # reward normalisation and clip 0.1 reached 9336+ on 3 of 3 seeds by 1.0M steps
     # (stage 4), two of them holding it to the end.
     "inverted_double_pendulum": {
-        "total_steps": 2_000_000, "num_envs": 128, "normalize_reward": True,
+        "total_steps": 2_000_000, "num_envs": 128, "num_steps": 32,
+        "normalize_reward": True,
         "normalize_advantages": False, "gamma": 0.97, "clip_eps": 0.1, "lr": 3e-3,
         "num_evals": 20},
     "halfcheetah": _LOCOMOTION,
