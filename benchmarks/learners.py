@@ -17,6 +17,11 @@
    return of 950, tuned default and 2,048 envs. Target: <= 1/4 of Brax's own PPO
    (~160 s to 1,000 here).
 3. Learning curves of every algorithm on CartPole and inverted_pendulum (PNG).
+4. Throughput of DQN (gymnax/CartPole-v1, PureJaxRL's dqn.py settings as jaxrl's
+   defaults hold them; 1 and 16 seeds) and tabular Q-learning (tabular/frozen_lake,
+   1 and 1,024 seeds): the compiled program only, training's evaluation cut to one
+   point of one episode, env steps/s summed over seeds. PureJaxRL's dqn.py is not
+   run beside it yet (it needs flashbax); no baseline ratio.
 """
 
 from __future__ import annotations
@@ -93,6 +98,38 @@ def ppo_cartpole(reps: int, total_steps=None, total_steps_16=None) -> dict:
     print(f"  ppo cartpole {seeds} seed(s): {sps:,.0f} steps/s, compile {compile_s:.1f}s",
           flush=True)
   return out
+
+
+# (algo, env, seed counts, settings, quick settings): the throughput rows.
+THROUGHPUT = (
+    ("dqn", "gymnax/CartPole-v1", (1, 16), {"total_steps": 500_000},
+     {"total_steps": 50_000}),
+    ("q_learning", "tabular/frozen_lake", (1, 1024), {"total_steps": 1_000_000},
+     {"total_steps": 100_000}),
+)
+
+
+def throughput(reps: int, quick: bool) -> list[dict]:
+  """Env steps/s of each THROUGHPUT program, compiled apart, median of `reps` runs
+  after a warm-up (the 1,024-seed Q-learning rows run 1/8 of the steps per seed)."""
+  rows = []
+  for algo, env, seed_counts, settings, quick_settings in THROUGHPUT:
+    for seeds in seed_counts:
+      st = {**MINIMAL_EVAL, **(quick_settings if quick else settings)}
+      if seeds > 64:
+        st["total_steps"] = max(st["total_steps"] // 8, 10_000)
+      compiled, args, _, compile_s = _compiled(algo, env, seeds, st)
+      t = common.timeit(lambda: compiled(*args), reps=reps)
+      _, metrics = compiled(*args)
+      steps = int(np.max(np.asarray(metrics["step"]))) * seeds
+      rows.append({"algo": algo, "env": env, "seeds": seeds,
+                   "steps per seed": steps // seeds, "compile s": compile_s,
+                   "run s (median)": t["median_s"],
+                   "env steps/s": steps / t["median_s"],
+                   "spread s": f"{t['min_s']:.2f}-{t['max_s']:.2f} ({t['reps']} reps)"})
+      print(f"  {algo} {env} {seeds} seed(s): {steps / t['median_s']:,.0f} steps/s, "
+            f"compile {compile_s:.1f}s", flush=True)
+  return rows
 
 
 def ppo_cartpole_repeated(reps: int, total_steps=None, seeds_list=(1, 16)) -> dict:
@@ -221,6 +258,7 @@ def run(quick: bool = False, out: str = ".") -> dict:
       2 if quick else 3, 32_768 if quick else None, (1,) if quick else (1, 16))
   # One Brax PPO compile costs ~50 s here: full mode only.
   res["brax_ppo"] = [] if quick else brax_time_to_950([None, 2048], 2_000_000)
+  res["throughput"] = throughput(2 if quick else 3, quick)
   res["curves"] = curves(quick)
   res["plot"] = plot_curves(res["curves"], os.path.join(out, "learning_curves.png"))
   return res
@@ -261,6 +299,10 @@ def report(res: dict) -> str:
   brax = [common.table(b, list(b[0]))] if b else [
       "Skipped in --quick mode (one Brax PPO compile alone takes ~50 s here); run the "
       "full mode for this figure."]
+  if res.get("throughput"):
+    lines += ["\n### DQN and tabular Q-learning throughput: compiled program only "
+              "(env steps/s summed over seeds; no PureJaxRL dqn.py baseline yet)",
+              common.table(res["throughput"], list(res["throughput"][0]))]
   lines += ["\n### PPO on brax/inverted_pendulum (generalized): wall time to eval return "
             "950, compile included (interpolated along the one-program run)", *brax,
             "\n### Learning curves", common.table(

@@ -36,3 +36,19 @@ def test_report_only_rebuilds_the_report_with_failed_suites(tmp_path):
   assert "Rebuilt with `--report-only`" in text and "## envs" not in text
   assert os.path.exists(tmp_path / "results.json")
   assert runner.main(["--report-only", "--out", str(tmp_path / "empty")]) == 2
+
+
+def test_learners_throughput_rows_count_every_seeds_steps(monkeypatch):
+  from benchmarks import learners
+  monkeypatch.setattr(learners, "THROUGHPUT", (
+      ("q_learning", "tabular/chain", (1, 128), {"total_steps": 80_000},
+       {"total_steps": 16_000}),))
+  rows = learners.throughput(1, quick=True)
+  assert [(r["algo"], r["seeds"]) for r in rows] == [("q_learning", 1),
+                                                      ("q_learning", 128)]
+  one, many = rows
+  assert one["steps per seed"] >= 16_000
+  assert 10_000 <= many["steps per seed"] <= 16_000 // 8 + 10_000   # cut 8x, floor 10k
+  for r in rows:
+    assert r["env steps/s"] == pytest.approx(
+        r["steps per seed"] * r["seeds"] / r["run s (median)"], rel=1e-6)
