@@ -13,7 +13,7 @@ from envs.core import Environment, Step, check_action
 from envs.mdp import MDPMeta, TabularMDP, stack
 from envs.registry import from_brax, from_gymnax, from_mdp, make, names
 from envs.spaces import Box, Discrete
-from envs.wrappers import (AutoReset, ClipAction, EpisodeStats, NormalizeObservation,
+from envs.wrappers import (ActionRepeat, AutoReset, ClipAction, EpisodeStats, NormalizeObservation,
                            NormalizeReward,
                            RescaleAction, RunningStats, TimeLimit, VecEnv, Wrapper,
                            episode_limit, normalize, update_stats)
@@ -28,7 +28,7 @@ def to_gymnasium(name: str, **kwargs):
 
 
 __all__ = [
-    "AutoReset", "Box", "ClipAction", "Discrete", "Environment", "EpisodeStats",
+    "ActionRepeat", "AutoReset", "Box", "ClipAction", "Discrete", "Environment", "EpisodeStats",
     "MDPMeta", "NormalizeObservation", "NormalizeReward", "RescaleAction", "RunningStats", "Step",
     "TabularMDP", "TimeLimit", "VecEnv", "Wrapper", "check_action", "episode_limit",
     "from_brax",

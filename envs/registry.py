@@ -18,7 +18,7 @@ from envs.core import Environment
 from envs.gymnax_env import GymnaxEnv
 from envs.mdp import TabularMDP
 from envs.tabular_env import TabularEnv
-from envs.wrappers import TimeLimit
+from envs.wrappers import ActionRepeat, TimeLimit
 
 # Default episode limits: Gymnasium's for FrozenLake-v1 (the frozen lake's own per
 # map), Brax training's 1000 steps.
@@ -63,8 +63,10 @@ def make(name: str, **kwargs: Any) -> tuple[Environment, Any]:
       frozen lake's per map, as Gymnasium: `tabular.FROZEN_LAKE_TIME_LIMITS`) and
       ``seed`` (garnet, default `tabular.GARNET_SEED`; its sizes default to
       `tabular.DEFAULTS`); brax: ``backend`` (default "generalized"),
-      ``episode_length`` (default `BRAX_EPISODE_LENGTH`) and Brax's own
-      environment arguments; gymnax: gymnax.make's arguments.
+      ``episode_length`` (default `BRAX_EPISODE_LENGTH`, counted in physics
+      steps of the env, as Brax counts it), ``action_repeat`` (default 1: each
+      action applied that many times, rewards summed; `ActionRepeat`) and Brax's
+      own environment arguments; gymnax: gymnax.make's arguments.
   Raises:
     ValueError: unknown name (with the closest names) or argument.
   """
@@ -110,6 +112,7 @@ def _make_brax(name: str, kw: dict):
   from brax import envs as brax_envs  # pylint: disable=import-outside-toplevel
   backend = checks.one_of(kw.pop("backend", "generalized"), "brax backend", BACKENDS)
   episode_length = kw.pop("episode_length", BRAX_EPISODE_LENGTH)
+  repeat = kw.pop("action_repeat", 1)
   if backend not in BRAX_BACKENDS.get(name, BACKENDS):
     raise ValueError(f"brax/{name} does not support backend {backend!r} (Brax itself "
                      f"refuses it); supported: {', '.join(BRAX_BACKENDS[name])}")
@@ -117,7 +120,8 @@ def _make_brax(name: str, kw: dict):
     env = brax_envs.get_environment(name, backend=backend, **kw)
   except TypeError as e:
     raise ValueError(f"brax/{name} rejected its arguments {sorted(kw)}: {e}") from None
-  return from_brax(env, episode_length=episode_length, name=f"{name}")
+  return from_brax(env, episode_length=episode_length, name=f"{name}",
+                   action_repeat=repeat)
 
 
 def _make_gymnax(name: str, kw: dict):
@@ -139,11 +143,16 @@ def from_mdp(mdp: TabularMDP, *, observation: str = "index",
 
 
 def from_brax(env, *, episode_length: Optional[int] = BRAX_EPISODE_LENGTH,
-              name: str = "custom"):
-  """A user's `brax.envs.Env` as an environment, with a time limit."""
+              name: str = "custom", action_repeat: int = 1):
+  """A user's `brax.envs.Env` as an environment, with a time limit of
+  `episode_length` inner steps (ceil(episode_length / action_repeat) actions)."""
+  action_repeat = checks.int_at_least(action_repeat, "action_repeat", 1)
   wrapped = BraxEnv(env, name)
+  if action_repeat != 1:
+    wrapped = ActionRepeat(wrapped, action_repeat)
   if episode_length is not None:
-    wrapped = TimeLimit(wrapped, episode_length)
+    episode_length = checks.int_at_least(episode_length, "episode_length", 1)
+    wrapped = TimeLimit(wrapped, -(-episode_length // action_repeat))
   return wrapped, wrapped.default_params()
 
 

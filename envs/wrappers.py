@@ -386,6 +386,36 @@ class RescaleAction(Wrapper):
     return self.env.step(key, state, inner.low + frac * (inner.high - inner.low), params)
 
 
+class ActionRepeat(Wrapper):
+  """Applies each action `repeat` times; the rewards of those steps are summed.
+
+  As Brax's training wrapper (``action_repeat``), except that an episode ending
+  inside the repeats stops there: the steps after it are computed (one `lax.scan`,
+  no branch) but discarded, so the returned obs, state, flags and info are those
+  of the ending step and the reward is summed up to it. Put it under `TimeLimit`
+  (`envs.make` does, and divides Brax's ``episode_length`` by ``action_repeat``, as
+  Brax counts its episode in inner steps)."""
+
+  def __init__(self, env: Environment, repeat: int):
+    super().__init__(env)
+    self.repeat = checks.int_at_least(repeat, "action_repeat", 1)
+
+  def _step(self, key, state, action, params):
+    first = self.env.step(jax.random.fold_in(key, 0), state, action, params)
+    if self.repeat == 1:
+      return first
+
+    def body(out, i):
+      ended = out.terminated | out.truncated
+      nxt = self.env.step(jax.random.fold_in(key, i), out.state, action, params)
+      reward = out.reward + jnp.where(ended, 0.0, nxt.reward)
+      kept = _where(ended, out, nxt)
+      return kept._replace(reward=reward), None
+
+    out, _ = jax.lax.scan(body, first, jnp.arange(1, self.repeat))
+    return out
+
+
 def episode_limit(env: Environment, params: Any, default: int = 1000) -> int:
   """The longest episode `env` allows: its TimeLimit, gymnax's
   ``max_steps_in_episode``, else `default`. Evaluation loops run this many steps."""

@@ -236,3 +236,56 @@ def test_action_clip_and_rescale():
   np.testing.assert_allclose(c.obs, b.obs)
   with pytest.raises(ValueError, match="bounded Box"):
     envs.RescaleAction(envs.make("gymnax/CartPole-v1")[0])
+
+
+def test_action_repeat_sums_rewards_and_stops_at_the_episode_end():
+  env, params = envs.make("gymnax/CartPole-v1")
+  key = jax.random.PRNGKey(3)
+  _, s0 = env.reset(key, params)
+  a = jnp.int32(1)   # always push right: the pole falls within a few dozen steps
+  manual, s = [], s0
+  for i in range(60):
+    out = env.step(jax.random.PRNGKey(i), s, a, params)
+    manual.append(out)
+    s = out.state
+    if bool(out.terminated):
+      break
+  end = len(manual)            # the step (1-based) that terminates
+  assert 5 < end < 60
+  rep = envs.ActionRepeat(env, 3)
+  # from the start: the first 3 steps, rewards summed
+  out = jax.jit(rep.step)(jax.random.PRNGKey(0), s0, a, params)
+  np.testing.assert_allclose(out.obs, manual[2].obs, rtol=1e-5, atol=1e-6)
+  assert float(out.reward) == 3.0 and not bool(out.terminated)
+  # from two steps before the end: stops at the ending step, reward 2, not 3
+  out = rep.step(jax.random.PRNGKey(0), manual[end - 3].state, a, params)
+  assert bool(out.terminated) and float(out.reward) == 2.0
+  np.testing.assert_allclose(out.obs, manual[end - 1].obs, rtol=1e-5, atol=1e-6)
+  # batched, under the usual wrappers: each env its own stopping point
+  venv = envs.VecEnv(rep, 2)
+  states = jax.tree.map(lambda x, y: jnp.stack([x, y]), s0, manual[end - 3].state)
+  out = venv.step(jax.random.PRNGKey(0), states, jnp.ones(2, jnp.int32), params)
+  np.testing.assert_array_equal(out.reward, [3.0, 2.0])
+  np.testing.assert_array_equal(out.terminated, [False, True])
+  with pytest.raises(ValueError, match="action_repeat must be >= 1"):
+    envs.ActionRepeat(env, 0)
+  with pytest.raises(TypeError, match="action_repeat must be an integer"):
+    envs.ActionRepeat(env, "2")
+
+
+def test_brax_action_repeat_counts_its_episode_in_inner_steps():
+  env, params = envs.make("brax/reacher", backend="spring", action_repeat=4)
+  assert envs.wrappers.episode_limit(env, params) == 250   # 1000 inner steps / 4
+  base, _ = envs.make("brax/reacher", backend="spring")
+  _, s = base.reset(jax.random.PRNGKey(0), params)
+  _, sr = env.reset(jax.random.PRNGKey(0), params)
+  a = jnp.array([0.5, -0.3], jnp.float32)
+  total, inner = 0.0, s
+  for _ in range(4):
+    o = base.step(jax.random.PRNGKey(1), inner, a, params)
+    total, inner = total + float(o.reward), o.state
+  out = jax.jit(env.step)(jax.random.PRNGKey(1), sr, a, params)
+  np.testing.assert_allclose(float(out.reward), total, rtol=1e-5)
+  np.testing.assert_allclose(out.obs, o.obs, rtol=1e-5, atol=1e-6)
+  with pytest.raises(ValueError, match="action_repeat must be >= 1"):
+    envs.make("brax/reacher", backend="spring", action_repeat=0)
