@@ -111,7 +111,8 @@ THROUGHPUT = (
 
 def throughput(reps: int, quick: bool) -> list[dict]:
   """Env steps/s of each THROUGHPUT program, compiled apart, median of `reps` runs
-  after a warm-up (the 1,024-seed Q-learning rows run 1/8 of the steps per seed)."""
+  after a warm-up run whose metrics give the step count (the 1,024-seed Q-learning
+  rows run 1/8 of the steps per seed)."""
   rows = []
   for algo, env, seed_counts, settings, quick_settings in THROUGHPUT:
     for seeds in seed_counts:
@@ -119,9 +120,9 @@ def throughput(reps: int, quick: bool) -> list[dict]:
       if seeds > 64:
         st["total_steps"] = max(st["total_steps"] // 8, 10_000)
       compiled, args, _, compile_s = _compiled(algo, env, seeds, st)
-      t = common.timeit(lambda: compiled(*args), reps=reps)
-      _, metrics = compiled(*args)
+      _, metrics = compiled(*args)   # the warm-up run, read for its step count
       steps = int(np.max(np.asarray(metrics["step"]))) * seeds
+      t = common.timeit(lambda: compiled(*args), reps=reps, warmup=0)
       rows.append({"algo": algo, "env": env, "seeds": seeds,
                    "steps per seed": steps // seeds, "compile s": compile_s,
                    "run s (median)": t["median_s"],
