@@ -85,9 +85,10 @@ class Rung(NamedTuple):
 # Brax on one seed, and evaluate Brax more often (same training) so that its curve
 # has points inside the cap. inverted_double_pendulum's cap lets Brax pass its 9000
 # (585 s on 2026-12-13) and stops its oscillating tail (1,330 s whole).
-# inverted_pendulum: Brax's notebook set with 256 envs instead of 2,048 reached 950
-# sooner here (93 s against 140 s, issue 11), so Brax runs both; each run stops at
-# its first point past 150 s (Brax passed 950 at ~98 s; the rest is its plateau).
+# inverted_pendulum: the issue measured Brax's notebook set with 256 envs instead of
+# 2,048 faster to 950 (93 s against 140 s), so Brax runs both and the faster counts
+# (2026-12-13: 109 s with 256 envs, 102 s with the notebook's); each run stops at
+# its first point past 150 s (the rest is Brax's plateau).
 RUNGS = {
     "inverted_pendulum": Rung("generalized", 950.0, cap_s=150.0,
                               brax_alt=("num_envs=256", {"num_envs": 256})),
