@@ -68,8 +68,11 @@ class Rung(NamedTuple):
 
 
 # Thresholds: inverted_pendulum's 950 is the learners suite's; inverted_double
-# pendulum's 9000 is ~96% of its ~9340 maximum; reacher's -5 is where the notebook's
-# plot ([-100, 5]) flattens; the locomotion ones are first guesses. Spring is chosen
+# pendulum's 9000 is ~96% of its ~9340 maximum; the locomotion ones are first
+# guesses. reacher: -60, not the notebook's plot's -5, which neither trainer nears on
+# two cores: Brax's own run (notebook set, spring, one seed, 2026-12-13,
+# results/example/robots-ladder/brax_reacher_probe.json) climbed -705 -> -57 at
+# 879 s and -50.5 at 930 s; jaxrl's (ppo_brax_reacher_5.toml) plateaued at -25..-50. Spring is chosen
 # for speed where Brax accepts it (envs.registry.brax_backends: every rung takes all
 # four backends in brax 0.14.2). ant is on spring too: raw random-action stepping
 # of 2,048 envs measured 14.0k steps/s on spring against 9.4k on mjx (1,024 envs:
@@ -79,7 +82,7 @@ class Rung(NamedTuple):
 # 1M default steps, Brax 103 after 1.6M), the spring joints change the task.
 # hopper is on positional: on spring PPO stalled at 380-490 after 1.57M steps in
 # every config of benchmarks/tuning/ppo_brax_hopper.toml, on positional one trial
-# passed 1000 by 0.79M (2026-12-13). reacher's cap is a guess (no rung run yet).
+# passed 1000 by 0.79M (2026-12-13). reacher's cap lets Brax pass -60 (879 s).
 # Caps: Brax's published budgets (20M-60M steps) take 20 min to hours per run here
 # (2.6k steps/s on halfcheetah), so those rungs stop each run at a wall cap, run
 # Brax on one seed, and evaluate Brax more often (same training) so that its curve
@@ -93,7 +96,7 @@ RUNGS = {
     "inverted_pendulum": Rung("generalized", 950.0, cap_s=150.0,
                               brax_alt=("num_envs=256", {"num_envs": 256})),
     "inverted_double_pendulum": Rung("spring", 9000.0, cap_s=720.0, brax_seeds=1),
-    "reacher": Rung("spring", -5.0, cap_s=900.0, brax_seeds=1, brax_evals=100),
+    "reacher": Rung("spring", -60.0, cap_s=900.0, brax_seeds=1, brax_evals=100),
     "hopper": Rung("positional", 1000.0, cap_s=600.0, brax_seeds=1, brax_evals=120),
     "halfcheetah": Rung("spring", 2000.0, cap_s=600.0, brax_seeds=1, brax_evals=100),
     "ant": Rung("spring", 2000.0, cap_s=600.0, brax_seeds=1, brax_evals=100),
@@ -174,10 +177,12 @@ def _jaxrl_program(env: str, backend: str, settings: dict):
   """(Program, hparams leaves, settings used) as `jaxrl.train` builds them."""
   spec = algorithms.ALGORITHMS["ppo"]
   name = f"brax/{env}"
-  _, e, params = algorithms.resolve_env(name, {"backend": backend})
+  env_kwargs = algorithms.env_arguments(spec, name, {"backend": backend})
+  _, e, params = algorithms.resolve_env(name, env_kwargs)
   config, hp = algorithms.split_settings(spec, {**spec.defaults(name), **settings})
   spec.validate(config, hp, e, params)
-  used = {**dataclasses.asdict(config), **dataclasses.asdict(hp)}
+  used = {**dataclasses.asdict(config), **dataclasses.asdict(hp),
+          "env_kwargs": env_kwargs}
   return spec.make_program(config, e, params), algorithms.as_leaves(hp), used
 
 
@@ -451,7 +456,7 @@ def report(res: dict) -> str:
   return "\n".join(lines)
 
 
-_JAXRL_SHOWN = ("total_steps", "num_envs", "num_steps", "update_epochs",
+_JAXRL_SHOWN = ("env_kwargs", "total_steps", "num_envs", "num_steps", "update_epochs",
                 "num_minibatches", "num_evals", "eval_episodes", "hidden",
                 "normalize_obs", "normalize_reward", "normalize_advantages", "lr",
                 "gamma", "gae_lambda", "clip_eps", "ent_coef", "log_std_init")
@@ -477,6 +482,14 @@ def _notes(recs: list) -> list:
          "policy (deterministic_eval=False). Brax also evaluates once before training "
          "(its step-0 point)."]
   for r in recs:
+    js = r["runs"]["jaxrl"][0]["settings"] if r["runs"]["jaxrl"] else {}
+    repeat = (js.get("env_kwargs") or {}).get("action_repeat", 1)
+    if repeat > 1:
+      out.append(f"{r['env']}: jaxrl's defaults train with action_repeat {repeat} "
+                 f"(`jaxrl.deep.ppo.env_defaults`), as Brax's set does: jaxrl's steps "
+                 f"count decisions ({repeat} physics steps each), Brax's count physics "
+                 "steps; returns are on the same scale (rewards summed over the "
+                 "repeats, 1,000 physics steps per episode).")
     if r["cap_s"]:
       out.append(f"{r['env']}: each run stopped at its first curve point past "
                  f"{r['cap_s']:.0f} s (final return and steps are where it stopped; "

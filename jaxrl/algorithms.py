@@ -20,7 +20,7 @@ import numpy as np
 
 import envs
 from envs import checks
-from jaxrl.deep import a2c, dqn, ppo, reinforce
+from jaxrl.deep import a2c, dqn, ppo, reinforce, sac, td3
 from jaxrl.tabular import online
 
 
@@ -35,6 +35,9 @@ class AlgoSpec:
   make_policy: Callable         # (config, env, params) -> policy(train_state, raw_obs)
   learned: Callable             # train_state -> what `.params` returns
   defaults: Callable = lambda env_name: {}   # tuned settings per env family
+  # envs.make arguments per registry name (e.g. brax/reacher's action_repeat), under
+  # the user's env_kwargs: part of how the tuned settings train that env
+  env_defaults: Callable = lambda env_name: {}
 
   def make_train(self, config, env, params) -> Callable:
     """train(key, hparams) -> (final state, metrics [num_evals]), one pure function."""
@@ -47,6 +50,8 @@ def from_module(name: str, module: ModuleType, **overrides: Any) -> AlgoSpec:
             "validate": module.validate, "make_program": module.make_program,
             "make_policy": module.make_policy, "learned": module.learned,
             "defaults": module.defaults}
+  if hasattr(module, "env_defaults"):
+    fields["env_defaults"] = module.env_defaults
   return AlgoSpec(name, **{**fields, **overrides})
 
 
@@ -58,6 +63,8 @@ ALGORITHMS: dict[str, AlgoSpec] = {
     "a2c": from_module("a2c", a2c),
     "dqn": from_module("dqn", dqn),
     "reinforce": from_module("reinforce", reinforce),
+    "sac": from_module("sac", sac),
+    "td3": from_module("td3", td3),
 }
 
 
@@ -130,6 +137,21 @@ def _static(key: str, value: Any, default: Any) -> Any:
 def as_leaves(hparams: Any) -> Any:
   """Every traced hyperparameter as a float32 array (a pytree leaf)."""
   return jax.tree.map(lambda v: jnp.asarray(v, jnp.float32), hparams)
+
+
+def env_arguments(spec: AlgoSpec, env: Union[str, tuple],
+                  env_kwargs: Optional[dict]) -> Optional[dict]:
+  """The `envs.make` arguments a run of `spec` on `env` uses: the algorithm's
+  per-env defaults (`spec.env_defaults`, e.g. PPO trains brax/reacher with
+  action_repeat 4 as Brax's notebook does) updated by the user's `env_kwargs`.
+  An (env, params) pair is taken as given."""
+  if not isinstance(env, str):
+    return env_kwargs
+  if env_kwargs is not None and not isinstance(env_kwargs, dict):
+    raise TypeError(f"env_kwargs must be a dict of envs.make arguments, got "
+                    f"{type(env_kwargs).__name__}")
+  merged = {**spec.env_defaults(env), **(env_kwargs or {})}
+  return merged or None
 
 
 def resolve_env(env: Union[str, tuple], env_kwargs: Optional[dict]):

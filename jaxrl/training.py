@@ -23,7 +23,8 @@ import numpy as np
 
 import envs
 from envs import checks
-from jaxrl.algorithms import ALGORITHMS, AlgoSpec, as_leaves, resolve_env, split_settings
+from jaxrl.algorithms import (ALGORITHMS, AlgoSpec, as_leaves, env_arguments, resolve_env,
+                              split_settings)
 from jaxrl import compiled
 from jaxrl.evaluation import evaluate_policy
 
@@ -178,7 +179,8 @@ def train(algo: str, env: Union[str, tuple], *, seed: int = 0, num_seeds: int = 
     seed: PRNG seed; seeds seed, seed+1, ... with num_seeds > 1 (vmapped).
     num_seeds: independent runs in one vmapped program.
     total_steps: env steps per seed (all envs together).
-    env_kwargs: arguments for `envs.make`.
+    env_kwargs: arguments for `envs.make`, over the algorithm's own for that env
+      (`AlgoSpec.env_defaults`: PPO on brax/reacher uses action_repeat=4).
     **settings: the algorithm's static config and traced hyperparameters by name
       (e.g. num_envs, alpha, epsilon, epsilon_schedule, gamma).
 
@@ -191,6 +193,7 @@ def train(algo: str, env: Union[str, tuple], *, seed: int = 0, num_seeds: int = 
   spec = ALGORITHMS[algo]
   num_seeds = checks.int_at_least(num_seeds, "num_seeds", 1)
   seed = _check_seed(seed, num_seeds)
+  env_kwargs = env_arguments(spec, env, env_kwargs)
   env_name, env_obj, params = resolve_env(env, env_kwargs)
   env_key = env_identity(env, env_kwargs, env_obj)
   defaults = spec.defaults(env_name)

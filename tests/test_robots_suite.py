@@ -6,6 +6,8 @@ import json
 import numpy as np
 import pytest
 
+import envs
+
 from benchmarks import robots
 from jaxrl.deep import ppo
 
@@ -96,6 +98,33 @@ def test_ppo_brax_defaults_are_per_env_over_the_family_set():
   ppo.defaults("brax/halfcheetah")["lr"] = 1.0
   assert ppo.defaults("brax/halfcheetah")["lr"] == 3e-4
   assert np.isfinite(cheetah["lr"])
+
+
+def test_ppo_trains_reacher_with_action_repeat_unless_the_user_says_otherwise():
+  from jaxrl import algorithms
+  from jaxrl.sweeps import plan as plan_mod
+  spec = algorithms.ALGORITHMS["ppo"]
+  assert algorithms.env_arguments(spec, "brax/reacher", None) == {"action_repeat": 4}
+  assert algorithms.env_arguments(spec, "brax/reacher", {"action_repeat": 1}) == {
+      "action_repeat": 1}
+  assert algorithms.env_arguments(spec, "brax/hopper", {"backend": "positional"}) == {
+      "backend": "positional"}
+  assert algorithms.env_arguments(spec, "brax/hopper", None) is None
+  # other algorithms have no such defaults; an (env, params) pair is taken as given
+  assert algorithms.env_arguments(algorithms.ALGORITHMS["a2c"], "brax/reacher", None) is None
+  pair = envs.make("gymnax/CartPole-v1")
+  assert algorithms.env_arguments(spec, pair, None) is None
+  with pytest.raises(TypeError, match="env_kwargs must be a dict"):
+    algorithms.env_arguments(spec, "brax/reacher", [("action_repeat", 2)])
+  assert set(ppo._BRAX_ENV_MAKE) <= set(ppo._BRAX_ENV)
+  # what a sweep (and jaxrl.train, through the same helper) builds: 250 decisions
+  # per 1,000-step episode, and the plan records the arguments it used
+  p = plan_mod.make_plan("ppo", "brax/reacher", seeds=1, env_kwargs={"backend": "spring"})
+  assert p.env_kwargs == {"action_repeat": 4, "backend": "spring"}
+  assert envs.wrappers.episode_limit(p.env, p.env_params) == 250
+  p1 = plan_mod.make_plan("ppo", "brax/reacher", seeds=1,
+                          env_kwargs={"backend": "spring", "action_repeat": 1})
+  assert envs.wrappers.episode_limit(p1.env, p1.env_params) == 1000
 
 
 def test_alternative_brax_set_runs_per_brax_seed_and_the_faster_counts(tmp_path,

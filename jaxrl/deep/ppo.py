@@ -108,7 +108,16 @@ _BRAX_ENV = {
     # The halfcheetah set (Brax's notebook trains ant with gamma 0.97 too).
     # Measured in one trial (spring, 1.57M steps): 1998 at 0.79M, 2304 at 1.31M.
     "ant": _LOCOMOTION,
+    # Five stages (ppo_brax_reacher*.toml, spring): with one physics step per action
+    # nothing learned; with Brax's notebook's action_repeat 4 (`env_defaults`) lr
+    # 1e-3 and gamma 0.95 climbed -145 -> -37 in 2M actions (stage 4) and held
+    # -25..-50 to 8M (stage 5); Brax's own trainer passed -60 at ~880 s here.
+    "reacher": {"total_steps": 3_000_000, "num_envs": 256, "num_steps": 32,
+                "num_minibatches": 8, "normalize_reward": True, "gamma": 0.95,
+                "lr": 1e-3, "num_evals": 10, "eval_episodes": 16},
 }
+# envs.make arguments per env (`env_defaults`), under the user's env_kwargs.
+_BRAX_ENV_MAKE = {"reacher": {"action_repeat": 4}}
 
 
 def defaults(env_name: str) -> dict:
@@ -117,6 +126,15 @@ def defaults(env_name: str) -> dict:
   `_BRAX_ENV[env]` where that env has its own."""
   if env_name.startswith("brax/"):
     return {**_BRAX, **_BRAX_ENV.get(env_name[len("brax/"):], {})}
+  return {}
+
+
+def env_defaults(env_name: str) -> dict:
+  """The `envs.make` arguments the tuned settings train `env_name` with (brax/reacher:
+  action_repeat 4, one decision per 4 physics steps, as Brax's notebook trains it);
+  a user's env_kwargs override them (`jaxrl.algorithms.env_arguments`)."""
+  if env_name.startswith("brax/"):
+    return dict(_BRAX_ENV_MAKE.get(env_name[len("brax/"):], {}))
   return {}
 
 

@@ -75,6 +75,7 @@ def make_plan(algo: str, env: Union[str, tuple], space: Optional[dict] = None, *
   seeds = _seed_list(seeds)
   checks.seed(sample_seed, "sample_seed")
   _check_names(spec, algo, space, fixed)
+  env_kwargs = algorithms.env_arguments(spec, env, env_kwargs)
   env_name, env_obj, params = algorithms.resolve_env(env, env_kwargs)
   configs = space_mod.expand(space, num_samples, sample_seed)
   base = {**spec.defaults(env_name), **fixed}
