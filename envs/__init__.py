@@ -16,7 +16,7 @@ from envs.spaces import Box, Discrete
 from envs.wrappers import (ActionRepeat, AutoReset, ClipAction, EpisodeStats, NormalizeObservation,
                            NormalizeReward,
                            RescaleAction, RunningStats, TimeLimit, VecEnv, Wrapper,
-                           episode_limit, normalize, update_stats)
+                           episode_limit, init_stats, normalize, update_stats)
 
 
 
@@ -32,6 +32,6 @@ __all__ = [
     "MDPMeta", "NormalizeObservation", "NormalizeReward", "RescaleAction", "RunningStats", "Step",
     "TabularMDP", "TimeLimit", "VecEnv", "Wrapper", "check_action", "episode_limit",
     "from_brax",
-    "from_gymnax", "from_mdp", "make", "names", "normalize", "stack", "tabular",
+    "from_gymnax", "from_mdp", "init_stats", "make", "names", "normalize", "stack", "tabular",
     "to_gymnasium", "update_stats",
 ]

@@ -89,3 +89,64 @@ def to_bounds(u: chex.Array, low: chex.Array, high: chex.Array) -> chex.Array:
   the environment's side, as in CleanRL/PureJaxRL PPO.
   """
   return low + (jnp.clip(u, -1.0, 1.0) + 1.0) * 0.5 * (high - low)
+
+
+# ------------------------------------------------------------- off-policy (SAC, TD3)
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+
+
+class SquashedGaussianActor(nn.Module):
+  """SAC's policy: the mean and log-std [..., D] of a Gaussian over pre-tanh
+  actions; the log-std is squashed smoothly into [LOG_STD_MIN, LOG_STD_MAX] (as
+  CleanRL and Brax bound it), starting at their midpoint."""
+  action_dim: int
+  hidden: Sequence[int] = (256, 256)
+  activation: str = "relu"
+
+  @nn.compact
+  def __call__(self, obs):
+    out = MLP(self.hidden, 2 * self.action_dim, self.activation, 0.01)(obs)
+    mean, raw = jnp.split(out, 2, axis=-1)
+    log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (jnp.tanh(raw) + 1.0)
+    return mean, log_std
+
+
+class DeterministicActor(nn.Module):
+  """TD3's policy: tanh(MLP(x)) in [-1, 1]^D."""
+  action_dim: int
+  hidden: Sequence[int] = (256, 256)
+  activation: str = "relu"
+
+  @nn.compact
+  def __call__(self, obs):
+    return jnp.tanh(MLP(self.hidden, self.action_dim, self.activation, 0.01)(obs))
+
+
+class TwinQ(nn.Module):
+  """Two independent Q_theta(x, u) MLPs on [x, u], as one batched network (flax
+  `nn.vmap` over a stacked parameter axis: one kernel per layer for both).
+  Returns [..., 2]."""
+  hidden: Sequence[int] = (256, 256)
+  activation: str = "relu"
+
+  @nn.compact
+  def __call__(self, obs, action):
+    x = jnp.concatenate([obs, action.astype(obs.dtype)], axis=-1)
+    twins = nn.vmap(MLP, variable_axes={"params": 0}, split_rngs={"params": True},
+                    in_axes=None, out_axes=-1, axis_size=2)
+    return twins(self.hidden, 1, self.activation, 1.0, name="q")(x)[..., 0, :]
+
+
+def squashed_gaussian_sample(key: chex.PRNGKey, mean: chex.Array,
+                             log_std: chex.Array) -> tuple[chex.Array, chex.Array]:
+  """(a, log pi(a)): a = tanh(u), u ~ N(mean, diag(exp(log_std))^2), with the exact
+  change of variables log pi(a) = log N(u) - sum_i log(1 - tanh(u_i)^2), the
+  Jacobian term written as 2 (log 2 - u - softplus(-2u)) (finite for any u)."""
+  u = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+  return jnp.tanh(u), squashed_log_prob(mean, log_std, u)
+
+
+def squashed_log_prob(mean: chex.Array, log_std: chex.Array, u: chex.Array) -> chex.Array:
+  """log pi(tanh(u)) for a pre-tanh sample u of N(mean, diag(exp(log_std))^2)."""
+  log_det = jnp.sum(2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u)), axis=-1)
+  return gaussian_log_prob(mean, log_std, u) - log_det

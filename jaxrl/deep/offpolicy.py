@@ -1,0 +1,245 @@
+"""What the off-policy continuous-control learners (SAC, TD3) share: the replayed
+transition, the train state, acting into the replay buffer, the loop of one chunk,
+evaluation and the deterministic policy.
+
+A learner plugs in as an `Agent` (its networks, exploration, one gradient step and
+its deterministic action); everything else is here:
+
+    state = init(key, hp)                  # networks, empty buffer, first observations
+    per vectorised step i:
+      u_t = uniform in [-1, 1]^D  (before learning_starts)  or  agent.explore(...)
+      x_t+1 = env.step(x_t, low + (u_t + 1) (high - low) / 2)   # N envs at once
+      buffer <- (x_t, u_t, r_t, x'_t, terminated_t)   # x'_t: final_obs at an episode end
+      every train_every steps past learning_starts: updates_per_step gradient steps,
+        each on a minibatch drawn uniformly from the buffer (guarded)
+
+Observations are stored raw and normalised when read (with the running statistics
+of every observation stepped so far, `normalize_obs`), so replayed data never goes
+stale when the statistics move. Actions are stored in the policy's [-1, 1] space.
+A time-limit cut bootstraps from Q(x'_t), a termination does not.
+
+Whether a step learns is decided by the loop index (the same for every seed and
+config), so under `jax.vmap` the warm-up's `lax.cond` stays a branch and skips the
+gradient steps instead of computing and discarding them.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs
+from envs import checks
+from jaxrl.deep import replay
+from jaxrl.deep import rollout as ro
+from jaxrl.deep.guard import guard_update
+from jaxrl.evaluation import evaluate_policy
+from jaxrl.program import Program, ceil_div, mean_episode_return, take_eval_key
+
+
+class Transition(NamedTuple):
+  """One stored transition (leaves [N] or [capacity] once batched)."""
+  obs: chex.Array           # x_t, raw
+  action: chex.Array        # u_t in [-1, 1]^D (the policy's space)
+  reward: chex.Array        # r_t, raw
+  next_obs: chex.Array      # x'_t, raw: the observation step t reached (final_obs)
+  terminated: chex.Array
+
+
+class TrainState(NamedTuple):
+  learner: Any              # the agent's networks, targets and optimiser states
+  buffer: replay.Buffer
+  env_state: Any
+  obs: chex.Array           # [N, ...] raw
+  obs_stats: envs.RunningStats
+  key: chex.PRNGKey
+  t: chex.Array             # env steps so far (all envs)
+  updates: chex.Array       # gradient steps so far
+  diverged_at: chex.Array   # env step of the first non-finite update, -1 if none
+
+
+class Agent(NamedTuple):
+  """The learner-specific part (all pure; `x` are normalised observations [B, obs],
+  actions live in [-1, 1]^D).
+
+  init(key, x, action_dim, hp) -> learner
+  explore(learner, x, key, hp) -> actions [B, D] for acting
+  update(learner, batch, key, hp) -> (learner, loss, stats): one gradient step on a
+    Transition minibatch whose observations are normalised; `loss` (a scalar that
+    sums the agent's losses) feeds the divergence guard; `stats` is a dict of
+    scalars averaged over a chunk's steps.
+  act(learner, x) -> the deterministic action [B, D]
+  """
+  init: Callable
+  explore: Callable
+  update: Callable
+  act: Callable
+
+
+class BoxSpec(NamedTuple):
+  action_dim: int
+  low: Any                  # numpy [D]
+  high: Any
+
+
+def box_spec(env: envs.Environment, params: Any, algo: str) -> BoxSpec:
+  """The bounded 1-D Box action space the learner acts in (else a clear error)."""
+  space = env.action_space(params)
+  if not isinstance(space, envs.Box):
+    raise ValueError(f"{algo} needs a continuous (Box) action space; {env.name} has "
+                     f"{space} (use dqn, ppo, a2c or reinforce for discrete actions)")
+  if len(space.shape) != 1 or not space.bounded:
+    raise ValueError(f"{algo} needs a bounded 1-D Box action space; {env.name} has "
+                     f"{space}")
+  return BoxSpec(space.shape[0], np.asarray(space.low, np.float32),
+                 np.asarray(space.high, np.float32))
+
+
+def to_bounds(spec: BoxSpec, u: chex.Array) -> chex.Array:
+  """An action in [-1, 1]^D mapped affinely onto the env's [low, high]."""
+  return spec.low + (jnp.clip(u, -1.0, 1.0) + 1.0) * 0.5 * (spec.high - spec.low)
+
+
+def validate(config: Any, env, params, algo: str) -> BoxSpec:
+  """The checks SAC and TD3 share on top of `common.validate`."""
+  checks.int_at_least(config.learning_starts, "learning_starts", 0)
+  if config.batch_size > config.buffer_size:
+    raise ValueError(f"batch_size={config.batch_size} exceeds buffer_size="
+                     f"{config.buffer_size}: a minibatch must fit in the buffer")
+  if config.buffer_size < config.num_envs:
+    raise ValueError(f"buffer_size={config.buffer_size} must hold one step of "
+                     f"num_envs={config.num_envs} envs")
+  if config.total_steps < config.num_envs * config.num_evals:
+    raise ValueError(f"total_steps={config.total_steps} is less than num_envs * "
+                     f"num_evals = {config.num_envs * config.num_evals}")
+  if config.learning_starts >= config.total_steps:
+    raise ValueError(f"learning_starts={config.learning_starts} is not below "
+                     f"total_steps={config.total_steps}: the run would never learn")
+  return box_spec(env, params, algo)
+
+
+def capacity(config: Any) -> int:
+  """Buffer slots: buffer_size, or fewer when the whole run steps fewer transitions
+  (a 20k-step run does not hold a million-slot buffer)."""
+  iters = ceil_div(config.total_steps, config.num_envs * config.num_evals)
+  return int(min(config.buffer_size, iters * config.num_evals * config.num_envs))
+
+
+def _normalized(config: Any, stats: envs.RunningStats, obs: chex.Array) -> chex.Array:
+  return envs.normalize(obs, stats) if config.normalize_obs else obs.astype(jnp.float32)
+
+
+def make_program(config: Any, env: envs.Environment, params: Any, spec: BoxSpec,
+                 agent: Agent, info_keys: tuple) -> Program:
+  """The off-policy learner as `Program(init, chunk, num_evals)`; `info_keys` are
+  the names of the `stats` that `agent.update` returns."""
+  venv = ro.training_env(env, config.num_envs, normalize_obs=False)
+  n = config.num_envs
+  iters = ceil_div(config.total_steps, n * config.num_evals)   # vectorised steps per chunk
+  cap = capacity(config)
+  evaluate = make_evaluate(env, params, config, spec, agent)
+
+  def init(key, hp) -> TrainState:
+    key, k_learner, k_env = jax.random.split(key, 3)
+    obs, env_state = venv.reset(k_env, params)
+    stats = envs.init_stats(obs.shape[1:])
+    learner = agent.init(k_learner, _normalized(config, stats, obs), spec.action_dim, hp)
+    x = obs[0]
+    example = Transition(x, jnp.zeros(spec.action_dim, jnp.float32), jnp.float32(0), x,
+                         jnp.bool_(False))
+    return TrainState(learner, replay.init(example, cap), env_state, obs, stats, key,
+                      jnp.int32(0), jnp.int32(0), jnp.int32(-1))
+
+  def learn(state: TrainState, hp, key):
+    """updates_per_step guarded gradient steps: (learner, updates, diverged_at, stats)."""
+    def one(carry, k):
+      learner, updates, diverged_at = carry
+      k_batch, k_update = jax.random.split(k)
+      batch = replay.sample(state.buffer, k_batch, config.batch_size)
+      batch = batch._replace(obs=_normalized(config, state.obs_stats, batch.obs),
+                             next_obs=_normalized(config, state.obs_stats, batch.next_obs))
+      new, loss, stats = agent.update(learner, batch, k_update, hp)
+      (learner,), diverged_at = guard_update(loss, (new,), (learner,), state.t,
+                                             diverged_at)
+      return (learner, updates + 1, diverged_at), stats
+    (learner, updates, diverged_at), stats = jax.lax.scan(
+        one, (state.learner, state.updates, state.diverged_at),
+        jax.random.split(key, config.updates_per_step))
+    return learner, updates, diverged_at, jax.tree.map(jnp.mean, stats)
+
+  def skip(state: TrainState, hp, key):
+    del hp, key
+    zeros = {k: jnp.float32(0.0) for k in info_keys}
+    return state.learner, state.updates, state.diverged_at, zeros
+
+  def step(state: TrainState, hp, i):
+    key, k_act, k_rand, k_env, k_learn = jax.random.split(state.key, 5)
+    x = _normalized(config, state.obs_stats, state.obs)
+    warm = i * n < config.learning_starts      # i: the loop index, the same in every run
+    u = jnp.where(warm, jax.random.uniform(k_rand, (n, spec.action_dim), minval=-1.0,
+                                           maxval=1.0),
+                  agent.explore(state.learner, x, k_act, hp))
+    out = venv.step(k_env, state.env_state, to_bounds(spec, u), params)
+    tr = Transition(state.obs, u, out.reward, out.info["final_obs"], out.terminated)
+    stats = (envs.update_stats(state.obs_stats, out.obs, 1) if config.normalize_obs
+             else state.obs_stats)
+    state = state._replace(buffer=replay.add(state.buffer, tr), env_state=out.state,
+                           obs=out.obs, obs_stats=stats, key=key, t=state.t + n)
+    do_learn = ((i + 1) * n >= config.learning_starts) & (i % config.train_every == 0)
+    learner, updates, diverged_at, info = jax.lax.cond(do_learn, learn, skip, state, hp,
+                                                        k_learn)
+    state = state._replace(learner=learner, updates=updates, diverged_at=diverged_at)
+    return state, (info, do_learn, out.info["episode_return"].sum(),
+                   out.info["episode_done"].sum())
+
+  def chunk(state: TrainState, hp, c):
+    state, (info, learned, ret, done) = jax.lax.scan(
+        lambda s, i: step(s, hp, i), state, c * iters + jnp.arange(iters))
+    state, k_eval = take_eval_key(state)
+    count = jnp.maximum(learned.sum(), 1)
+    episodes = done.sum()
+    return state, {"step": state.t, "eval_return": evaluate(k_eval, state),
+                   "train_return": mean_episode_return(ret.sum(), episodes),
+                   "episodes": episodes, "updates": state.updates,
+                   "diverged_at": state.diverged_at,
+                   **{k: v.sum() / count for k, v in info.items()}}
+
+  return Program(init, chunk, config.num_evals)
+
+
+def act(config: Any, spec: BoxSpec, agent: Agent, state: TrainState,
+        obs: chex.Array) -> chex.Array:
+  """The deterministic action in the env's bounds for raw observations [..., obs]."""
+  x = _normalized(config, state.obs_stats, obs)
+  single = x.ndim == 1
+  u = agent.act(state.learner, x[None] if single else x)
+  return to_bounds(spec, u[0] if single else u)
+
+
+def make_evaluate(env, params, config, spec: BoxSpec, agent: Agent) -> Callable:
+  """evaluate(key, state) -> mean return of the deterministic policy."""
+  return lambda key, state: evaluate_policy(
+      env, params, config.eval_episodes, lambda o: act(config, spec, agent, state, o), key)
+
+
+def make_policy(config: Any, env, params, agent_for: Callable,
+                algo: str) -> Callable:
+  """policy(train_state, raw_obs) -> deterministic action (normalisation included)."""
+  spec = box_spec(env, params, algo)
+  agent = agent_for(config, spec)
+  return lambda state, obs: act(config, spec, agent, state, obs)
+
+
+def polyak(target: Any, online: Any, tau: chex.Array) -> Any:
+  """target <- tau online + (1 - tau) target."""
+  return jax.tree.map(lambda t, o: tau * o + (1.0 - tau) * t, target, online)
+
+
+def learned(state: TrainState) -> Any:
+  """What `TrainResult.params` returns: the agent's networks."""
+  return state.learner
+

@@ -1,0 +1,220 @@
+"""Soft actor-critic (Haarnoja et al., 2018; the automatic-temperature version of
+Haarnoja et al., 2018b) for bounded Box actions.
+
+A tanh-squashed Gaussian policy pi_phi with the exact log-probability correction,
+twin Q networks with Polyak-averaged targets (rate tau), and a temperature alpha
+tuned towards a target entropy (default -|A|). Per gradient step, on a replayed
+minibatch:
+
+    y    = s r + gamma [not terminated] (min_i Q_targ,i(x', u') - alpha log pi(u'|x')),
+           u' ~ pi(.|x')                                   (s: reward_scale)
+    critic: 1/2 sum_i (Q_i(x, u) - y)^2
+    actor:  alpha log pi(u~|x) - min_i Q_i(x, u~),  u~ ~ pi(.|x) (reparameterised)
+    alpha:  -log alpha (log pi(u~|x) + target_entropy)
+
+(the critic steps first; the actor reads the stepped critic, as SB3). The loop
+(random warm-up, N envs per step, updates_per_step gradient steps every
+train_every steps, replay, observation normalisation, divergence guard) is
+`jaxrl.deep.offpolicy`.
+
+Read top to bottom: `sample_action` -> `losses` -> `update` -> `make_agent` ->
+`make_program`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import chex
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from envs import checks
+from jaxrl.deep import common, offpolicy
+from jaxrl.deep import networks as nets
+from jaxrl.program import Program
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+  """Static settings (shapes and loop counts)."""
+  total_steps: int = 100_000
+  num_envs: int = 1
+  buffer_size: int = 1_000_000      # capped at the transitions the run steps
+  batch_size: int = 256
+  learning_starts: int = 5_000      # env steps of uniform random actions first
+  train_every: int = 1              # vectorised steps between rounds of updates
+  updates_per_step: int = 1         # gradient steps per round
+  hidden: tuple = (256, 256)
+  activation: str = "relu"
+  normalize_obs: bool = False
+  autotune: bool = True             # learn alpha towards the target entropy
+  num_evals: int = 10
+  eval_episodes: int = 8
+
+
+@struct.dataclass
+class HParams:
+  """Traced hyperparameters."""
+  lr: Any = 3e-4                    # actor, critic and temperature (Adam)
+  gamma: Any = 0.99
+  tau: Any = 0.005                  # Polyak rate of the target critics
+  init_alpha: Any = 1.0             # the temperature at start (fixed if not autotune)
+  target_entropy_per_dim: Any = -1.0   # target entropy = this x |A| (SAC's -|A|)
+  reward_scale: Any = 1.0
+
+
+class Learner(NamedTuple):
+  actor: Any
+  critic: Any
+  target_critic: Any
+  log_alpha: chex.Array
+  actor_opt: Any
+  critic_opt: Any
+  alpha_opt: Any
+
+
+INFO = ("loss", "critic_loss", "actor_loss", "alpha", "entropy", "q")
+
+
+# Read by jaxrl.algorithms.from_module.
+learned = offpolicy.learned
+
+
+def defaults(env_name: str) -> dict:
+  """Tuned settings per env family (see `_DEFAULTS`)."""
+  if env_name.startswith("gymnax/"):
+    return dict(_DEFAULTS.get(env_name, {}))
+  if env_name.startswith("brax/"):
+    return dict(_BRAX)
+  return {}
+
+
+# gymnax/Pendulum-v1: RL Zoo's SAC set (lr 1e-3, 20k steps) with a 1k-step warm-up
+# and 64x64 networks (16x fewer multiply-adds than 256x256 on two cores; measured
+# 2026-12-13, 5 seeds: every final evaluation -111..-162).
+_DEFAULTS = {"gymnax/Pendulum-v1": {"total_steps": 20_000, "lr": 1e-3,
+                                    "learning_starts": 1_000, "hidden": (64, 64)}}
+# Brax: Brax's SAC notebook shape (obs normalisation, 256x256), on 128 envs with
+# one gradient step per 8 env steps... tuned in jaxrl's robots issue.
+_BRAX = {"total_steps": 1_000_000, "num_envs": 128, "normalize_obs": True,
+         "updates_per_step": 16, "batch_size": 512, "learning_starts": 8_192,
+         "lr": 1e-3, "reward_scale": 1.0}
+
+
+def optimizer(hp: HParams) -> optax.GradientTransformation:
+  return optax.adam(hp.lr)
+
+
+def validate(config: Config, hp: HParams, env, params) -> None:
+  common.validate(config, hp, ("total_steps", "num_envs", "buffer_size", "batch_size",
+                               "train_every", "updates_per_step", "num_evals",
+                               "eval_episodes"))
+  checks.float_in_range(hp.init_alpha, "init_alpha", 0.0, float("inf"), low_open=True,
+                        high_open=True)
+  checks.float_in_range(hp.target_entropy_per_dim, "target_entropy_per_dim", -100.0,
+                        100.0)
+  checks.float_in_range(hp.reward_scale, "reward_scale", 0.0, float("inf"),
+                        low_open=True, high_open=True)
+  offpolicy.validate(config, env, params, "sac")
+
+
+# ------------------------------------------------------------------ pure ops
+def sample_action(actor: nets.SquashedGaussianActor, p: Any, x: chex.Array,
+                  key: chex.PRNGKey) -> tuple[chex.Array, chex.Array]:
+  """(u in [-1, 1]^D, log pi(u|x)) drawn from the squashed Gaussian."""
+  mean, log_std = actor.apply(p, x)
+  return nets.squashed_gaussian_sample(key, mean, log_std)
+
+
+def critic_target(critic: nets.TwinQ, actor: nets.SquashedGaussianActor,
+                  learner: Learner, batch: offpolicy.Transition, key: chex.PRNGKey,
+                  hp: HParams) -> chex.Array:
+  """y = s r + gamma [not terminated] (min_i Q_targ,i(x', u') - alpha log pi(u'|x'))."""
+  u2, logp2 = sample_action(actor, learner.actor, batch.next_obs, key)
+  q2 = jnp.min(critic.apply(learner.target_critic, batch.next_obs, u2), axis=-1)
+  soft = q2 - jnp.exp(learner.log_alpha) * logp2
+  return hp.reward_scale * batch.reward + hp.gamma * jnp.where(batch.terminated, 0.0,
+                                                               soft)
+
+
+def update(critic: nets.TwinQ, actor: nets.SquashedGaussianActor, config: Config,
+           target_entropy: chex.Array, learner: Learner, batch: offpolicy.Transition,
+           key: chex.PRNGKey, hp: HParams):
+  """One gradient step of critic, actor and temperature, then the Polyak target."""
+  k_target, k_actor = jax.random.split(key)
+  opt = optimizer(hp)
+  y = jax.lax.stop_gradient(critic_target(critic, actor, learner, batch, k_target, hp))
+
+  def critic_loss(cp):
+    q = critic.apply(cp, batch.obs, batch.action)
+    return 0.5 * jnp.mean(jnp.sum((q - y[:, None]) ** 2, axis=-1)), q
+
+  (c_loss, q), grads = jax.value_and_grad(critic_loss, has_aux=True)(learner.critic)
+  upd, critic_opt = opt.update(grads, learner.critic_opt, learner.critic)
+  critic_p = optax.apply_updates(learner.critic, upd)
+  alpha = jnp.exp(learner.log_alpha)
+
+  def actor_loss(ap):
+    u, logp = sample_action(actor, ap, batch.obs, k_actor)
+    q_pi = jnp.min(critic.apply(critic_p, batch.obs, u), axis=-1)
+    return jnp.mean(alpha * logp - q_pi), logp
+
+  (a_loss, logp), grads = jax.value_and_grad(actor_loss, has_aux=True)(learner.actor)
+  upd, actor_opt = opt.update(grads, learner.actor_opt, learner.actor)
+  actor_p = optax.apply_updates(learner.actor, upd)
+  log_alpha, alpha_opt = learner.log_alpha, learner.alpha_opt
+  gap = jax.lax.stop_gradient(jnp.mean(logp) + target_entropy)
+  al_loss = -learner.log_alpha * gap
+  if config.autotune:
+    upd, alpha_opt = opt.update(-gap, learner.alpha_opt, learner.log_alpha)  # d al_loss
+    log_alpha = optax.apply_updates(learner.log_alpha, upd)
+  new = Learner(actor_p, critic_p, offpolicy.polyak(learner.target_critic, critic_p, hp.tau),
+                log_alpha, actor_opt, critic_opt, alpha_opt)
+  loss = c_loss + a_loss + al_loss
+  return new, loss, {"loss": loss, "critic_loss": c_loss, "actor_loss": a_loss,
+                     "alpha": alpha, "entropy": -jnp.mean(logp), "q": jnp.mean(q)}
+
+
+def networks(config: Config, action_dim: int):
+  return (nets.SquashedGaussianActor(action_dim, tuple(config.hidden), config.activation),
+          nets.TwinQ(tuple(config.hidden), config.activation))
+
+
+def make_agent(config: Config, spec: offpolicy.BoxSpec) -> offpolicy.Agent:
+  actor, critic = networks(config, spec.action_dim)
+  target_entropy_dims = float(spec.action_dim)
+
+  def init(key, x, action_dim, hp):
+    k_actor, k_critic = jax.random.split(key)
+    a = actor.init(k_actor, x)
+    c = critic.init(k_critic, x, jnp.zeros(x.shape[:-1] + (action_dim,), jnp.float32))
+    log_alpha = jnp.log(jnp.asarray(hp.init_alpha, jnp.float32))
+    opt = optimizer(hp)
+    return Learner(a, c, c, log_alpha, opt.init(a), opt.init(c), opt.init(log_alpha))
+
+  def explore(learner, x, key, hp):
+    del hp
+    return sample_action(actor, learner.actor, x, key)[0]
+
+  def learn(learner, batch, key, hp):
+    return update(critic, actor, config, hp.target_entropy_per_dim * target_entropy_dims,
+                  learner, batch, key, hp)
+
+  def act(learner, x):
+    return jnp.tanh(actor.apply(learner.actor, x)[0])
+
+  return offpolicy.Agent(init, explore, learn, act)
+
+
+def make_program(config: Config, env, params) -> Program:
+  """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
+  spec = offpolicy.box_spec(env, params, "sac")
+  return offpolicy.make_program(config, env, params, spec, make_agent(config, spec), INFO)
+
+
+def make_policy(config: Config, env, params):
+  return offpolicy.make_policy(config, env, params, make_agent, "sac")

@@ -1,0 +1,183 @@
+"""Twin delayed DDPG (TD3; Fujimoto, van Hoof & Meger, 2018) for bounded Box actions.
+
+A deterministic policy mu_phi(x) = tanh(MLP(x)), twin Q networks, target policy
+smoothing and delayed actor and target updates. Per gradient step, on a replayed
+minibatch:
+
+    u' = clip(mu_targ(x') + clip(eps, -c, c), -1, 1),  eps ~ N(0, policy_noise^2)
+    y  = s r + gamma [not terminated] min_i Q_targ,i(x', u')       (s: reward_scale)
+    critic: 1/2 sum_i (Q_i(x, u) - y)^2
+    every policy_delay-th step: actor -Q_1(x, mu(x)), then the Polyak targets of
+      actor and critics (rate tau)
+
+Acting adds N(0, exploration_noise^2) to mu(x), clipped to [-1, 1]. The loop is
+`jaxrl.deep.offpolicy`'s (warm-up, N envs, replay, normalisation, guard).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import chex
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from envs import checks
+from jaxrl.deep import common, offpolicy
+from jaxrl.deep import networks as nets
+from jaxrl.program import Program
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+  """Static settings (shapes and loop counts)."""
+  total_steps: int = 100_000
+  num_envs: int = 1
+  buffer_size: int = 1_000_000      # capped at the transitions the run steps
+  batch_size: int = 256
+  learning_starts: int = 5_000      # env steps of uniform random actions first
+  train_every: int = 1
+  updates_per_step: int = 1
+  policy_delay: int = 2             # critic steps per actor (and target) step
+  hidden: tuple = (256, 256)
+  activation: str = "relu"
+  normalize_obs: bool = False
+  num_evals: int = 10
+  eval_episodes: int = 8
+
+
+@struct.dataclass
+class HParams:
+  """Traced hyperparameters."""
+  lr: Any = 3e-4
+  gamma: Any = 0.99
+  tau: Any = 0.005
+  policy_noise: Any = 0.2           # target smoothing noise std (in [-1, 1] units)
+  noise_clip: Any = 0.5
+  exploration_noise: Any = 0.1
+  reward_scale: Any = 1.0
+
+
+class Learner(NamedTuple):
+  actor: Any
+  critic: Any
+  target_actor: Any
+  target_critic: Any
+  actor_opt: Any
+  critic_opt: Any
+  step: chex.Array          # gradient steps done (for the delay)
+
+
+INFO = ("loss", "critic_loss", "actor_loss", "q")
+
+learned = offpolicy.learned
+
+
+def defaults(env_name: str) -> dict:
+  """Tuned settings per env family (see `_DEFAULTS`)."""
+  return dict(_DEFAULTS.get(env_name, {}))
+
+
+# gymnax/Pendulum-v1: SAC's Pendulum set (lr 1e-3, 1k-step warm-up, 64x64), 30k steps.
+_DEFAULTS = {"gymnax/Pendulum-v1": {"total_steps": 30_000, "lr": 1e-3,
+                                    "learning_starts": 1_000, "hidden": (64, 64)}}
+
+
+def validate(config: Config, hp: HParams, env, params) -> None:
+  common.validate(config, hp, ("total_steps", "num_envs", "buffer_size", "batch_size",
+                               "train_every", "updates_per_step", "policy_delay",
+                               "num_evals", "eval_episodes"))
+  for name in ("policy_noise", "noise_clip", "exploration_noise"):
+    checks.float_in_range(getattr(hp, name), name, 0.0, 10.0)
+  checks.float_in_range(hp.reward_scale, "reward_scale", 0.0, float("inf"),
+                        low_open=True, high_open=True)
+  offpolicy.validate(config, env, params, "td3")
+
+
+def critic_target(critic: nets.TwinQ, actor: nets.DeterministicActor, learner: Learner,
+                  batch: offpolicy.Transition, key: chex.PRNGKey,
+                  hp: HParams) -> chex.Array:
+  """y = s r + gamma [not terminated] min_i Q_targ,i(x', u'), u' the smoothed target
+  action."""
+  mu = actor.apply(learner.target_actor, batch.next_obs)
+  eps = jnp.clip(hp.policy_noise * jax.random.normal(key, mu.shape), -hp.noise_clip,
+                 hp.noise_clip)
+  u2 = jnp.clip(mu + eps, -1.0, 1.0)
+  q2 = jnp.min(critic.apply(learner.target_critic, batch.next_obs, u2), axis=-1)
+  return hp.reward_scale * batch.reward + hp.gamma * jnp.where(batch.terminated, 0.0, q2)
+
+
+def update(critic: nets.TwinQ, actor: nets.DeterministicActor, config: Config,
+           learner: Learner, batch: offpolicy.Transition, key: chex.PRNGKey,
+           hp: HParams):
+  """One critic step; every policy_delay-th, an actor step and the Polyak targets."""
+  opt = optax.adam(hp.lr)
+  y = jax.lax.stop_gradient(critic_target(critic, actor, learner, batch, key, hp))
+
+  def critic_loss(cp):
+    q = critic.apply(cp, batch.obs, batch.action)
+    return 0.5 * jnp.mean(jnp.sum((q - y[:, None]) ** 2, axis=-1)), q
+
+  (c_loss, q), grads = jax.value_and_grad(critic_loss, has_aux=True)(learner.critic)
+  upd, critic_opt = opt.update(grads, learner.critic_opt, learner.critic)
+  critic_p = optax.apply_updates(learner.critic, upd)
+
+  def actor_loss(ap):
+    return -jnp.mean(critic.apply(critic_p, batch.obs, actor.apply(ap, batch.obs))[..., 0])
+
+  def delayed(_):
+    a_loss, grads = jax.value_and_grad(actor_loss)(learner.actor)
+    upd, actor_opt = opt.update(grads, learner.actor_opt, learner.actor)
+    actor_p = optax.apply_updates(learner.actor, upd)
+    return (actor_p, actor_opt, offpolicy.polyak(learner.target_actor, actor_p, hp.tau),
+            offpolicy.polyak(learner.target_critic, critic_p, hp.tau), a_loss)
+
+  def wait(_):
+    return (learner.actor, learner.actor_opt, learner.target_actor,
+            learner.target_critic, jnp.float32(0.0))
+
+  actor_p, actor_opt, target_actor, target_critic, a_loss = jax.lax.cond(
+      learner.step % config.policy_delay == 0, delayed, wait, None)
+  new = Learner(actor_p, critic_p, target_actor, target_critic, actor_opt, critic_opt,
+                learner.step + 1)
+  loss = c_loss + a_loss
+  return new, loss, {"loss": loss, "critic_loss": c_loss, "actor_loss": a_loss,
+                     "q": jnp.mean(q)}
+
+
+def make_agent(config: Config, spec: offpolicy.BoxSpec) -> offpolicy.Agent:
+  actor = nets.DeterministicActor(spec.action_dim, tuple(config.hidden), config.activation)
+  critic = nets.TwinQ(tuple(config.hidden), config.activation)
+
+  def init(key, x, action_dim, hp):
+    k_actor, k_critic = jax.random.split(key)
+    a = actor.init(k_actor, x)
+    c = critic.init(k_critic, x, jnp.zeros(x.shape[:-1] + (action_dim,), jnp.float32))
+    opt = optax.adam(hp.lr)
+    return Learner(a, c, a, c, opt.init(a), opt.init(c), jnp.int32(0))
+
+  def explore(learner, x, key, hp):
+    mu = actor.apply(learner.actor, x)
+    return jnp.clip(mu + hp.exploration_noise * jax.random.normal(key, mu.shape), -1.0,
+                    1.0)
+
+  def learn(learner, batch, key, hp):
+    return update(critic, actor, config, learner, batch, key, hp)
+
+  def act(learner, x):
+    return actor.apply(learner.actor, x)
+
+  return offpolicy.Agent(init, explore, learn, act)
+
+
+def make_program(config: Config, env, params) -> Program:
+  """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
+  spec = offpolicy.box_spec(env, params, "td3")
+  return offpolicy.make_program(config, env, params, spec, make_agent(config, spec), INFO)
+
+
+def make_policy(config: Config, env, params):
+  return offpolicy.make_policy(config, env, params, make_agent, "td3")

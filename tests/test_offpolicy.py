@@ -1,0 +1,225 @@
+"""SAC and TD3 (jaxrl.deep.sac, .td3, .offpolicy): the squashed log-probability, the
+targets by hand, the temperature's direction, the delayed updates, the replay's
+transitions at episode ends, bad settings, learning on Pendulum and sweeps."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+import jaxrl
+from jaxrl.deep import networks as nets
+from jaxrl.deep import offpolicy, sac, td3
+
+SPEC = offpolicy.BoxSpec(2, np.array([-1.0, -2.0], np.float32), np.array([1.0, 2.0], np.float32))
+TINY = dict(total_steps=600, learning_starts=200, batch_size=32, hidden=[16],
+            num_evals=2, eval_episodes=2)
+
+
+def _batch(key, n=8, obs_dim=3, terminated=None):
+  k1, k2, k3, k4 = jax.random.split(key, 4)
+  term = jnp.zeros(n, bool) if terminated is None else jnp.asarray(terminated)
+  return offpolicy.Transition(jax.random.normal(k1, (n, obs_dim)),
+                              jax.random.uniform(k2, (n, 2), minval=-1, maxval=1),
+                              jax.random.normal(k3, (n,)),
+                              jax.random.normal(k4, (n, obs_dim)), term)
+
+
+# ------------------------------------------------------------------ squashed Gaussian
+def test_squashed_log_prob_is_the_change_of_variables():
+  mean = jnp.array([0.3, -1.2, 2.0])
+  log_std = jnp.array([-0.5, 0.2, 0.7])
+  u = jnp.array([0.9, -2.5, 4.0])
+  got = nets.squashed_log_prob(mean, log_std, u)
+  # log N(u) - log |det d tanh(u) / du|, the Jacobian taken by autodiff (diagonal)
+  jac = np.asarray(jax.jacobian(jnp.tanh)(u[:2]), np.float64)
+  m, s, x = (np.asarray(v, np.float64) for v in (mean, log_std, u))
+  gauss = -0.5 * ((x - m) / np.exp(s)) ** 2 - s - 0.5 * np.log(2 * np.pi)
+  np.testing.assert_allclose(
+      nets.squashed_log_prob(mean[:2], log_std[:2], u[:2]),
+      gauss[:2].sum() - np.log(abs(np.linalg.det(jac))), rtol=1e-5)
+  # in float64 where float32's 1 - tanh(u)^2 loses digits (u = 4: 1.3e-3)
+  np.testing.assert_allclose(got, gauss.sum() - np.log(1 - np.tanh(x) ** 2).sum(),
+                             rtol=1e-6)
+  # the density of a = tanh(u) integrates to 1 over (-1, 1) (1-D, midpoint rule in u)
+  grid = jnp.linspace(-12.0, 12.0, 200_001)
+  a = jnp.tanh(grid)
+  dens = jnp.exp(jax.vmap(lambda x: nets.squashed_log_prob(mean[:1], log_std[:1],
+                                                           x[None]))(grid))
+  np.testing.assert_allclose(float(jnp.sum(dens[:-1] * jnp.diff(a))), 1.0, atol=2e-3)
+  # far in the tail the Jacobian term stays finite (no log(0))
+  assert np.isfinite(float(nets.squashed_log_prob(mean[:1], log_std[:1], jnp.array([40.0]))))
+
+
+def test_squashed_samples_lie_in_the_box_with_their_log_prob():
+  mean, log_std = jnp.zeros((1000, 2)), jnp.full((1000, 2), 1.5)
+  a, logp = nets.squashed_gaussian_sample(jax.random.PRNGKey(0), mean, log_std)
+  assert float(jnp.abs(a).max()) <= 1.0 and logp.shape == (1000,)
+  assert np.isfinite(np.asarray(logp)).all()
+
+
+def test_actions_map_onto_the_env_bounds():
+  np.testing.assert_allclose(offpolicy.to_bounds(SPEC, jnp.array([[-1.0, 1.0], [0.0, 0.5]])),
+                             [[-1.0, 2.0], [0.0, 1.0]])
+
+
+# ------------------------------------------------------------------ SAC by hand
+def _sac(hp=None, **config):
+  config = sac.Config(**{"hidden": (8,), **config})
+  hp = hp or sac.HParams(gamma=0.9, reward_scale=2.0, init_alpha=0.5)
+  agent = sac.make_agent(config, SPEC)
+  learner = agent.init(jax.random.PRNGKey(1), jnp.zeros((4, 3)), 2, hp)
+  return config, hp, agent, learner
+
+
+def test_sac_target_masks_terminations_and_takes_the_smaller_twin():
+  config, hp, _, learner = _sac()
+  actor, critic = sac.networks(config, 2)
+  # make the target critic differ from the online one, and its twins from each other
+  learner = learner._replace(target_critic=jax.tree.map(lambda x: x + 0.3,
+                                                        learner.target_critic))
+  batch = _batch(jax.random.PRNGKey(2), terminated=[True, False] * 4)
+  key = jax.random.PRNGKey(3)
+  y = sac.critic_target(critic, actor, learner, batch, key, hp)
+  mean, log_std = actor.apply(learner.actor, batch.next_obs)
+  u2, logp2 = nets.squashed_gaussian_sample(key, mean, log_std)
+  q2 = np.asarray(critic.apply(learner.target_critic, batch.next_obs, u2))
+  assert not np.allclose(q2[:, 0], q2[:, 1])
+  soft = q2.min(axis=1) - 0.5 * np.asarray(logp2)
+  want = 2.0 * np.asarray(batch.reward) + 0.9 * np.where(batch.terminated, 0.0, soft)
+  np.testing.assert_allclose(y, want, rtol=1e-5, atol=1e-6)
+  np.testing.assert_allclose(np.asarray(y)[::2], 2.0 * np.asarray(batch.reward)[::2])
+
+
+@pytest.mark.parametrize("per_dim,direction", [(-1.0, -1), (5.0, +1)])
+def test_the_temperature_moves_towards_the_target_entropy(per_dim, direction):
+  # the fresh policy's entropy (std ~0.22 per dimension, squashed) lies between the
+  # two targets: far above -|A| (alpha falls), far below +5|A| (alpha rises)
+  config, _, agent, learner = _sac()
+  hp = sac.HParams(target_entropy_per_dim=per_dim, lr=1e-2)
+  new, loss, stats = agent.update(learner, _batch(jax.random.PRNGKey(4)),
+                                  jax.random.PRNGKey(5), hp)
+  assert np.sign(float(new.log_alpha - learner.log_alpha)) == direction
+  assert np.isfinite(float(loss)) and float(stats["alpha"]) == pytest.approx(0.5)
+  # the targets move by tau towards the stepped critic
+  moved = jax.tree.map(lambda t, c, o: np.allclose(t, o + hp.tau * (c - o), atol=1e-6),
+                       new.target_critic, new.critic, learner.target_critic)
+  assert all(jax.tree.leaves(moved))
+  # autotune off: alpha stays where it started
+  config_fixed, _, agent_fixed, learner_fixed = _sac(autotune=False)
+  fixed, _, _ = agent_fixed.update(learner_fixed, _batch(jax.random.PRNGKey(4)),
+                                   jax.random.PRNGKey(5), hp)
+  assert float(fixed.log_alpha) == float(learner_fixed.log_alpha)
+
+
+# ------------------------------------------------------------------ TD3 by hand
+def _td3(**hp):
+  config = td3.Config(hidden=(8,))
+  hp = td3.HParams(**{"gamma": 0.9, **hp})
+  agent = td3.make_agent(config, SPEC)
+  return config, hp, agent, agent.init(jax.random.PRNGKey(1), jnp.zeros((4, 3)), 2, hp)
+
+
+def test_td3_target_smoothing_is_clipped_and_terminations_masked():
+  config, hp, _, learner = _td3(policy_noise=5.0, noise_clip=0.0)
+  actor = nets.DeterministicActor(2, (8,))
+  critic = nets.TwinQ((8,))
+  batch = _batch(jax.random.PRNGKey(2), terminated=[False, True] * 4)
+  y = td3.critic_target(critic, actor, learner, batch, jax.random.PRNGKey(3), hp)
+  mu = actor.apply(learner.target_actor, batch.next_obs)   # noise clipped to 0
+  q2 = np.asarray(critic.apply(learner.target_critic, batch.next_obs, mu)).min(axis=1)
+  want = np.asarray(batch.reward) + 0.9 * np.where(batch.terminated, 0.0, q2)
+  np.testing.assert_allclose(y, want, rtol=1e-5, atol=1e-6)
+
+
+def test_td3_steps_the_actor_and_targets_every_policy_delay_steps():
+  config, hp, agent, learner = _td3()
+  batch = _batch(jax.random.PRNGKey(2))
+  first, _, _ = agent.update(learner, batch, jax.random.PRNGKey(3), hp)      # step 0
+  second, _, _ = agent.update(first, batch, jax.random.PRNGKey(4), hp)       # step 1
+  differs = lambda a, b: any(not np.allclose(x, y) for x, y in
+                             zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+  assert differs(first.actor, learner.actor) and differs(first.target_actor,
+                                                         learner.target_actor)
+  assert not differs(second.actor, first.actor)           # delayed: no actor step
+  assert not differs(second.target_critic, first.target_critic)
+  assert differs(second.critic, first.critic)              # the critic steps every time
+  assert int(second.step) == 2
+
+
+# ------------------------------------------------------------------ the loop
+def test_replay_holds_final_observations_at_time_limits():
+  # Pendulum never terminates; its 200-step limit truncates. The stored next_obs of a
+  # cut step is the episode's last observation, not the next episode's first, and
+  # is not marked terminated (so it bootstraps).
+  env, params = envs.make("gymnax/Pendulum-v1")
+  config = sac.Config(total_steps=420, num_envs=1, learning_starts=420 - 1, hidden=(8,),
+                      num_evals=1, eval_episodes=1, batch_size=8)
+  program = sac.make_program(config, env, params)
+  hp = jaxrl.algorithms.as_leaves(sac.HParams())
+  state = program.init(jax.random.PRNGKey(0), hp)
+  state, _ = jax.jit(program.chunk)(state, hp, jnp.int32(0))
+  data = state.buffer.data
+  assert int(state.buffer.size) == 420 and not np.asarray(data.terminated).any()
+  same = np.all(np.isclose(data.next_obs[:-1], data.obs[1:]), axis=1)
+  assert not same[199] and not same[399] and same[:199].all() and same[200:399].all()
+  # the stored actions are the policy's [-1, 1] ones
+  assert float(np.abs(data.action).max()) <= 1.0
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_bad_settings_are_refused_before_tracing(algo):
+  with pytest.raises(ValueError, match="tau"):
+    jaxrl.train(algo, "gymnax/Pendulum-v1", tau=0.0, **TINY)
+  with pytest.raises(ValueError, match="tau"):
+    jaxrl.train(algo, "gymnax/Pendulum-v1", tau=1.5, **TINY)
+  with pytest.raises(ValueError, match="batch_size=64 exceeds buffer_size=32"):
+    jaxrl.train(algo, "gymnax/Pendulum-v1", **{**TINY, "batch_size": 64},
+                buffer_size=32)
+  with pytest.raises(ValueError, match="continuous"):
+    jaxrl.train(algo, "gymnax/CartPole-v1", **TINY)
+  with pytest.raises(ValueError, match="learning_starts"):
+    jaxrl.train(algo, "gymnax/Pendulum-v1", **{**TINY, "learning_starts": 600})
+  with pytest.raises(ValueError, match="unknown setting"):
+    jaxrl.train(algo, "gymnax/Pendulum-v1", tua=0.1, **TINY)
+  with pytest.raises(ValueError, match="gamma"):
+    jaxrl.train(algo, "gymnax/Pendulum-v1", gamma=1.5, **TINY)
+
+
+def test_td3_noise_and_sac_temperature_are_checked():
+  with pytest.raises(ValueError, match="policy_noise"):
+    jaxrl.train("td3", "gymnax/Pendulum-v1", policy_noise=-0.1, **TINY)
+  with pytest.raises(ValueError, match="init_alpha"):
+    jaxrl.train("sac", "gymnax/Pendulum-v1", init_alpha=0.0, **TINY)
+  with pytest.raises(ValueError, match="policy_delay"):
+    jaxrl.train("td3", "gymnax/Pendulum-v1", policy_delay=0, **TINY)
+
+
+def test_the_buffer_holds_no_more_than_the_run_steps():
+  assert offpolicy.capacity(sac.Config(total_steps=20_000, num_envs=4)) == 20_000
+  assert offpolicy.capacity(sac.Config(total_steps=10**8, buffer_size=1000)) == 1000
+
+
+# ------------------------------------------------------------------ learning
+@pytest.mark.parametrize("algo,steps", [("sac", 8_000), ("td3", 8_000)])
+def test_learns_pendulum_on_a_small_budget(algo, steps):
+  # Random actions score about -1200 to -1500; the defaults (64x64, 1k-step warm-up)
+  # swing Pendulum up within a few thousand steps (measured 2026-12-13: SAC -113 ..
+  # -449 over 5 seeds at 4k steps, -111 .. -162 at 20k).
+  res = jaxrl.train(algo, "gymnax/Pendulum-v1", seed=0, total_steps=steps, num_evals=4)
+  assert res.diverged_at is None
+  assert float(np.ravel(res.evaluate(10))[0]) > -400.0
+  assert res.policy(np.zeros(3, np.float32)).shape == (1,)
+
+
+def test_a_sweep_over_lr_and_tau_equals_the_separate_runs():
+  space = {"lr": [1e-3, 3e-3], "tau": [0.005, 0.05]}
+  res = jaxrl.sweep("sac", "gymnax/Pendulum-v1", space, seeds=1, progress=False,
+                    compile_cache=None, **TINY)
+  for i, cfg in enumerate(res.plan.configs):
+    t = jaxrl.train("sac", "gymnax/Pendulum-v1", seed=0, **cfg, **TINY)
+    np.testing.assert_allclose(res.metrics["eval_return"][i, 0], t.metrics["eval_return"],
+                               rtol=1e-5)
+    np.testing.assert_allclose(res.metrics["critic_loss"][i, 0], t.metrics["critic_loss"],
+                               rtol=1e-4)
