@@ -22,7 +22,7 @@ robots.json gathers every rung file of the same mode found in --out.
 Rungs whose published Brax budget takes hours here (RUNGS: cap_s, brax_seeds,
 brax_evals) stop each run at its first curve point past a wall cap and run Brax on
 fewer seeds than jaxrl. --quick: inverted_pendulum only, one seed, each trainer
-stopped at its first curve point past QUICK_CAP_S seconds (about 5 minutes in
+stopped at its first curve point past QUICK_CAP_S seconds (about 7 minutes in
 all). --smoke: tiny budgets that only check the plumbing (figures meaningless).
 """
 

@@ -99,12 +99,15 @@ _BRAX_ENV = {
         "normalize_advantages": False, "gamma": 0.97, "clip_eps": 0.1, "lr": 3e-3,
         "num_evals": 20},
     "halfcheetah": _LOCOMOTION,
-    # The halfcheetah set with Brax's hopper discount (0.99) and std 1 at start, on
-    # positional: on spring every config of benchmarks/tuning/ppo_brax_hopper.toml
-    # stalled at 380-490 after 1.57M steps; one trial on positional reached 1084 at
-    # 0.79M steps (920 at 1.05M).
-    "hopper": {**_LOCOMOTION, "total_steps": 2_000_000, "gamma": 0.99,
-               "log_std_init": 0.0, "num_evals": 8},
+    # On positional (on spring every config of ppo_brax_hopper.toml stalled near
+    # 400). Stage 2: the halfcheetah set with Brax's hopper discount (0.99) and std
+    # 1 at start stood on the ~1080 plateau (staying up) by 1M steps and fell back
+    # (905 at 5M). Stage 3 (ppo_brax_hopper_3.toml): 32-step rollouts and 4 epochs
+    # (4x fewer gradient steps per sample) at lr 3e-4 climb past the plateau after
+    # 4M steps (1294 at 5M with entropy bonus 0.003); 7M steps fit Brax's 600 s here.
+    "hopper": {**_LOCOMOTION, "total_steps": 7_000_000, "num_steps": 32,
+               "update_epochs": 4, "gamma": 0.99, "log_std_init": 0.0,
+               "ent_coef": 0.003, "num_evals": 14},
     # The halfcheetah set (Brax's notebook trains ant with gamma 0.97 too).
     # Measured in one trial (spring, 1.57M steps): 1998 at 0.79M, 2304 at 1.31M.
     "ant": _LOCOMOTION,
