@@ -213,6 +213,45 @@ def brax_time_to_950(num_envs_list, total_steps: int) -> list[dict]:
   return rows
 
 
+# (algo, budget target in env steps): the issue's Pendulum targets, each with its
+# documented defaults (jaxrl.deep.sac / td3 defaults("gymnax/Pendulum-v1")).
+OFFPOLICY_PENDULUM = (("sac", 20_000), ("td3", 30_000))
+PENDULUM_THRESHOLD = -200.0
+
+
+def offpolicy_pendulum(seeds: int) -> list[dict]:
+  """SAC and TD3 on gymnax/Pendulum-v1 with their defaults, `seeds` seeds in one
+  vmapped program: each seed's final evaluation (`evaluate(10)`, the deterministic
+  policy), the first curve point at >= -200, and wall time with compile."""
+  rows = []
+  for algo, target_steps in OFFPOLICY_PENDULUM:
+    compiled.clear()
+    t0 = time.perf_counter()
+    res = jaxrl.train(algo, "gymnax/Pendulum-v1", seed=0, num_seeds=seeds)
+    wall = time.perf_counter() - t0
+    final = np.ravel(res.evaluate(10))
+    steps = np.atleast_2d(res.metrics["step"])
+    ret = np.atleast_2d(res.metrics["eval_return"])
+    first = [int(st[np.argmax(r >= PENDULUM_THRESHOLD)]) if (r >= PENDULUM_THRESHOLD).any()
+             else None for st, r in zip(steps, ret)]
+    ok = sum(f >= PENDULUM_THRESHOLD for f in final)
+    rows.append({"algo": algo, "seeds": seeds, "total_steps": int(steps[0, -1]),
+                 "final evaluate(10) per seed": [round(float(f), 1) for f in final],
+                 "seeds >= -200 at the end": f"{ok}/{seeds}",
+                 "first point >= -200 (steps)": first,
+                 "target": f">= -200 within {target_steps:,} steps, 5 of 5 seeds",
+                 "wall s (compile included)": round(wall, 1)})
+    print(f"  {algo} on Pendulum-v1: finals {rows[-1]['final evaluate(10) per seed']} "
+          f"({wall:.0f} s)", flush=True)
+  return rows
+
+
+def offpolicy_table(rows: list[dict]) -> str:
+  return "\n".join(["### SAC and TD3 on gymnax/Pendulum-v1, documented defaults, seeds "
+                    "vmapped in one program (final: `evaluate(10)`, deterministic policy)",
+                    common.table(rows, list(rows[0]))])
+
+
 def curves(quick: bool) -> dict:
   runs = {"gymnax/CartPole-v1": ["ppo", "a2c", "reinforce", "dqn"],
           "brax/inverted_pendulum": ["ppo", "a2c", "reinforce"]}
@@ -260,6 +299,7 @@ def run(quick: bool = False, out: str = ".") -> dict:
   # One Brax PPO compile costs ~50 s here: full mode only.
   res["brax_ppo"] = [] if quick else brax_time_to_950([None, 2048], 2_000_000)
   res["throughput"] = throughput(2 if quick else 3, quick)
+  res["offpolicy_pendulum"] = offpolicy_pendulum(2 if quick else 5)
   res["curves"] = curves(quick)
   res["plot"] = plot_curves(res["curves"], os.path.join(out, "learning_curves.png"))
   return res
@@ -304,6 +344,8 @@ def report(res: dict) -> str:
     lines += ["\n### DQN and tabular Q-learning throughput: compiled program only "
               "(env steps/s summed over seeds; no PureJaxRL dqn.py baseline yet)",
               common.table(res["throughput"], list(res["throughput"][0]))]
+  if res.get("offpolicy_pendulum"):
+    lines += ["", offpolicy_table(res["offpolicy_pendulum"])]
   lines += ["\n### PPO on brax/inverted_pendulum (generalized): wall time to eval return "
             "950, compile included (interpolated along the one-program run)", *brax,
             "\n### Learning curves", common.table(

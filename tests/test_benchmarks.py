@@ -52,3 +52,23 @@ def test_learners_throughput_rows_count_every_seeds_steps(monkeypatch):
   for r in rows:
     assert r["env steps/s"] == pytest.approx(
         r["steps per seed"] * r["seeds"] / r["run s (median)"], rel=1e-6)
+
+
+def test_offpolicy_pendulum_rows_report_every_seed(monkeypatch):
+  import jaxrl
+  from benchmarks import learners
+  real = jaxrl.train
+  tiny = dict(total_steps=1_200, learning_starts=200, hidden=[8], num_evals=3,
+              eval_episodes=1, batch_size=16)
+  monkeypatch.setattr(learners.jaxrl, "train", lambda algo, env, **kw: real(
+      algo, env, **tiny, **kw))
+  rows = learners.offpolicy_pendulum(2)
+  assert [r["algo"] for r in rows] == ["sac", "td3"]
+  for r in rows:
+    assert r["seeds"] == 2 and r["total_steps"] == 1_200
+    assert len(r["final evaluate(10) per seed"]) == 2
+    assert len(r["first point >= -200 (steps)"]) == 2
+    ok = sum(f >= -200 for f in r["final evaluate(10) per seed"])
+    assert r["seeds >= -200 at the end"] == f"{ok}/2"
+  table = learners.offpolicy_table(rows)
+  assert "SAC and TD3 on gymnax/Pendulum-v1" in table and "| td3 | 2 |" in table

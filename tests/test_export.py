@@ -80,9 +80,14 @@ def box_obs(n, dim, scale=3.0):
 def test_fresh_process_gives_identical_actions(q_result, ppo_box_result, tmp_path):
   dqn = untrained("dqn", "gymnax/CartPole-v1", hidden=(16,))
   box = STATS.mean + np.sqrt(STATS.var) * box_obs(33, 3, 1.0)
+  # SAC keeps its observation statistics in the train state (obs_stats), not the env's
+  sac = untrained("sac", "gymnax/Pendulum-v1", hidden=(16,), normalize_obs=True,
+                  total_steps=1000, learning_starts=100)
+  sac.state = sac.state._replace(obs_stats=STATS)
   cases = {"q": (q_result, np.arange(16, dtype=np.int32), {}),
            "ppo_box": (ppo_box_result, box, {"seed_index": 1}),
-           "dqn": (dqn, box_obs(40, 4, 0.5), {})}
+           "dqn": (dqn, box_obs(40, 4, 0.5), {}),
+           "sac": (sac, box, {})}
   expected = {}
   for name, (result, obs, kw) in cases.items():
     result.export(str(tmp_path / f"{name}.jaxpolicy"), **kw)   # TrainResult.export
@@ -104,8 +109,9 @@ def test_fresh_process_gives_identical_actions(q_result, ppo_box_result, tmp_pat
   # The policies are not constant, the two
   # PPO seeds act differently (the file really holds seed 1) and the statistics
   # matter (without them the same weights act otherwise).
-  for name in ("q", "dqn"):
+  for name in ("q", "dqn", "sac"):
     assert len(set(np.ravel(expected[name]).tolist())) > 1, name
+  assert np.abs(expected["sac"]).max() <= 2.0     # Pendulum's torque bounds
   assert not np.array_equal(ppo_box_result.policy(box)[0], expected["ppo_box"])
   r = ppo_box_result
   plain = r.spec.make_policy(dataclasses.replace(r.config, normalize_obs=False), r.env,

@@ -223,3 +223,20 @@ def test_a_sweep_over_lr_and_tau_equals_the_separate_runs():
                                rtol=1e-5)
     np.testing.assert_allclose(res.metrics["critic_loss"][i, 0], t.metrics["critic_loss"],
                                rtol=1e-4)
+
+
+def test_the_sweeps_memory_estimate_counts_the_replay_buffer():
+  # What a sweep batches by (execute.build's memory_bytes) grows with the buffers of
+  # its runs: 4 runs x 20,000 more slots x 33 bytes (obs 3 + action 1 + reward 1 +
+  # next_obs 3 floats and a flag) per transition.
+  from jaxrl.sweeps import execute
+  env, params = envs.make("gymnax/Pendulum-v1")
+  mesh = execute.make_mesh(jax.devices()[:1])
+  hp = jaxrl.algorithms.as_leaves(sac.HParams())
+  sizes = {}
+  for buffer_size in (1_000, 21_000):
+    config = sac.Config(total_steps=40_000, buffer_size=buffer_size, hidden=(8,),
+                        num_evals=1, eval_episodes=1)
+    exe = execute.build(sac.make_program(config, env, params), hp, mesh, 4)
+    sizes[buffer_size] = exe.memory_bytes
+  assert sizes[21_000] - sizes[1_000] >= 4 * 20_000 * 33
