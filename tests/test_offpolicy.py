@@ -10,7 +10,7 @@ import pytest
 import envs
 import jaxrl
 from jaxrl.deep import networks as nets
-from jaxrl.deep import offpolicy, sac, td3
+from jaxrl.deep import offpolicy, replay, sac, td3
 
 SPEC = offpolicy.BoxSpec(2, np.array([-1.0, -2.0], np.float32), np.array([1.0, 2.0], np.float32))
 TINY = dict(total_steps=600, learning_starts=200, batch_size=32, hidden=[16],
@@ -160,8 +160,8 @@ def test_replay_holds_final_observations_at_time_limits():
   hp = jaxrl.algorithms.as_leaves(sac.HParams())
   state = program.init(jax.random.PRNGKey(0), hp)
   state, _ = jax.jit(program.chunk)(state, hp, jnp.int32(0))
-  data = state.buffer.data
-  assert int(state.buffer.size) == 420 and not np.asarray(data.terminated).any()
+  data = replay.data(state.buffer)
+  assert int(replay.size(state.buffer)) == 420 and not np.asarray(data.terminated).any()
   same = np.all(np.isclose(data.next_obs[:-1], data.obs[1:]), axis=1)
   assert not same[199] and not same[399] and same[:199].all() and same[200:399].all()
   # the stored actions are the policy's [-1, 1] ones
@@ -199,6 +199,26 @@ def test_td3_noise_and_sac_temperature_are_checked():
 def test_the_buffer_holds_no_more_than_the_run_steps():
   assert offpolicy.capacity(sac.Config(total_steps=20_000, num_envs=4)) == 20_000
   assert offpolicy.capacity(sac.Config(total_steps=10**8, buffer_size=1000)) == 1000
+  assert offpolicy.capacity(sac.Config(total_steps=100, batch_size=256, num_evals=1)) == 256
+
+
+def test_the_replay_buffer_is_circular_and_samples_only_filled_slots():
+  buf = replay.init({"x": jnp.float32(0), "i": jnp.int32(0)}, 5)
+  assert replay.capacity(buf) == 5 and int(replay.size(buf)) == 0
+  buf = replay.add(buf, {"x": jnp.arange(3.0), "i": jnp.arange(3)})
+  draws = lambda b, seed: np.asarray(jax.vmap(lambda k: replay.sample(b, k, 5)["i"])(
+      jax.random.split(jax.random.PRNGKey(seed), 64))).ravel()   # batch <= capacity
+  got = {"i": draws(buf, 0)}
+  assert int(replay.size(buf)) == 3 and set(np.asarray(got["i"]).tolist()) <= {0, 1, 2}
+  buf = replay.add(buf, {"x": jnp.arange(3.0, 7.0), "i": jnp.arange(3, 7)})
+  assert int(replay.size(buf)) == 5       # 7 written, the oldest two overwritten
+  np.testing.assert_array_equal(replay.data(buf)["i"], [5, 6, 2, 3, 4])
+  assert set(draws(buf, 1).tolist()) == {2, 3, 4, 5, 6}
+  # vmapped over runs: each run its own buffer
+  many = jax.vmap(lambda k: replay.add(replay.init({"v": jnp.float32(0)}, 4),
+                                       {"v": jax.random.normal(k, (2,))}))(
+      jax.random.split(jax.random.PRNGKey(2), 3))
+  assert replay.data(jax.tree.map(lambda x: x[1], many))["v"].shape == (4,)
 
 
 # ------------------------------------------------------------------ learning

@@ -124,9 +124,10 @@ def validate(config: Any, env, params, algo: str) -> BoxSpec:
 
 def capacity(config: Any) -> int:
   """Buffer slots: buffer_size, or fewer when the whole run steps fewer transitions
-  (a 20k-step run does not hold a million-slot buffer)."""
+  (a 20k-step run does not hold a million-slot buffer), never fewer than a batch."""
   iters = ceil_div(config.total_steps, config.num_envs * config.num_evals)
-  return int(min(config.buffer_size, iters * config.num_evals * config.num_envs))
+  steps = iters * config.num_evals * config.num_envs
+  return int(min(config.buffer_size, max(steps, config.batch_size)))
 
 
 def _normalized(config: Any, stats: envs.RunningStats, obs: chex.Array) -> chex.Array:

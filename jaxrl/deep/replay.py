@@ -1,46 +1,63 @@
-"""A circular replay buffer (the notes' experience set S_exp) held in the jitted state.
+"""The replay buffer (the notes' experience set S_exp) held in the jitted state:
+flashbax's item buffer, shared by DQN, SAC and TD3.
 
-Pure functions over a pytree, so it is vmapped over seeds and configs and
-sharded by `jaxrl.sweep` like any other part of a train state.
+A circular buffer of `capacity` transitions; `add` writes a batch of N over the
+oldest slots, `sample` draws uniformly, with replacement, from the filled ones.
+Its state is a pytree (flashbax's `TrajectoryBufferState`: the transitions with
+leaves [1, capacity, ...], the write index and a full flag), so it is vmapped
+over seeds and configs, sharded by `jaxrl.sweep` and checkpointed like any other
+part of a train state. flashbax was measured here against the hand-written
+buffer this module held before: the same speed for an add of 128 transitions and
+a sample of 256 (20.0 vs 21.5 us per step for one seed, 201.7 vs 198.4 us for 16
+vmapped seeds; 2026-12-13, flashbax 0.1.3).
 """
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+import functools
+from typing import Any
 
 import chex
+import flashbax as fbx
 import jax
 import jax.numpy as jnp
 
+Buffer = fbx.buffers.trajectory_buffer.TrajectoryBufferState
 
-class Buffer(NamedTuple):
-  """`capacity` transition slots; `data` leaves are [capacity, ...]."""
-  data: Any
-  size: chex.Array   # filled slots
-  ptr: chex.Array    # next slot to write
+
+@functools.lru_cache(maxsize=None)
+def _items(capacity: int, batch_size: int = 1):
+  return fbx.make_item_buffer(max_length=capacity, min_length=1,
+                              sample_batch_size=batch_size, add_batches=True)
 
 
 def init(example: Any, capacity: int) -> Buffer:
   """An empty buffer for transitions shaped like `example` (one transition)."""
-  data = jax.tree.map(lambda x: jnp.zeros((capacity,) + jnp.shape(x), jnp.asarray(x).dtype),
-                      example)
-  return Buffer(data, jnp.int32(0), jnp.int32(0))
+  example = jax.tree.map(jnp.asarray, example)
+  return _items(int(capacity)).init(example)
 
 
 def capacity(buf: Buffer) -> int:
-  return jax.tree.leaves(buf.data)[0].shape[0]
+  return jax.tree.leaves(buf.experience)[0].shape[1]
+
+
+def size(buf: Buffer) -> chex.Array:
+  """Filled slots."""
+  return jnp.where(buf.is_full, capacity(buf), buf.current_index).astype(jnp.int32)
+
+
+def data(buf: Buffer) -> Any:
+  """The stored transitions, leaves [capacity, ...] in slot order."""
+  return jax.tree.map(lambda x: x[0], buf.experience)
 
 
 def add(buf: Buffer, batch: Any) -> Buffer:
   """Writes a batch of transitions (leaves [N, ...]) over the oldest slots."""
-  cap = capacity(buf)
-  n = jax.tree.leaves(batch)[0].shape[0]
-  slots = (buf.ptr + jnp.arange(n)) % cap
-  data = jax.tree.map(lambda d, x: d.at[slots].set(x.astype(d.dtype)), buf.data, batch)
-  return Buffer(data, jnp.minimum(buf.size + n, cap), (buf.ptr + n) % cap)
+  like = data(buf)
+  batch = jax.tree.map(lambda d, x: jnp.asarray(x).astype(d.dtype), like, batch)
+  return _items(capacity(buf)).add(buf, batch)
 
 
 def sample(buf: Buffer, key: chex.PRNGKey, batch_size: int) -> Any:
   """`batch_size` transitions drawn uniformly, with replacement, from the filled slots."""
-  idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buf.size, 1))
-  return jax.tree.map(lambda d: d[idx], buf.data)
+  return _items(capacity(buf), int(batch_size)).sample(buf, key).experience
