@@ -98,11 +98,13 @@ def defaults(env_name: str) -> dict:
 # 2026-12-13, 5 seeds: every final evaluation -111..-162).
 _DEFAULTS = {"gymnax/Pendulum-v1": {"total_steps": 20_000, "lr": 1e-3,
                                     "learning_starts": 1_000, "hidden": (64, 64)}}
-# Brax: Brax's SAC notebook shape (obs normalisation, 256x256), on 128 envs with
-# one gradient step per 8 env steps... tuned in jaxrl's robots issue.
-_BRAX = {"total_steps": 1_000_000, "num_envs": 128, "normalize_obs": True,
-         "updates_per_step": 16, "batch_size": 512, "learning_starts": 8_192,
-         "lr": 1e-3, "reward_scale": 1.0}
+# Brax: one set for every `brax/*` env, tuned on inverted_pendulum (generalized;
+# benchmarks/tuning/sac_brax_pendulum.toml, 2 seeds): 16 envs per step, 8 gradient
+# steps per vectorised step (update-to-data 1/2), lr 1e-3, 64x64 networks: 1000 by
+# 20k-30k env steps (lr 3e-4: 50k; 2 steps per vectorised step: 80k-90k). Other
+# robots have no tuned set yet.
+_BRAX = {"total_steps": 100_000, "num_envs": 16, "updates_per_step": 8,
+         "batch_size": 256, "learning_starts": 5_000, "lr": 1e-3, "hidden": (64, 64)}
 
 
 def optimizer(hp: HParams) -> optax.GradientTransformation:
