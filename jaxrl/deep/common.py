@@ -56,6 +56,21 @@ def validate(config: Any, hp: Any, counts: Sequence[str], network: bool = True) 
                             high_open=high_open)
 
 
+def validate_replay(config: Any) -> None:
+  """A replay learner's (DQN, SAC, TD3) counts: warm-up, buffer against a minibatch
+  and one step of every env, one step of every env per learning-curve point."""
+  checks.int_at_least(config.learning_starts, "learning_starts", 0)
+  if config.batch_size > config.buffer_size:
+    raise ValueError(f"batch_size={config.batch_size} exceeds buffer_size="
+                     f"{config.buffer_size}: a minibatch must fit in the buffer")
+  if config.buffer_size < config.num_envs:
+    raise ValueError(f"buffer_size={config.buffer_size} must hold one step of "
+                     f"num_envs={config.num_envs} envs")
+  if config.total_steps < config.num_envs * config.num_evals:
+    raise ValueError(f"total_steps={config.total_steps} is less than num_envs * "
+                     f"num_evals = {config.num_envs * config.num_evals}")
+
+
 def validate_rollout_budget(config: Any) -> None:
   """total_steps must hold one rollout of num_envs x num_steps per curve point."""
   batch = config.num_envs * config.num_steps

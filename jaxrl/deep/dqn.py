@@ -102,17 +102,8 @@ def validate(config: Config, hp: HParams, env, params) -> None:
   common.validate(config, hp, ("total_steps", "num_envs", "buffer_size", "batch_size",
                                "train_every", "target_every", "num_evals",
                                "eval_episodes"))
-  checks.int_at_least(config.learning_starts, "learning_starts", 0)
+  common.validate_replay(config)
   checks.one_of(config.loss, "loss", LOSSES)
-  if config.batch_size > config.buffer_size:
-    raise ValueError(f"batch_size={config.batch_size} exceeds buffer_size="
-                     f"{config.buffer_size}")
-  if config.buffer_size < config.num_envs:
-    raise ValueError(f"buffer_size={config.buffer_size} must hold one step of "
-                     f"num_envs={config.num_envs} envs")
-  if config.total_steps < config.num_envs * config.num_evals:
-    raise ValueError(f"total_steps={config.total_steps} is less than num_envs * "
-                     f"num_evals = {config.num_envs * config.num_evals}")
   _epsilon(config, hp)
   space = env.action_space(params)
   if not isinstance(space, envs.Discrete):

@@ -33,8 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from envs import checks
-from jaxrl.deep import replay
+from jaxrl.deep import common, replay
 from jaxrl.deep import rollout as ro
 from jaxrl.deep.guard import guard_update
 from jaxrl.evaluation import evaluate_policy
@@ -73,11 +72,13 @@ class Agent(NamedTuple):
     sums the agent's losses) feeds the divergence guard; `stats` is a dict of
     scalars averaged over a chunk's steps.
   act(learner, x) -> the deterministic action [B, D]
+  info: the names of the `stats` that `update` returns
   """
   init: Callable
   explore: Callable
   update: Callable
   act: Callable
+  info: tuple
 
 
 class BoxSpec(NamedTuple):
@@ -106,16 +107,7 @@ def to_bounds(spec: BoxSpec, u: chex.Array) -> chex.Array:
 
 def validate(config: Any, env, params, algo: str) -> BoxSpec:
   """The checks SAC and TD3 share on top of `common.validate`."""
-  checks.int_at_least(config.learning_starts, "learning_starts", 0)
-  if config.batch_size > config.buffer_size:
-    raise ValueError(f"batch_size={config.batch_size} exceeds buffer_size="
-                     f"{config.buffer_size}: a minibatch must fit in the buffer")
-  if config.buffer_size < config.num_envs:
-    raise ValueError(f"buffer_size={config.buffer_size} must hold one step of "
-                     f"num_envs={config.num_envs} envs")
-  if config.total_steps < config.num_envs * config.num_evals:
-    raise ValueError(f"total_steps={config.total_steps} is less than num_envs * "
-                     f"num_evals = {config.num_envs * config.num_evals}")
+  common.validate_replay(config)
   if config.learning_starts >= config.total_steps:
     raise ValueError(f"learning_starts={config.learning_starts} is not below "
                      f"total_steps={config.total_steps}: the run would never learn")
@@ -134,10 +126,9 @@ def _normalized(config: Any, stats: envs.RunningStats, obs: chex.Array) -> chex.
   return envs.normalize(obs, stats) if config.normalize_obs else obs.astype(jnp.float32)
 
 
-def make_program(config: Any, env: envs.Environment, params: Any, spec: BoxSpec,
-                 agent: Agent, info_keys: tuple) -> Program:
-  """The off-policy learner as `Program(init, chunk, num_evals)`; `info_keys` are
-  the names of the `stats` that `agent.update` returns."""
+def _make_program(config: Any, env: envs.Environment, params: Any, spec: BoxSpec,
+                  agent: Agent) -> Program:
+  """The off-policy learner as `Program(init, chunk, num_evals)`."""
   venv = ro.training_env(env, config.num_envs, normalize_obs=False)
   n = config.num_envs
   iters = ceil_div(config.total_steps, n * config.num_evals)   # vectorised steps per chunk
@@ -174,7 +165,7 @@ def make_program(config: Any, env: envs.Environment, params: Any, spec: BoxSpec,
 
   def skip(state: TrainState, hp, key):
     del hp, key
-    zeros = {k: jnp.float32(0.0) for k in info_keys}
+    zeros = {k: jnp.float32(0.0) for k in agent.info}
     return state.learner, state.updates, state.diverged_at, zeros
 
   def step(state: TrainState, hp, i):
@@ -227,12 +218,20 @@ def make_evaluate(env, params, config, spec: BoxSpec, agent: Agent) -> Callable:
       env, params, config.eval_episodes, lambda o: act(config, spec, agent, state, o), key)
 
 
-def make_policy(config: Any, env, params, agent_for: Callable,
-                algo: str) -> Callable:
-  """policy(train_state, raw_obs) -> deterministic action (normalisation included)."""
-  spec = box_spec(env, params, algo)
-  agent = agent_for(config, spec)
-  return lambda state, obs: act(config, spec, agent, state, obs)
+def entry_points(algo: str, make_agent: Callable) -> tuple[Callable, Callable]:
+  """(make_program, make_policy) of the learner whose `Agent` `make_agent(config,
+  spec)` builds, as `jaxrl.algorithms.from_module` reads them."""
+  def make_program(config: Any, env, params) -> Program:
+    """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
+    spec = box_spec(env, params, algo)
+    return _make_program(config, env, params, spec, make_agent(config, spec))
+
+  def make_policy(config: Any, env, params) -> Callable:
+    """policy(train_state, raw_obs) -> deterministic action (normalisation included)."""
+    spec = box_spec(env, params, algo)
+    agent = make_agent(config, spec)
+    return lambda state, obs: act(config, spec, agent, state, obs)
+  return make_program, make_policy
 
 
 def polyak(target: Any, online: Any, tau: chex.Array) -> Any:

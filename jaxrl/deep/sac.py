@@ -35,7 +35,6 @@ from flax import struct
 from envs import checks
 from jaxrl.deep import common, offpolicy
 from jaxrl.deep import networks as nets
-from jaxrl.program import Program
 
 
 @dataclasses.dataclass(frozen=True)
@@ -209,14 +208,7 @@ def make_agent(config: Config, spec: offpolicy.BoxSpec) -> offpolicy.Agent:
   def act(learner, x):
     return jnp.tanh(actor.apply(learner.actor, x)[0])
 
-  return offpolicy.Agent(init, explore, learn, act)
+  return offpolicy.Agent(init, explore, learn, act, INFO)
 
 
-def make_program(config: Config, env, params) -> Program:
-  """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
-  spec = offpolicy.box_spec(env, params, "sac")
-  return offpolicy.make_program(config, env, params, spec, make_agent(config, spec), INFO)
-
-
-def make_policy(config: Config, env, params):
-  return offpolicy.make_policy(config, env, params, make_agent, "sac")
+make_program, make_policy = offpolicy.entry_points("sac", make_agent)

@@ -28,7 +28,6 @@ from flax import struct
 from envs import checks
 from jaxrl.deep import common, offpolicy
 from jaxrl.deep import networks as nets
-from jaxrl.program import Program
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,14 +169,7 @@ def make_agent(config: Config, spec: offpolicy.BoxSpec) -> offpolicy.Agent:
   def act(learner, x):
     return actor.apply(learner.actor, x)
 
-  return offpolicy.Agent(init, explore, learn, act)
+  return offpolicy.Agent(init, explore, learn, act, INFO)
 
 
-def make_program(config: Config, env, params) -> Program:
-  """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
-  spec = offpolicy.box_spec(env, params, "td3")
-  return offpolicy.make_program(config, env, params, spec, make_agent(config, spec), INFO)
-
-
-def make_policy(config: Config, env, params):
-  return offpolicy.make_policy(config, env, params, make_agent, "td3")
+make_program, make_policy = offpolicy.entry_points("td3", make_agent)
