@@ -17,8 +17,8 @@ minibatch:
 train_every steps, replay, observation normalisation, divergence guard) is
 `jaxrl.deep.offpolicy`.
 
-Read top to bottom: `sample_action` -> `losses` -> `update` -> `make_agent` ->
-`make_program`.
+Read top to bottom: `sample_action` -> `critic_target` -> `update` -> `make_agent`
+(its `Agent` runs in `offpolicy.entry_points`' program).
 """
 
 from __future__ import annotations
