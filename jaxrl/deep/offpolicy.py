@@ -31,6 +31,7 @@ import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 
 import envs
 from jaxrl.deep import common, replay
@@ -232,6 +233,38 @@ def entry_points(algo: str, make_agent: Callable) -> tuple[Callable, Callable]:
     agent = make_agent(config, spec)
     return lambda state, obs: act(config, spec, agent, state, obs)
   return make_program, make_policy
+
+
+def optimizer(hp: Any):
+  """Adam at hp.lr: every network (and SAC's temperature) of SAC and TD3."""
+  return optax.adam(hp.lr)
+
+
+def adam_step(hp: Any, grads: Any, opt_state: Any, params: Any) -> tuple[Any, Any]:
+  """(params, opt_state) after one `optimizer(hp)` step along `grads`."""
+  upd, opt_state = optimizer(hp).update(grads, opt_state, params)
+  return optax.apply_updates(params, upd), opt_state
+
+
+def td_target(batch: Transition, bootstrap: chex.Array, hp: Any) -> chex.Array:
+  """y = reward_scale r + gamma [not terminated] bootstrap (a time-limit cut bootstraps)."""
+  return hp.reward_scale * batch.reward + hp.gamma * jnp.where(batch.terminated, 0.0,
+                                                               bootstrap)
+
+
+def critic_step(critic: Any, hp: Any, params: Any, opt_state: Any, batch: Transition,
+                y: chex.Array):
+  """One step of the twin critics on 1/2 sum_i (Q_i(x, u) - y)^2:
+  (params, opt_state, loss, Q [B, 2])."""
+  y = jax.lax.stop_gradient(y)
+
+  def loss(cp):
+    q = critic.apply(cp, batch.obs, batch.action)
+    return 0.5 * jnp.mean(jnp.sum((q - y[:, None]) ** 2, axis=-1)), q
+
+  (value, q), grads = jax.value_and_grad(loss, has_aux=True)(params)
+  params, opt_state = adam_step(hp, grads, opt_state, params)
+  return params, opt_state, value, q
 
 
 def polyak(target: Any, online: Any, tau: chex.Array) -> Any:

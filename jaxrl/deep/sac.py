@@ -29,7 +29,6 @@ from typing import Any, NamedTuple
 import chex
 import jax
 import jax.numpy as jnp
-import optax
 from flax import struct
 
 from envs import checks
@@ -106,10 +105,6 @@ _BRAX = {"total_steps": 100_000, "num_envs": 16, "updates_per_step": 8,
          "batch_size": 256, "learning_starts": 5_000, "lr": 1e-3, "hidden": (64, 64)}
 
 
-def optimizer(hp: HParams) -> optax.GradientTransformation:
-  return optax.adam(hp.lr)
-
-
 def validate(config: Config, hp: HParams, env, params) -> None:
   common.validate(config, hp, ("total_steps", "num_envs", "buffer_size", "batch_size",
                                "train_every", "updates_per_step", "num_evals",
@@ -137,9 +132,7 @@ def critic_target(critic: nets.TwinQ, actor: nets.SquashedGaussianActor,
   """y = s r + gamma [not terminated] (min_i Q_targ,i(x', u') - alpha log pi(u'|x'))."""
   u2, logp2 = sample_action(actor, learner.actor, batch.next_obs, key)
   q2 = jnp.min(critic.apply(learner.target_critic, batch.next_obs, u2), axis=-1)
-  soft = q2 - jnp.exp(learner.log_alpha) * logp2
-  return hp.reward_scale * batch.reward + hp.gamma * jnp.where(batch.terminated, 0.0,
-                                                               soft)
+  return offpolicy.td_target(batch, q2 - jnp.exp(learner.log_alpha) * logp2, hp)
 
 
 def update(critic: nets.TwinQ, actor: nets.SquashedGaussianActor, config: Config,
@@ -147,16 +140,9 @@ def update(critic: nets.TwinQ, actor: nets.SquashedGaussianActor, config: Config
            key: chex.PRNGKey, hp: HParams):
   """One gradient step of critic, actor and temperature, then the Polyak target."""
   k_target, k_actor = jax.random.split(key)
-  opt = optimizer(hp)
-  y = jax.lax.stop_gradient(critic_target(critic, actor, learner, batch, k_target, hp))
-
-  def critic_loss(cp):
-    q = critic.apply(cp, batch.obs, batch.action)
-    return 0.5 * jnp.mean(jnp.sum((q - y[:, None]) ** 2, axis=-1)), q
-
-  (c_loss, q), grads = jax.value_and_grad(critic_loss, has_aux=True)(learner.critic)
-  upd, critic_opt = opt.update(grads, learner.critic_opt, learner.critic)
-  critic_p = optax.apply_updates(learner.critic, upd)
+  y = critic_target(critic, actor, learner, batch, k_target, hp)
+  critic_p, critic_opt, c_loss, q = offpolicy.critic_step(
+      critic, hp, learner.critic, learner.critic_opt, batch, y)
   alpha = jnp.exp(learner.log_alpha)
 
   def actor_loss(ap):
@@ -165,14 +151,13 @@ def update(critic: nets.TwinQ, actor: nets.SquashedGaussianActor, config: Config
     return jnp.mean(alpha * logp - q_pi), logp
 
   (a_loss, logp), grads = jax.value_and_grad(actor_loss, has_aux=True)(learner.actor)
-  upd, actor_opt = opt.update(grads, learner.actor_opt, learner.actor)
-  actor_p = optax.apply_updates(learner.actor, upd)
+  actor_p, actor_opt = offpolicy.adam_step(hp, grads, learner.actor_opt, learner.actor)
   log_alpha, alpha_opt = learner.log_alpha, learner.alpha_opt
   gap = jax.lax.stop_gradient(jnp.mean(logp) + target_entropy)
   al_loss = -learner.log_alpha * gap
-  if config.autotune:
-    upd, alpha_opt = opt.update(-gap, learner.alpha_opt, learner.log_alpha)  # d al_loss
-    log_alpha = optax.apply_updates(learner.log_alpha, upd)
+  if config.autotune:   # d al_loss / d log_alpha = -gap
+    log_alpha, alpha_opt = offpolicy.adam_step(hp, -gap, learner.alpha_opt,
+                                               learner.log_alpha)
   new = Learner(actor_p, critic_p, offpolicy.polyak(learner.target_critic, critic_p, hp.tau),
                 log_alpha, actor_opt, critic_opt, alpha_opt)
   loss = c_loss + a_loss + al_loss
@@ -194,7 +179,7 @@ def make_agent(config: Config, spec: offpolicy.BoxSpec) -> offpolicy.Agent:
     a = actor.init(k_actor, x)
     c = critic.init(k_critic, x, jnp.zeros(x.shape[:-1] + (action_dim,), jnp.float32))
     log_alpha = jnp.log(jnp.asarray(hp.init_alpha, jnp.float32))
-    opt = optimizer(hp)
+    opt = offpolicy.optimizer(hp)
     return Learner(a, c, c, log_alpha, opt.init(a), opt.init(c), opt.init(log_alpha))
 
   def explore(learner, x, key, hp):

@@ -22,7 +22,6 @@ from typing import Any, NamedTuple
 import chex
 import jax
 import jax.numpy as jnp
-import optax
 from flax import struct
 
 from envs import checks
@@ -106,31 +105,23 @@ def critic_target(critic: nets.TwinQ, actor: nets.DeterministicActor, learner: L
                  hp.noise_clip)
   u2 = jnp.clip(mu + eps, -1.0, 1.0)
   q2 = jnp.min(critic.apply(learner.target_critic, batch.next_obs, u2), axis=-1)
-  return hp.reward_scale * batch.reward + hp.gamma * jnp.where(batch.terminated, 0.0, q2)
+  return offpolicy.td_target(batch, q2, hp)
 
 
 def update(critic: nets.TwinQ, actor: nets.DeterministicActor, config: Config,
            learner: Learner, batch: offpolicy.Transition, key: chex.PRNGKey,
            hp: HParams):
   """One critic step; every policy_delay-th, an actor step and the Polyak targets."""
-  opt = optax.adam(hp.lr)
-  y = jax.lax.stop_gradient(critic_target(critic, actor, learner, batch, key, hp))
-
-  def critic_loss(cp):
-    q = critic.apply(cp, batch.obs, batch.action)
-    return 0.5 * jnp.mean(jnp.sum((q - y[:, None]) ** 2, axis=-1)), q
-
-  (c_loss, q), grads = jax.value_and_grad(critic_loss, has_aux=True)(learner.critic)
-  upd, critic_opt = opt.update(grads, learner.critic_opt, learner.critic)
-  critic_p = optax.apply_updates(learner.critic, upd)
+  y = critic_target(critic, actor, learner, batch, key, hp)
+  critic_p, critic_opt, c_loss, q = offpolicy.critic_step(
+      critic, hp, learner.critic, learner.critic_opt, batch, y)
 
   def actor_loss(ap):
     return -jnp.mean(critic.apply(critic_p, batch.obs, actor.apply(ap, batch.obs))[..., 0])
 
   def delayed(_):
     a_loss, grads = jax.value_and_grad(actor_loss)(learner.actor)
-    upd, actor_opt = opt.update(grads, learner.actor_opt, learner.actor)
-    actor_p = optax.apply_updates(learner.actor, upd)
+    actor_p, actor_opt = offpolicy.adam_step(hp, grads, learner.actor_opt, learner.actor)
     return (actor_p, actor_opt, offpolicy.polyak(learner.target_actor, actor_p, hp.tau),
             offpolicy.polyak(learner.target_critic, critic_p, hp.tau), a_loss)
 
@@ -155,7 +146,7 @@ def make_agent(config: Config, spec: offpolicy.BoxSpec) -> offpolicy.Agent:
     k_actor, k_critic = jax.random.split(key)
     a = actor.init(k_actor, x)
     c = critic.init(k_critic, x, jnp.zeros(x.shape[:-1] + (action_dim,), jnp.float32))
-    opt = optax.adam(hp.lr)
+    opt = offpolicy.optimizer(hp)
     return Learner(a, c, a, c, opt.init(a), opt.init(c), jnp.int32(0))
 
   def explore(learner, x, key, hp):
