@@ -1,8 +1,9 @@
-"""Robots suite (issue 11): jaxrl's PPO against Brax's own PPO on a ladder of robots.
+"""Robots suite (issues 11, 16): jaxrl's PPO and SAC against Brax's own trainers on a ladder of robots.
 
     python -m benchmarks.robots --quick [--out DIR]      # inverted_pendulum, capped
     python -m benchmarks.robots --only-rung hopper --out DIR   # one rung alone
     python -m benchmarks.robots [--rungs a,b] [--seeds N] --out DIR   # full ladder
+    python -m benchmarks.robots --algo sac --only-rung hopper --out DIR   # SAC rung
     JAXRL_ROBOTS_RUNGS=hopper python -m benchmarks --only robots --out DIR
 
 Each rung is a Brax env on one backend with a return threshold (RUNGS). Both
@@ -19,6 +20,10 @@ first evaluation >= threshold, the ratio jaxrl / Brax, final returns, steps/s,
 robots_<env>.png (return against wall seconds) and robots_<env>.json, rewritten
 after every run so a ladder split across sessions keeps what finished;
 robots.json gathers every rung file of the same mode found in --out.
+--algo sac races jaxrl's SAC (`jaxrl.deep.sac.defaults`) against
+`brax.training.agents.sac.train` on SAC_RUNGS with BRAX_SAC; its files are
+robots_sac_<env>.json and it also reports gradient steps per second and each
+trainer's update-to-data ratio (gradient steps per env step).
 Rungs whose published Brax budget takes hours here (RUNGS: cap_s, brax_seeds,
 brax_evals) stop each run at its first curve point past a wall cap and run Brax on
 fewer seeds than jaxrl. --quick: inverted_pendulum only, one seed, each trainer
@@ -146,13 +151,45 @@ BRAX_PPO = {
         num_minibatches=32, num_updates_per_batch=4, discounting=0.97,
         learning_rate=3e-4, entropy_cost=1e-2, num_envs=4096, batch_size=2048)),
 }
-JAXRL_SOURCE = "jaxrl.deep.ppo.defaults('brax/<env>') (documented defaults, unchanged)"
+
+# SAC rungs (issue 16). Brax's published SAC sets are the notebook's two, hopper and
+# walker2d (its PPO rungs' sets are PPO ones). Their update-to-data ratios (hopper:
+# 64 gradient steps of batch 512 per 128-env step) make one curve point of the
+# published num_evals=20 take ~170k gradient steps, tens of minutes here, so Brax
+# evaluates more often (same training) and each run stops at a wall cap.
+SAC_RUNGS = {
+    "hopper": Rung("positional", 1000.0, cap_s=900.0, brax_seeds=1, brax_evals=400),
+    "halfcheetah": Rung("spring", 2000.0, cap_s=900.0, brax_seeds=1, brax_evals=400),
+}
+_BRAX_SAC_HOPPER = dict(
+    num_timesteps=6_553_600, num_evals=20, reward_scaling=30, episode_length=1000,
+    normalize_observations=True, action_repeat=1, discounting=0.997,
+    learning_rate=6e-4, num_envs=128, batch_size=512, grad_updates_per_step=64,
+    max_devices_per_host=1, max_replay_size=1048576, min_replay_size=8192)
+BRAX_SAC = {
+    "hopper": (NOTEBOOK + ", notebook seed=1", _BRAX_SAC_HOPPER),
+    # Brax publishes no SAC set for halfcheetah: the notebook's walker2d set, the
+    # other 2-D walker and the cheaper one per env step (32 gradient steps of batch
+    # 128 per 128-env step against hopper's 64 of 512).
+    "halfcheetah": (NOTEBOOK + "'s walker2d SAC set (Brax publishes none for "
+                    "halfcheetah), notebook seed=1", dict(
+                        _BRAX_SAC_HOPPER, num_timesteps=7_864_320, reward_scaling=5,
+                        batch_size=128, grad_updates_per_step=32)),
+}
+# Per algorithm: (rungs, Brax's published sets, Brax's trainer module, file tag).
+ALGOS = {"ppo": (RUNGS, BRAX_PPO, "brax.training.agents.ppo.train", ""),
+         "sac": (SAC_RUNGS, BRAX_SAC, "brax.training.agents.sac.train", "_sac")}
+JAXRL_SOURCE = "jaxrl.deep.{algo}.defaults('brax/<env>') (documented defaults, unchanged)"
 
 QUICK_CAP_S = 180.0
 # --smoke: a few updates each, to check JSON, report and plot come out.
 SMOKE_JAXRL = {"total_steps": 8192, "num_evals": 2}
+SMOKE_JAXRL_SAC = {"total_steps": 4096, "num_evals": 2, "learning_starts": 1024}
 SMOKE_BRAX = {"num_timesteps": 10_240, "num_evals": 3, "num_envs": 64, "batch_size": 32,
               "num_minibatches": 4, "num_eval_envs": 8}
+SMOKE_SAC = {"num_timesteps": 4_096, "num_evals": 3, "num_envs": 16, "batch_size": 32,
+             "grad_updates_per_step": 2, "min_replay_size": 256, "num_eval_envs": 8,
+             "max_replay_size": 8192}
 RUNGS_ENV = "JAXRL_ROBOTS_RUNGS"
 
 
@@ -173,9 +210,9 @@ def _add(curve: dict, step, ret, t0: float) -> float:
 
 
 # ------------------------------------------------------------------ the two trainers
-def _jaxrl_program(env: str, backend: str, settings: dict):
+def _jaxrl_program(env: str, backend: str, settings: dict, algo: str = "ppo"):
   """(Program, hparams leaves, settings used) as `jaxrl.train` builds them."""
-  spec = algorithms.ALGORITHMS["ppo"]
+  spec = algorithms.ALGORITHMS[algo]
   name = f"brax/{env}"
   env_kwargs = algorithms.env_arguments(spec, name, {"backend": backend})
   _, e, params = algorithms.resolve_env(name, env_kwargs)
@@ -187,13 +224,15 @@ def _jaxrl_program(env: str, backend: str, settings: dict):
 
 
 def jaxrl_run(env: str, backend: str, seed: int, settings: dict,
-              cap_s: Optional[float] = None) -> dict:
-  """One jaxrl PPO run, chunk by chunk: its curve with the wall time at each point.
+              cap_s: Optional[float] = None, algo: str = "ppo") -> dict:
+  """One jaxrl run of `algo`, chunk by chunk: its curve with the wall time at each
+  point.
 
   The key is jaxrl.train's (PRNGKey(seed)); init and chunk are jitted once each and
-  compiled before the first chunk (compile_s)."""
+  compiled before the first chunk (compile_s). Off-policy learners also give their
+  gradient steps (`updates`): grad_steps_per_s is those over the chunks' run time."""
   t0 = time.perf_counter()
-  program, hp, used = _jaxrl_program(env, backend, settings)
+  program, hp, used = _jaxrl_program(env, backend, settings, algo)
   key = jax.random.PRNGKey(seed)
   t_compile = time.perf_counter()
   init, _ = common.compile_timed(jax.jit(program.init), key, hp)
@@ -211,24 +250,31 @@ def jaxrl_run(env: str, backend: str, seed: int, settings: dict,
         c < program.num_evals - 1):
       stopped = f"capped at {cap_s:.0f} s"
       break
+  grads = int(m["updates"]) if "updates" in m else None
   return {"trainer": "jaxrl", "seed": seed, "curve": curve, "compile_s": compile_s,
           "run_s": run_s, "steps_per_s": curve["step"][-1] / run_s,
+          "grad_steps": grads, "grad_steps_per_s": grads / run_s if grads else None,
           "total_s": time.perf_counter() - t0, "stopped": stopped,
           "diverged_at": diverged if diverged >= 0 else None, "settings": used}
 
 
 def brax_run(env: str, backend: str, seed: int, hyper: dict,
-             cap_s: Optional[float] = None) -> dict:
-  """One run of Brax's own PPO trainer, the wall time taken at each progress_fn call.
+             cap_s: Optional[float] = None, algo: str = "ppo") -> dict:
+  """One run of Brax's own trainer for `algo`, the wall time taken at each
+  progress_fn call.
 
   steps_per_s is env steps over wall seconds from the second trained curve point to
   the last, evaluation included: on jax 0.9.2 Brax compiles its training epoch (and
   eval unroll) twice, at the first and at the second epoch (the replicated state's
   sharding changes after the first pmap call), so the first two trained points hold
-  compiles. brax_sps is Brax's own training/sps of the last epoch (no evaluation)."""
+  compiles. brax_sps is Brax's own training/sps of the last epoch (no evaluation).
+  SAC: its env steps include the min_replay_size prefill; grad_steps_per_s is
+  steps_per_s x grad_updates_per_step / (num_envs x action_repeat), the rate of its
+  training epochs past the prefill."""
   # pylint: disable=import-outside-toplevel
+  import importlib
   from brax import envs as brax_envs
-  from brax.training.agents.ppo import train as brax_ppo
+  trainer = importlib.import_module(ALGOS[algo][2])
   t0 = time.perf_counter()
   curve, sps = _curve(), []
 
@@ -244,18 +290,35 @@ def brax_run(env: str, backend: str, seed: int, hyper: dict,
     warnings.simplefilter("always")
     environment = brax_envs.get_environment(env, backend=backend)
     try:
-      brax_ppo.train(environment=environment, progress_fn=progress, seed=seed, **hyper)
+      trainer.train(environment=environment, progress_fn=progress, seed=seed, **hyper)
     except _Capped:
       stopped = f"capped at {cap_s:.0f} s"
   s, t = curve["step"], curve["seconds"]
   i = 2 if len(s) > 3 else 1  # s[0] is the untrained step-0 evaluation
   steady = (s[-1] - s[i]) / (t[-1] - t[i]) if len(s) > i + 1 else None
+  utd = brax_update_to_data(hyper)
   return {"trainer": "brax", "seed": seed, "curve": curve, "steps_per_s": steady,
+          "grad_steps_per_s": steady * utd if steady and utd else None,
           "brax_sps": sps[-1] if sps else None, "first_trained_point_s":
           t[1] if len(t) > 1 else None, "total_s": time.perf_counter() - t0,
           "stopped": stopped, "settings": hyper,
           "warnings": sorted({f"{w.category.__name__}: {str(w.message)[:200]}"
                               for w in caught})}
+
+
+def brax_update_to_data(hyper: dict) -> Optional[float]:
+  """Brax SAC's gradient steps per env step past its prefill (None for PPO)."""
+  if "grad_updates_per_step" not in hyper:
+    return None
+  return hyper["grad_updates_per_step"] / (hyper["num_envs"] * hyper.get(
+      "action_repeat", 1))
+
+
+def jaxrl_update_to_data(settings: dict) -> Optional[float]:
+  """jaxrl's off-policy gradient steps per env step past its warm-up (None for PPO)."""
+  if "updates_per_step" not in settings:
+    return None
+  return settings["updates_per_step"] / (settings["num_envs"] * settings["train_every"])
 
 
 # ------------------------------------------------------------------ one rung
@@ -273,6 +336,7 @@ def summarize(runs: list[dict], threshold: float) -> dict:
   secs = [t if t is not None else np.inf for _, t in hits]
   med = float(np.median(secs)) if runs else np.inf
   sps = [r["steps_per_s"] for r in runs if r["steps_per_s"]]
+  gps = [r["grad_steps_per_s"] for r in runs if r.get("grad_steps_per_s")]
   return {"runs": len(runs), "reached": sum(t is not None for _, t in hits),
           "seconds_to_threshold": med if np.isfinite(med) else None,
           "steps_to_threshold": [s for s, _ in hits],
@@ -280,7 +344,8 @@ def summarize(runs: list[dict], threshold: float) -> dict:
                           if runs else None,
           "final_step": int(np.median([r["curve"]["step"][-1] for r in runs]))
                         if runs else None,
-          "steps_per_s": float(np.median(sps)) if sps else None}
+          "steps_per_s": float(np.median(sps)) if sps else None,
+          "grad_steps_per_s": float(np.median(gps)) if gps else None}
 
 
 def rung_path(out: str, env: str, tag: str, ext: str = "json") -> str:
@@ -288,15 +353,15 @@ def rung_path(out: str, env: str, tag: str, ext: str = "json") -> str:
 
 
 def _rung_record(env: str, rung: Rung, runs: dict, brax_source: str, complete: bool,
-                 cap_s) -> dict:
+                 cap_s, algo: str = "ppo") -> dict:
   s = {k: summarize(v, rung.threshold) for k, v in runs.items()}
   a = s["jaxrl"]["seconds_to_threshold"]
   braxes = [s[k]["seconds_to_threshold"] for k in ("brax", "brax_alt") if k in s]
   b, fastest = braxes[0], min((t for t in braxes if t), default=None)
-  return {"env": env, "backend": rung.backend, "threshold": rung.threshold,
-          "complete": complete, "cap_s": cap_s, "brax_source": brax_source,
+  return {"env": env, "algo": algo, "backend": rung.backend,
+          "threshold": rung.threshold, "complete": complete, "cap_s": cap_s, "brax_source": brax_source,
           "brax_alt": rung.brax_alt[0] if rung.brax_alt else None,
-          "jaxrl_source": JAXRL_SOURCE, "summary": s,
+          "jaxrl_source": JAXRL_SOURCE.format(algo=algo), "summary": s,
           "ratio_jaxrl_over_brax": a / b if a is not None and b else None,
           "ratio_jaxrl_over_fastest_brax":
               a / fastest if a is not None and fastest else None,
@@ -304,11 +369,11 @@ def _rung_record(env: str, rung: Rung, runs: dict, brax_source: str, complete: b
 
 
 def run_rung(env: str, rung: Rung, out: str, tag: str, cap_s=None,
-             jaxrl_settings=None, brax_overrides=None) -> dict:
-  """Both trainers on one rung, seed by seed (order alternating; past
+             jaxrl_settings=None, brax_overrides=None, algo: str = "ppo") -> dict:
+  """Both trainers of `algo` on one rung, seed by seed (order alternating; past
   `rung.brax_seeds`, jaxrl alone), the rung's JSON rewritten after every run and its
   plot drawn at the end. `cap_s` (--quick) replaces the rung's own cap."""
-  source, hyper = BRAX_PPO[env]
+  source, hyper = ALGOS[algo][1][env]
   if rung.brax_evals and not brax_overrides:
     hyper = {**hyper, "num_evals": rung.brax_evals}
     source += f"; num_evals={rung.brax_evals} (more curve points, same training)"
@@ -325,20 +390,21 @@ def run_rung(env: str, rung: Rung, out: str, tag: str, cap_s=None,
       order = ("jaxrl",)
     for who in order:
       if who == "jaxrl":
-        r = jaxrl_run(env, rung.backend, seed, jaxrl_settings or {}, cap_s)
+        r = jaxrl_run(env, rung.backend, seed, jaxrl_settings or {}, cap_s, algo=algo)
       elif who == "brax":
-        r = brax_run(env, rung.backend, seed, hyper, cap_s)
+        r = brax_run(env, rung.backend, seed, hyper, cap_s, algo=algo)
       else:
         r = brax_run(env, rung.backend, seed,
-                     {**hyper, **rung.brax_alt[1], **(brax_overrides or {})}, cap_s)
+                     {**hyper, **rung.brax_alt[1], **(brax_overrides or {})}, cap_s,
+                     algo=algo)
       runs[who].append(r)
       hit = time_to(r["curve"], rung.threshold)[1]
       print(f"  {env} {who} seed {seed}: final {r['curve']['eval_return'][-1]:.1f} at "
             f"{r['curve']['step'][-1]:,} steps, {r['total_s']:.0f} s; to "
             f"{rung.threshold:g}: {'-' if hit is None else f'{hit:.0f} s'}", flush=True)
       common.write_json(rung_path(out, env, tag),
-                        _rung_record(env, rung, runs, source, False, cap_s))
-  rec = _rung_record(env, rung, runs, source, True, cap_s)
+                        _rung_record(env, rung, runs, source, False, cap_s, algo))
+  rec = _rung_record(env, rung, runs, source, True, cap_s, algo)
   rec["plot"] = plot_rung(rec, rung_path(out, env, tag, "png"))
   common.write_json(rung_path(out, env, tag), rec)
   return rec
@@ -347,10 +413,11 @@ def run_rung(env: str, rung: Rung, out: str, tag: str, cap_s=None,
 def plot_rung(rec: dict, path: str) -> str:
   """Evaluation return against wall seconds (compile included), both trainers."""
   fig, ax = common.pyplot().subplots(figsize=(6, 3.8))
+  name = rec.get("algo", "ppo").upper()
   for who, color in (("jaxrl", "tab:blue"), ("brax", "tab:orange"),
                      ("brax_alt", "tab:green")):
-    label = (f"brax PPO, {rec.get('brax_alt')}" if who == "brax_alt" else
-             f"{who} PPO")
+    label = (f"brax {name}, {rec.get('brax_alt')}" if who == "brax_alt" else
+             f"{who} {name}")
     for i, r in enumerate(rec["runs"].get(who, [])):
       c = r["curve"]
       ax.plot(c["seconds"], c["eval_return"], "o-", ms=3, color=color, alpha=0.8,
@@ -366,40 +433,44 @@ def plot_rung(rec: dict, path: str) -> str:
 
 
 # ------------------------------------------------------------------ the suite
-def chosen_rungs(names: Optional[list], one: bool) -> list[str]:
+def chosen_rungs(names: Optional[list], one: bool, algo: str = "ppo") -> list[str]:
   """The rungs to run: `names`, else $JAXRL_ROBOTS_RUNGS, else all (quick: one)."""
+  checks.one_of(algo, "robots algo", ALGOS)
+  rungs = ALGOS[algo][0]
   if names is None and os.environ.get(RUNGS_ENV):
     names = [n.strip() for n in os.environ[RUNGS_ENV].split(",") if n.strip()]
   if names is None:
-    return ["inverted_pendulum"] if one else list(RUNGS)
+    return [next(iter(rungs))] if one else list(rungs)
   for n in names:
-    checks.one_of(n, "robots rung", RUNGS)
-    checks.one_of(RUNGS[n].backend, f"backend of brax/{n}", registry.brax_backends(n))
+    checks.one_of(n, f"robots rung of {algo}", rungs)
+    checks.one_of(rungs[n].backend, f"backend of brax/{n}", registry.brax_backends(n))
   return names
 
 
-def _tag(quick: bool, smoke: bool) -> str:
-  return "_smoke" if smoke else "_quick" if quick else ""
+def _tag(quick: bool, smoke: bool, algo: str = "ppo") -> str:
+  return ALGOS[algo][3] + ("_smoke" if smoke else "_quick" if quick else "")
 
 
 def run(quick: bool = False, out: str = ".", rungs: Optional[list] = None,
-        seeds: Optional[int] = None, smoke: bool = False) -> dict:
+        seeds: Optional[int] = None, smoke: bool = False, algo: str = "ppo") -> dict:
   """Runs the chosen rungs; returns every rung of this mode found in `out`."""
   jax.config.update("jax_compilation_cache_dir", None)  # compile time is measured
-  names = chosen_rungs(rungs, quick or smoke)
+  names = chosen_rungs(rungs, quick or smoke, algo)
   seeds = seeds or (1 if quick or smoke else None)
-  tag, cap_s = _tag(quick, smoke), QUICK_CAP_S if quick and not smoke else None
+  tag, cap_s = _tag(quick, smoke, algo), QUICK_CAP_S if quick and not smoke else None
+  table = ALGOS[algo][0]
   for env in names:
-    rung = RUNGS[env]._replace(seeds=seeds or RUNGS[env].seeds)
-    run_rung(env, rung, out, tag, cap_s, SMOKE_JAXRL if smoke else None,
-             SMOKE_BRAX if smoke else None)
-  return {"smoke": smoke, "ran": names, "rungs": gather(out, tag)}
+    rung = table[env]._replace(seeds=seeds or table[env].seeds)
+    run_rung(env, rung, out, tag, cap_s,
+             (SMOKE_JAXRL_SAC if algo == "sac" else SMOKE_JAXRL) if smoke else None,
+             (SMOKE_SAC if algo == "sac" else SMOKE_BRAX) if smoke else None, algo)
+  return {"smoke": smoke, "algo": algo, "ran": names, "rungs": gather(out, tag, algo)}
 
 
-def gather(out: str, tag: str) -> dict:
+def gather(out: str, tag: str, algo: str = "ppo") -> dict:
   """Every rung JSON of this mode in `out` (the ladder may be run rung by rung)."""
   found = {}
-  for env in RUNGS:
+  for env in ALGOS[algo][0]:
     path = rung_path(out, env, tag)
     if os.path.exists(path):
       with open(path) as f:
@@ -426,11 +497,24 @@ def _rung_row(rec: dict) -> dict:
           "jaxrl final": a["final_return"], "Brax final": b["final_return"],
           "jaxrl steps": a["final_step"], "Brax steps": b["final_step"],
           "jaxrl steps/s": a["steps_per_s"], "Brax steps/s": b["steps_per_s"],
+          **(_grad_columns(rec) if rec.get("algo", "ppo") != "ppo" else {}),
           "run": "complete" if rec["complete"] else "PARTIAL",
           "stopped early": ", ".join(sorted({f"{who} {r['stopped']}" for who, rs in
                                              rec["runs"].items() for r in rs
                                              if r["stopped"]})) or "-",
           "date": rec["date"]}
+
+
+def _grad_columns(rec: dict) -> dict:
+  """Off-policy rows: gradient steps per second and per env step, both trainers."""
+  a, b = rec["summary"]["jaxrl"], rec["summary"]["brax"]
+  j, x = rec["runs"]["jaxrl"], rec["runs"]["brax"]
+  return {"jaxrl grad steps/s": a.get("grad_steps_per_s"),
+          "Brax grad steps/s": b.get("grad_steps_per_s"),
+          "jaxrl grad steps per env step": jaxrl_update_to_data(j[0]["settings"])
+                                          if j else None,
+          "Brax grad steps per env step": brax_update_to_data(x[0]["settings"])
+                                         if x else None}
 
 
 def report(res: dict) -> str:
@@ -440,7 +524,8 @@ def report(res: dict) -> str:
   rows = [_rung_row(r) for r in recs]
   lines = (["**SMOKE TEST: tiny budgets, the figures mean nothing.**", ""]
            if res.get("smoke") else [])
-  lines += ["### PPO on Brax robots: wall seconds to the threshold, compile included "
+  name = (res.get("algo") or recs[0].get("algo", "ppo")).upper()
+  lines += [f"### {name} on Brax robots: wall seconds to the threshold, compile included "
             "(median over seeds; a seed that never reached it counts as infinite)",
             common.table(rows, list(rows[0])), "",
             "Ratio < 1: jaxrl reaches the threshold sooner; 'fastest Brax' takes the "
@@ -448,7 +533,10 @@ def report(res: dict) -> str:
             "Brax final and steps are the published set's). Steps/s: env steps per "
             "wall second after compile, evaluation included (jaxrl: chunks' run time; "
             "Brax: from its second trained curve point to its last, past its two "
-            "compiles).", "",
+            "compiles)." + (" Grad steps/s: gradient steps per wall second (jaxrl: "
+            "its update count over the chunks' run time, warm-up included; Brax: its "
+            "steps/s times its gradient steps per env step)." if name != "PPO" else ""),
+            "",
             "### Settings (the first seed's; seeds are 0, 1, ...)", common.table(
                 [_settings_row(r) for r in recs], ["env", "jaxrl", "Brax"]), ""]
   lines += _notes(recs)
@@ -459,7 +547,9 @@ def report(res: dict) -> str:
 _JAXRL_SHOWN = ("env_kwargs", "total_steps", "num_envs", "num_steps", "update_epochs",
                 "num_minibatches", "num_evals", "eval_episodes", "hidden",
                 "normalize_obs", "normalize_reward", "normalize_advantages", "lr",
-                "gamma", "gae_lambda", "clip_eps", "ent_coef", "log_std_init")
+                "gamma", "gae_lambda", "clip_eps", "ent_coef", "log_std_init",
+                "updates_per_step", "train_every", "batch_size", "learning_starts",
+                "tau", "reward_scale", "target_entropy_per_dim")
 
 
 def _settings_row(rec: dict) -> dict:
@@ -502,9 +592,12 @@ def _notes(recs: list) -> list:
 def _parse(argv):
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("--quick", action="store_true")
+  p.add_argument("--algo", default="ppo", choices=list(ALGOS),
+                 help="ppo: RUNGS against Brax PPO; sac: SAC_RUNGS against Brax SAC")
   p.add_argument("--out", default=os.path.join("benchmarks", "results", "latest"))
   p.add_argument("--rungs", default=None, help=f"comma-separated, out of "
-                 f"{', '.join(RUNGS)} (default: ${RUNGS_ENV}, else all)")
+                 f"{', '.join(RUNGS)} (sac: {', '.join(SAC_RUNGS)}; default: "
+                 f"${RUNGS_ENV}, else all)")
   p.add_argument("--only-rung", default=None, help="one rung alone")
   p.add_argument("--seeds", type=int, default=None, help="seeds per trainer per rung")
   p.add_argument("--smoke", action="store_true", help="tiny budgets: plumbing only")
@@ -517,9 +610,10 @@ def _parse(argv):
 def main(argv=None) -> None:
   args = _parse(argv)
   res = {"suite": "robots", "quick": args.quick, "machine": common.machine(),
-         **run(args.quick, args.out, args.names, args.seeds, args.smoke)}
+         **run(args.quick, args.out, args.names, args.seeds, args.smoke, args.algo)}
   print(report(res))
-  print("wrote", common.write_json(os.path.join(args.out, "robots.json"), res))
+  name = "robots.json" if args.algo == "ppo" else f"robots_{args.algo}.json"
+  print("wrote", common.write_json(os.path.join(args.out, name), res))
 
 
 if __name__ == "__main__":

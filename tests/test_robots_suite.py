@@ -12,12 +12,13 @@ from benchmarks import robots
 from jaxrl.deep import ppo
 
 
-def _fake(who, calls, returns):
-  def run(env, backend, seed, settings_or_hyper, cap_s=None):
+def _fake(who, calls, returns, grad_steps_per_s=None):
+  def run(env, backend, seed, settings_or_hyper, cap_s=None, algo="ppo"):
     calls.append((who, seed, cap_s, dict(settings_or_hyper)))
     rets = returns[who]
     return {"trainer": who, "seed": seed, "stopped": None, "total_s": 1.0,
             "steps_per_s": 10.0, "settings": dict(settings_or_hyper), "warnings": [],
+            "algo": algo, "grad_steps_per_s": grad_steps_per_s,
             "curve": {"step": [10 * (i + 1) for i in range(len(rets))],
                       "eval_return": list(rets),
                       "seconds": [1.0 + i for i in range(len(rets))]}}
@@ -132,7 +133,7 @@ def test_alternative_brax_set_runs_per_brax_seed_and_the_faster_counts(tmp_path,
   calls = []
   returns = {"jaxrl": [0.0, 12.0], "brax": [0.0, 3.0, 4.0, 11.0]}
 
-  def brax(env, backend, seed, hyper, cap_s=None):
+  def brax(env, backend, seed, hyper, cap_s=None, algo="ppo"):
     # the alternative set (num_envs=256) reaches the threshold at its second point
     who = "brax_alt" if hyper.get("num_envs") == 256 else "brax"
     rets = [0.0, 11.0] if who == "brax_alt" else returns["brax"]
@@ -156,3 +157,55 @@ def test_alternative_brax_set_runs_per_brax_seed_and_the_faster_counts(tmp_path,
   assert row["jaxrl / fastest Brax"] == "1.00x" and "256 envs" in row[
       "Brax alt set: s to thr (reached)"]
   assert "256 envs" in robots.report({"rungs": {"inverted_pendulum": rec}})
+
+
+def test_sac_rungs_race_brax_sac_with_its_sets_and_report_gradient_rates(tmp_path,
+                                                                          monkeypatch):
+  from jaxrl.deep import sac
+  from envs import registry
+  assert set(robots.SAC_RUNGS) == set(robots.BRAX_SAC)
+  assert {"hopper", "halfcheetah"} <= set(robots.SAC_RUNGS)   # the two
+  for env, rung in robots.SAC_RUNGS.items():
+    assert rung.backend in registry.brax_backends(env)
+  # Brax's hopper set: 64 gradient steps per 128-env step
+  assert robots.brax_update_to_data(robots.BRAX_SAC["hopper"][1]) == 0.5
+  assert robots.brax_update_to_data(robots.BRAX_PPO["hopper"][1]) is None
+  jaxrl_set = {**sac.Config().__dict__, **sac.defaults("brax/hopper")}
+  assert robots.jaxrl_update_to_data(jaxrl_set) == pytest.approx(
+      jaxrl_set["updates_per_step"] / (jaxrl_set["num_envs"] * jaxrl_set["train_every"]))
+  assert robots.chosen_rungs(None, False, "sac") == list(robots.SAC_RUNGS)
+  assert robots.chosen_rungs(None, True, "sac") == ["hopper"]
+  with pytest.raises(ValueError, match="robots rung of sac"):
+    robots.chosen_rungs(["reacher"], False, "sac")
+  with pytest.raises(ValueError, match="robots algo"):
+    robots.chosen_rungs(None, False, "a2c")
+
+  calls = []
+  returns = {"jaxrl": [0.0, 12.0], "brax": [0.0, 3.0, 11.0]}
+  algos = []
+
+  def trainer(who, rate):
+    def run(env, backend, seed, settings_or_hyper, cap_s=None, algo="ppo"):
+      algos.append(algo)
+      return _fake(who, calls, returns, rate)(env, backend, seed, settings_or_hyper,
+                                              cap_s, algo)
+    return run
+  monkeypatch.setattr(robots, "jaxrl_run", trainer("jaxrl", 400.0))
+  monkeypatch.setattr(robots, "brax_run", trainer("brax", 100.0))
+  monkeypatch.setattr(robots, "plot_rung", lambda rec, path: path)
+  rung = robots.Rung("spring", 10.0, seeds=1)
+  tag = robots._tag(False, False, "sac")
+  rec = robots.run_rung("hopper", rung, str(tmp_path), tag, algo="sac")
+  assert set(algos) == {"sac"}
+  brax_hyper = [h for w, _, _, h in calls if w == "brax"][0]
+  assert brax_hyper == robots.BRAX_SAC["hopper"][1]   # Brax SAC's set, not PPO's
+  assert rec["algo"] == "sac" and "jaxrl.deep.sac" in rec["jaxrl_source"]
+  assert rec["summary"]["jaxrl"]["grad_steps_per_s"] == 400.0
+  assert rec["ratio_jaxrl_over_brax"] == pytest.approx(2.0 / 3.0)
+  assert robots.rung_path(str(tmp_path), "hopper", tag).endswith("robots_sac_hopper.json")
+  found = robots.gather(str(tmp_path), tag, "sac")
+  assert list(found) == ["hopper"] and robots.gather(str(tmp_path), "", "ppo") == {}
+  row = robots._rung_row(rec)
+  assert row["Brax grad steps/s"] == 100.0 and row["Brax grad steps per env step"] == 0.5
+  text = robots.report({"rungs": found})
+  assert text.count("### SAC on Brax robots") == 1 and "Grad steps/s" in text
