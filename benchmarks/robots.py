@@ -158,8 +158,8 @@ BRAX_PPO = {
 # published num_evals=20 take ~170k gradient steps, tens of minutes here, so Brax
 # evaluates more often (same training) and each run stops at a wall cap.
 SAC_RUNGS = {
-    "hopper": Rung("positional", 1000.0, cap_s=900.0, brax_seeds=1, brax_evals=400),
-    "halfcheetah": Rung("spring", 2000.0, cap_s=900.0, brax_seeds=1, brax_evals=400),
+    "hopper": Rung("positional", 1000.0, cap_s=600.0, brax_seeds=1, brax_evals=300),
+    "halfcheetah": Rung("spring", 2000.0, cap_s=600.0, brax_seeds=1, brax_evals=200),
 }
 _BRAX_SAC_HOPPER = dict(
     num_timesteps=6_553_600, num_evals=20, reward_scaling=30, episode_length=1000,

@@ -260,3 +260,18 @@ def test_the_sweeps_memory_estimate_counts_the_replay_buffer():
     exe = execute.build(sac.make_program(config, env, params), hp, mesh, 4)
     sizes[buffer_size] = exe.memory_bytes
   assert sizes[21_000] - sizes[1_000] >= 4 * 20_000 * 33
+
+
+def test_sac_brax_defaults_are_per_robot_over_the_family_set():
+  from benchmarks import robots
+  assert sac.defaults("brax/inverted_pendulum") == sac._BRAX   # no entry: the family
+  cheetah = sac.defaults("brax/halfcheetah")
+  assert cheetah == {**sac._BRAX, **sac._BRAX_ENV["halfcheetah"]}
+  assert cheetah["hidden"] == (256, 256) and cheetah["lr"] == sac._BRAX["lr"]
+  fields = set(sac.Config.__dataclass_fields__) | set(sac.HParams.__dataclass_fields__)
+  for env, over in sac._BRAX_ENV.items():
+    assert set(over) <= fields, env
+    assert env in robots.SAC_RUNGS, env
+  # a copy: changing it does not change the next call's
+  sac.defaults("brax/halfcheetah")["hidden"] = (1,)
+  assert sac.defaults("brax/halfcheetah")["hidden"] == (256, 256)

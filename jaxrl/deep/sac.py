@@ -83,11 +83,12 @@ learned = offpolicy.learned
 
 
 def defaults(env_name: str) -> dict:
-  """Tuned settings per env family (see `_DEFAULTS`)."""
+  """Tuned settings per env family (see `_DEFAULTS`); for `brax/<env>`, `_BRAX`
+  updated by `_BRAX_ENV[env]` where that env has its own."""
   if env_name.startswith("gymnax/"):
     return dict(_DEFAULTS.get(env_name, {}))
   if env_name.startswith("brax/"):
-    return dict(_BRAX)
+    return {**_BRAX, **_BRAX_ENV.get(env_name[len("brax/"):], {})}
   return {}
 
 
@@ -99,10 +100,17 @@ _DEFAULTS = {"gymnax/Pendulum-v1": {"total_steps": 20_000, "lr": 1e-3,
 # Brax: one set for every `brax/*` env, tuned on inverted_pendulum (generalized;
 # benchmarks/tuning/sac_brax_pendulum.toml, 2 seeds): 16 envs per step, 8 gradient
 # steps per vectorised step (update-to-data 1/2), lr 1e-3, 64x64 networks: 1000 by
-# 20k-30k env steps (lr 3e-4: 50k; 2 steps per vectorised step: 80k-90k). Other
-# robots have no tuned set yet.
+# 20k-30k env steps (lr 3e-4: 50k; 2 steps per vectorised step: 80k-90k).
 _BRAX = {"total_steps": 100_000, "num_envs": 16, "updates_per_step": 8,
          "batch_size": 256, "learning_starts": 5_000, "lr": 1e-3, "hidden": (64, 64)}
+# Per-robot sets over `_BRAX` (the robots suite's SAC rungs train with them).
+_BRAX_ENV = {
+    # benchmarks/tuning/sac_brax_halfcheetah.toml (spring, one seed, 200k steps):
+    # 256x256 at lr 1e-3 passed 2000 at 140k steps and reached 2604 at 160k; 64x64
+    # ended at 1864 (lr 1e-3) and 1435 (3e-4), 256x256 at lr 3e-4 at 1910.
+    "halfcheetah": {"total_steps": 200_000, "hidden": (256, 256), "normalize_obs": True,
+                    "num_evals": 10, "eval_episodes": 4},
+}
 
 
 def validate(config: Config, hp: HParams, env, params) -> None:
