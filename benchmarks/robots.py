@@ -19,7 +19,8 @@ Times run from the start of each call, compile included. Per rung: seconds to th
 first evaluation >= threshold, the ratio jaxrl / Brax, final returns, steps/s,
 robots_<env>.png (return against wall seconds) and robots_<env>.json, rewritten
 after every run so a ladder split across sessions keeps what finished;
-robots.json gathers every rung file of the same mode found in --out.
+robots.json (and robots_report.md) gathers every rung file of the same mode found in
+--out, SAC's and PPO's; --report-only rebuilds them without running anything.
 --algo sac races jaxrl's SAC (`jaxrl.deep.sac.defaults`) against
 `brax.training.agents.sac.train` on SAC_RUNGS with BRAX_SAC; its files are
 robots_sac_<env>.json and it also reports gradient steps per second and each
@@ -518,13 +519,21 @@ def _grad_columns(rec: dict) -> dict:
 
 
 def report(res: dict) -> str:
-  recs = list(res["rungs"].values())
+  """The rungs of res["algo"], then those of the other algorithms in res["also"]."""
+  parts = [_report(res["rungs"], res.get("algo"), res.get("smoke"))]
+  parts += [_report(rungs, algo, res.get("smoke"))
+            for algo, rungs in (res.get("also") or {}).items() if rungs]
+  return "\n\n".join(parts)
+
+
+def _report(rungs: dict, algo: Optional[str], smoke: bool) -> str:
+  recs = list(rungs.values())
   if not recs:
     return "No rung has results yet."
   rows = [_rung_row(r) for r in recs]
   lines = (["**SMOKE TEST: tiny budgets, the figures mean nothing.**", ""]
-           if res.get("smoke") else [])
-  name = (res.get("algo") or recs[0].get("algo", "ppo")).upper()
+           if smoke else [])
+  name = (algo or recs[0].get("algo", "ppo")).upper()
   lines += [f"### {name} on Brax robots: wall seconds to the threshold, compile included "
             "(median over seeds; a seed that never reached it counts as infinite)",
             common.table(rows, list(rows[0])), "",
@@ -601,6 +610,8 @@ def _parse(argv):
   p.add_argument("--only-rung", default=None, help="one rung alone")
   p.add_argument("--seeds", type=int, default=None, help="seeds per trainer per rung")
   p.add_argument("--smoke", action="store_true", help="tiny budgets: plumbing only")
+  p.add_argument("--report-only", action="store_true",
+                 help="run nothing: gather the rung files in --out into the report")
   args = p.parse_args(argv)
   names = args.only_rung or args.rungs
   args.names = [n.strip() for n in names.split(",") if n.strip()] if names else None
@@ -609,11 +620,19 @@ def _parse(argv):
 
 def main(argv=None) -> None:
   args = _parse(argv)
-  res = {"suite": "robots", "quick": args.quick, "machine": common.machine(),
-         **run(args.quick, args.out, args.names, args.seeds, args.smoke, args.algo)}
-  print(report(res))
-  name = "robots.json" if args.algo == "ppo" else f"robots_{args.algo}.json"
-  print("wrote", common.write_json(os.path.join(args.out, name), res))
+  if args.report_only:
+    ran = {"smoke": args.smoke, "algo": args.algo, "ran": [], "rungs": gather(
+        args.out, _tag(args.quick, args.smoke, args.algo), args.algo)}
+  else:
+    ran = run(args.quick, args.out, args.names, args.seeds, args.smoke, args.algo)
+  res = {"suite": "robots", "quick": args.quick, "machine": common.machine(), **ran,
+         "also": {a: gather(args.out, _tag(args.quick, args.smoke, a), a)
+                  for a in ALGOS if a != args.algo}}
+  text = report(res)
+  print(text)
+  print("wrote", common.write_json(os.path.join(args.out, "robots.json"), res))
+  with open(os.path.join(args.out, "robots_report.md"), "w") as f:
+    f.write(text + "\n")
 
 
 if __name__ == "__main__":
