@@ -1,4 +1,4 @@
-"""Robots suite (issues 11, 16): jaxrl's PPO and SAC against Brax's own trainers on a ladder of robots.
+"""Robots suite (issues 11, 16): jaxrl's PPO and SAC against Brax's own trainers, robot by robot.
 
     python -m benchmarks.robots --quick [--out DIR]      # inverted_pendulum, capped
     python -m benchmarks.robots --only-rung hopper --out DIR   # one rung alone
@@ -153,11 +153,14 @@ BRAX_PPO = {
         learning_rate=3e-4, entropy_cost=1e-2, num_envs=4096, batch_size=2048)),
 }
 
-# SAC rungs (issue 16). Brax's published SAC sets are the notebook's two, hopper and
-# walker2d (its PPO rungs' sets are PPO ones). Their update-to-data ratios (hopper:
-# 64 gradient steps of batch 512 per 128-env step) make one curve point of the
-# published num_evals=20 take ~170k gradient steps, tens of minutes here, so Brax
-# evaluates more often (same training) and each run stops at a wall cap.
+# SAC rungs (issue 16). Brax's notebook publishes SAC sets for two envs only, hopper
+# and walker2d (every other env there trains with PPO). Their update-to-data ratios
+# (hopper: 64 gradient steps of batch 512 per 128-env step) make one curve point of
+# the published num_evals=20 take ~170k gradient steps, tens of minutes here, so
+# Brax evaluates more often (same training) and each run stops at a wall cap.
+# Thresholds: the PPO rungs'. hopper's 1000 is a hopper that stays up the whole
+# episode (2026-12-14: Brax's SAC reached it at 428 s and ended at 987 after its
+# 600 s cap; jaxrl's 3 seeds at 362-490 s, two of them hopping at ~1600 by 200k).
 SAC_RUNGS = {
     "hopper": Rung("positional", 1000.0, cap_s=600.0, brax_seeds=1, brax_evals=300),
     "halfcheetah": Rung("spring", 2000.0, cap_s=600.0, brax_seeds=1, brax_evals=200),
@@ -360,7 +363,8 @@ def _rung_record(env: str, rung: Rung, runs: dict, brax_source: str, complete: b
   braxes = [s[k]["seconds_to_threshold"] for k in ("brax", "brax_alt") if k in s]
   b, fastest = braxes[0], min((t for t in braxes if t), default=None)
   return {"env": env, "algo": algo, "backend": rung.backend,
-          "threshold": rung.threshold, "complete": complete, "cap_s": cap_s, "brax_source": brax_source,
+          "threshold": rung.threshold, "complete": complete, "cap_s": cap_s,
+          "brax_source": brax_source,
           "brax_alt": rung.brax_alt[0] if rung.brax_alt else None,
           "jaxrl_source": JAXRL_SOURCE.format(algo=algo), "summary": s,
           "ratio_jaxrl_over_brax": a / b if a is not None and b else None,

@@ -111,6 +111,11 @@ _BRAX_ENV = {
     "halfcheetah": {"total_steps": 200_000, "hidden": (256, 256), "normalize_obs": True,
                     "num_evals": 10, "eval_episodes": 4},
 }
+# benchmarks/tuning/sac_brax_hopper_2.toml and _3.toml (positional, one seed): every
+# set stands (~1000) by 20k steps and none hops steadily by 200k; halfcheetah's set
+# swung highest (1569 and 1749 at 100k and 140k, 1392 at 200k). Without observation
+# normalisation both lrs stayed at 270-1090.
+_BRAX_ENV["hopper"] = dict(_BRAX_ENV["halfcheetah"])
 
 
 def validate(config: Config, hp: HParams, env, params) -> None:
