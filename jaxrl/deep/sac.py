@@ -114,7 +114,8 @@ _BRAX_ENV = {
 # benchmarks/tuning/sac_brax_hopper_2.toml and _3.toml (positional, one seed): every
 # set stands (~1000) by 20k steps and none hops steadily by 200k; halfcheetah's set
 # swung highest (1569 and 1749 at 100k and 140k, 1392 at 200k). Without observation
-# normalisation both lrs stayed at 270-1090.
+# normalisation both lrs stayed at 270-1090. On the robots suite's SAC rung (3 seeds,
+# 2026-12-14) this set ended at 1090, 1579 and 1605 after 200k steps.
 _BRAX_ENV["hopper"] = dict(_BRAX_ENV["halfcheetah"])
 
 
