@@ -180,9 +180,6 @@ BRAX_SAC = {
                         _BRAX_SAC_HOPPER, num_timesteps=7_864_320, reward_scaling=5,
                         batch_size=128, grad_updates_per_step=32)),
 }
-# Per algorithm: (rungs, Brax's published sets, Brax's trainer module, file tag).
-ALGOS = {"ppo": (RUNGS, BRAX_PPO, "brax.training.agents.ppo.train", ""),
-         "sac": (SAC_RUNGS, BRAX_SAC, "brax.training.agents.sac.train", "_sac")}
 JAXRL_SOURCE = "jaxrl.deep.{algo}.defaults('brax/<env>') (documented defaults, unchanged)"
 
 QUICK_CAP_S = 180.0
@@ -195,6 +192,23 @@ SMOKE_SAC = {"num_timesteps": 4_096, "num_evals": 3, "num_envs": 16, "batch_size
              "grad_updates_per_step": 2, "min_replay_size": 256, "num_eval_envs": 8,
              "max_replay_size": 8192}
 RUNGS_ENV = "JAXRL_ROBOTS_RUNGS"
+
+
+class Algo(NamedTuple):
+  """One algorithm's ladder: its rungs, Brax's published sets and trainer module,
+  the tag of its files, and its --smoke budgets (jaxrl's settings, Brax's)."""
+  rungs: dict
+  brax_sets: dict
+  trainer: str
+  tag: str
+  smoke_jaxrl: dict
+  smoke_brax: dict
+
+
+ALGOS = {"ppo": Algo(RUNGS, BRAX_PPO, "brax.training.agents.ppo.train", "",
+                     SMOKE_JAXRL, SMOKE_BRAX),
+         "sac": Algo(SAC_RUNGS, BRAX_SAC, "brax.training.agents.sac.train", "_sac",
+                     SMOKE_JAXRL_SAC, SMOKE_SAC)}
 
 
 class _Capped(Exception):
@@ -278,7 +292,7 @@ def brax_run(env: str, backend: str, seed: int, hyper: dict,
   # pylint: disable=import-outside-toplevel
   import importlib
   from brax import envs as brax_envs
-  trainer = importlib.import_module(ALGOS[algo][2])
+  trainer = importlib.import_module(ALGOS[algo].trainer)
   t0 = time.perf_counter()
   curve, sps = _curve(), []
 
@@ -378,7 +392,7 @@ def run_rung(env: str, rung: Rung, out: str, tag: str, cap_s=None,
   """Both trainers of `algo` on one rung, seed by seed (order alternating; past
   `rung.brax_seeds`, jaxrl alone), the rung's JSON rewritten after every run and its
   plot drawn at the end. `cap_s` (--quick) replaces the rung's own cap."""
-  source, hyper = ALGOS[algo][1][env]
+  source, hyper = ALGOS[algo].brax_sets[env]
   if rung.brax_evals and not brax_overrides:
     hyper = {**hyper, "num_evals": rung.brax_evals}
     source += f"; num_evals={rung.brax_evals} (more curve points, same training)"
@@ -441,7 +455,7 @@ def plot_rung(rec: dict, path: str) -> str:
 def chosen_rungs(names: Optional[list], one: bool, algo: str = "ppo") -> list[str]:
   """The rungs to run: `names`, else $JAXRL_ROBOTS_RUNGS, else all (quick: one)."""
   checks.one_of(algo, "robots algo", ALGOS)
-  rungs = ALGOS[algo][0]
+  rungs = ALGOS[algo].rungs
   if names is None and os.environ.get(RUNGS_ENV):
     names = [n.strip() for n in os.environ[RUNGS_ENV].split(",") if n.strip()]
   if names is None:
@@ -453,7 +467,7 @@ def chosen_rungs(names: Optional[list], one: bool, algo: str = "ppo") -> list[st
 
 
 def _tag(quick: bool, smoke: bool, algo: str = "ppo") -> str:
-  return ALGOS[algo][3] + ("_smoke" if smoke else "_quick" if quick else "")
+  return ALGOS[algo].tag + ("_smoke" if smoke else "_quick" if quick else "")
 
 
 def run(quick: bool = False, out: str = ".", rungs: Optional[list] = None,
@@ -463,19 +477,19 @@ def run(quick: bool = False, out: str = ".", rungs: Optional[list] = None,
   names = chosen_rungs(rungs, quick or smoke, algo)
   seeds = seeds or (1 if quick or smoke else None)
   tag, cap_s = _tag(quick, smoke, algo), QUICK_CAP_S if quick and not smoke else None
-  table = ALGOS[algo][0]
+  a = ALGOS[algo]
+  table = a.rungs
   for env in names:
     rung = table[env]._replace(seeds=seeds or table[env].seeds)
     run_rung(env, rung, out, tag, cap_s,
-             (SMOKE_JAXRL_SAC if algo == "sac" else SMOKE_JAXRL) if smoke else None,
-             (SMOKE_SAC if algo == "sac" else SMOKE_BRAX) if smoke else None, algo)
+             a.smoke_jaxrl if smoke else None, a.smoke_brax if smoke else None, algo)
   return {"smoke": smoke, "algo": algo, "ran": names, "rungs": gather(out, tag, algo)}
 
 
 def gather(out: str, tag: str, algo: str = "ppo") -> dict:
   """Every rung JSON of this mode in `out` (the ladder may be run rung by rung)."""
   found = {}
-  for env in ALGOS[algo][0]:
+  for env in ALGOS[algo].rungs:
     path = rung_path(out, env, tag)
     if os.path.exists(path):
       with open(path) as f:

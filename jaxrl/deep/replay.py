@@ -53,8 +53,8 @@ def data(buf: Buffer) -> Any:
 
 def add(buf: Buffer, batch: Any) -> Buffer:
   """Writes a batch of transitions (leaves [N, ...]) over the oldest slots."""
-  like = data(buf)
-  batch = jax.tree.map(lambda d, x: jnp.asarray(x).astype(d.dtype), like, batch)
+  batch = jax.tree.map(lambda d, x: jnp.asarray(x).astype(d.dtype), buf.experience,
+                       batch)
   return _items(capacity(buf)).add(buf, batch)
 
 
