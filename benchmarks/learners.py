@@ -20,8 +20,10 @@
 4. Throughput of DQN (gymnax/CartPole-v1, PureJaxRL's dqn.py settings as jaxrl's
    defaults hold them; 1 and 16 seeds) and tabular Q-learning (tabular/frozen_lake,
    1 and 1,024 seeds): the compiled program only, training's evaluation cut to one
-   point of one episode, env steps/s summed over seeds. PureJaxRL's dqn.py is not
-   run beside it yet (it needs flashbax); no baseline ratio.
+   point of one episode, env steps/s summed over seeds; and DQN as a repeated user
+   call, as PPO in 1(b). Baseline: PureJaxRL's dqn.py run the same day
+   (`run_purejaxrl.py --algo dqn` writes
+   benchmarks/reference/purejaxrl_dqn_same_day.json).
 """
 
 from __future__ import annotations
@@ -42,18 +44,23 @@ REFERENCE = os.path.join(os.path.dirname(__file__), "reference",
                          "purejaxrl_ppo_cartpole.json")
 SAME_DAY = os.path.join(os.path.dirname(__file__), "reference",
                         "purejaxrl_same_day.json")
+SAME_DAY_DQN = os.path.join(os.path.dirname(__file__), "reference",
+                            "purejaxrl_dqn_same_day.json")
 # PureJaxRL's ppo.py settings as a user passes them (jaxrl's PPO defaults too).
 PUREJAXRL_SETTINGS = {"num_envs": 4, "num_steps": 128, "total_steps": 500_000}
 # Training's evaluation cut to one point of one episode: the call trains only.
 MINIMAL_EVAL = {"num_evals": 1, "eval_episodes": 1}
 
 
-def same_day(view: str, seeds: int):
-  """PureJaxRL's same-day figures for `view` ("compiled_program", "repeated_call")
-  and `seeds`, or None while benchmarks/reference/purejaxrl_same_day.json holds
-  the placeholder."""
+def same_day(view: str, seeds: int, algo: str = "ppo"):
+  """PureJaxRL's same-day figures of `algo` ("ppo": ppo.py, "dqn": dqn.py) for
+  `view` ("compiled_program", "repeated_call") and `seeds`, or None where
+  benchmarks/reference/ holds none."""
+  path = {"ppo": SAME_DAY, "dqn": SAME_DAY_DQN}.get(algo)
+  if path is None:
+    return None
   try:
-    with open(SAME_DAY) as f:
+    with open(path) as f:
       return (json.load(f).get(view) or {}).get(f"seeds_{seeds}")
   except (OSError, ValueError):
     return None
@@ -123,34 +130,42 @@ def throughput(reps: int, quick: bool) -> list[dict]:
       _, metrics = compiled(*args)   # the warm-up run, read for its step count
       steps = int(np.max(np.asarray(metrics["step"]))) * seeds
       t = common.timeit(lambda: compiled(*args), reps=reps, warmup=0)
-      rows.append({"algo": algo, "env": env, "seeds": seeds,
-                   "steps per seed": steps // seeds, "compile s": compile_s,
-                   "run s (median)": t["median_s"],
-                   "env steps/s": steps / t["median_s"],
-                   "spread s": f"{t['min_s']:.2f}-{t['max_s']:.2f} ({t['reps']} reps)"})
+      row = {"algo": algo, "env": env, "seeds": seeds,
+             "steps per seed": steps // seeds, "compile s": compile_s,
+             "run s (median)": t["median_s"], "env steps/s": steps / t["median_s"],
+             "spread s": f"{t['min_s']:.2f}-{t['max_s']:.2f} ({t['reps']} reps)"}
+      pjr = same_day("compiled_program", seeds, algo)
+      if pjr:   # its steps/s at its own budget (steady state; --quick runs fewer)
+        row["PureJaxRL same day steps/s"] = pjr["env_steps_per_s"]
+        row["ratio"] = f"{row['env steps/s'] / pjr['env_steps_per_s']:.2f}x"
+      rows.append(row)
       print(f"  {algo} {env} {seeds} seed(s): {steps / t['median_s']:,.0f} steps/s, "
             f"compile {compile_s:.1f}s", flush=True)
   return rows
 
 
 def ppo_cartpole_repeated(reps: int, total_steps=None, seeds_list=(1, 16)) -> dict:
+  """PPO on CartPole with PureJaxRL's ppo.py settings, as `repeated_call` times it."""
+  return repeated_call("ppo", PUREJAXRL_SETTINGS, reps, total_steps, seeds_list)
+
+
+def repeated_call(algo: str, settings: dict, reps: int, total_steps=None,
+                  seeds_list=(1, 16), env_name: str = "gymnax/CartPole-v1") -> dict:
   """`jaxrl.train` as a user calls it, repeated: per seed count, the first call
   (trace, compile, run) and the median of `reps` calls with new seeds, with
   training's evaluation minimal and as called. Evaluation is reported on its own:
   the env steps it stepped and its seconds (the difference of the two medians)."""
-  out = {"settings": dict(PUREJAXRL_SETTINGS),
+  out = {"algo": algo, "settings": dict(settings),
          "persistent_cache_dir": jax.config.jax_compilation_cache_dir or None}
-  env_name = "gymnax/CartPole-v1"
   env, params = envs.make(env_name)
   horizon = envs.episode_limit(env, params)
   for seeds in seeds_list:
     rows = {}
     for variant, extra in (("evaluation_minimal", MINIMAL_EVAL), ("as_called", {})):
-      settings = {**PUREJAXRL_SETTINGS, **extra}
+      st = {**settings, **extra}
       if total_steps:
-        settings["total_steps"] = total_steps
-      call = lambda i: jaxrl.train("ppo", env_name, seed=1000 * i, num_seeds=seeds,
-                                   **settings)
+        st["total_steps"] = total_steps
+      call = lambda i: jaxrl.train(algo, env_name, seed=1000 * i, num_seeds=seeds, **st)
       traces = compiled.traces("train")
       t0 = time.perf_counter()
       first = call(0)
@@ -172,7 +187,7 @@ def ppo_cartpole_repeated(reps: int, total_steps=None, seeds_list=(1, 16)) -> di
           "eval_env_steps_at_most": c.num_evals * c.eval_episodes * horizon * seeds,
           "final_train_return": float(np.mean(first.metrics["train_return"][..., -1])),
           "final_eval_return": float(np.mean(first.metrics["eval_return"][..., -1]))}
-      print(f"  ppo cartpole repeated call, {seeds} seed(s), {variant}: "
+      print(f"  {algo} {env_name} repeated call, {seeds} seed(s), {variant}: "
             f"{rows[variant]['train_env_steps_per_s']:,.0f} train steps/s, first call "
             f"{first_s:.1f} s, {rows[variant]['traces_repeated_calls']} traces after "
             "the first", flush=True)
@@ -299,6 +314,9 @@ def run(quick: bool = False, out: str = ".") -> dict:
   # One Brax PPO compile costs ~50 s here: full mode only.
   res["brax_ppo"] = [] if quick else brax_time_to_950([None, 2048], 2_000_000)
   res["throughput"] = throughput(2 if quick else 3, quick)
+  res["dqn_cartpole_repeated"] = repeated_call(
+      "dqn", {"total_steps": 500_000}, 2 if quick else 3, 50_000 if quick else None,
+      (1,) if quick else (1, 16))
   res["offpolicy_pendulum"] = offpolicy_pendulum(2 if quick else 5)
   res["curves"] = curves(quick)
   res["plot"] = plot_curves(res["curves"], os.path.join(out, "learning_curves.png"))
@@ -341,9 +359,14 @@ def report(res: dict) -> str:
       "Skipped in --quick mode (one Brax PPO compile alone takes ~50 s here); run the "
       "full mode for this figure."]
   if res.get("throughput"):
+    cols = list(dict.fromkeys(k for r in res["throughput"] for k in r))
     lines += ["\n### DQN and tabular Q-learning throughput: compiled program only "
-              "(env steps/s summed over seeds; no PureJaxRL dqn.py baseline yet)",
-              common.table(res["throughput"], list(res["throughput"][0]))]
+              "(env steps/s summed over seeds; DQN against PureJaxRL's dqn.py, same "
+              "day: benchmarks/reference/purejaxrl_dqn_same_day.json)",
+              common.table(res["throughput"], cols)]
+  if "dqn_cartpole_repeated" in res:
+    lines += ["\n### DQN on gymnax/CartPole-v1, PureJaxRL's dqn.py settings (jaxrl's "
+              "defaults): repeated user call", repeated_report(res["dqn_cartpole_repeated"])]
   if res.get("offpolicy_pendulum"):
     lines += ["", offpolicy_table(res["offpolicy_pendulum"])]
   lines += ["\n### PPO on brax/inverted_pendulum (generalized): wall time to eval return "
@@ -364,7 +387,7 @@ def repeated_report(r: dict) -> str:
   for key in sorted(k for k in r if k.startswith("seeds_")):
     v = r[key]
     m = v["evaluation_minimal"]
-    pjr = same_day("repeated_call", m["seeds"])
+    pjr = same_day("repeated_call", m["seeds"], r.get("algo", "ppo"))
     for variant in ("evaluation_minimal", "as_called"):
       x = v[variant]
       rows.append({
@@ -380,8 +403,9 @@ def repeated_report(r: dict) -> str:
           "final train return": x["final_train_return"],
           "PureJaxRL same day steps/s": (pjr["env_steps_per_s"] if pjr else "not run")
           if variant == "evaluation_minimal" else "",
-          "ratio": f"{x['train_env_steps_per_s'] / pjr['env_steps_per_s']:.2f}x "
-                   "(target >= 1.5x)" if pjr and variant == "evaluation_minimal" else ""})
+          "ratio": f"{x['train_env_steps_per_s'] / pjr['env_steps_per_s']:.2f}x"
+                   + (" (target >= 1.5x)" if r.get("algo", "ppo") == "ppo" else "")
+                   if pjr and variant == "evaluation_minimal" else ""})
     e = v["evaluation"]
     rows.append({"seeds": m["seeds"], "call": "evaluation alone (as called - minimal)",
                  "median call s": f"{e['seconds']:.3g}",

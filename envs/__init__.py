@@ -16,7 +16,8 @@ from envs.spaces import Box, Discrete
 from envs.wrappers import (ActionRepeat, AutoReset, ClipAction, EpisodeStats, NormalizeObservation,
                            NormalizeReward,
                            RescaleAction, RunningStats, TimeLimit, VecEnv, Wrapper,
-                           episode_limit, init_stats, normalize, update_stats)
+                           cheap_reset, episode_limit, init_stats, normalize, reset_mode,
+                           update_stats)
 
 
 
@@ -30,8 +31,10 @@ def to_gymnasium(name: str, **kwargs):
 __all__ = [
     "ActionRepeat", "AutoReset", "Box", "ClipAction", "Discrete", "Environment", "EpisodeStats",
     "MDPMeta", "NormalizeObservation", "NormalizeReward", "RescaleAction", "RunningStats", "Step",
-    "TabularMDP", "TimeLimit", "VecEnv", "Wrapper", "check_action", "episode_limit",
+    "TabularMDP", "TimeLimit", "VecEnv", "Wrapper", "check_action", "cheap_reset",
+    "episode_limit",
     "from_brax",
-    "from_gymnax", "from_mdp", "init_stats", "make", "names", "normalize", "stack", "tabular",
+    "from_gymnax", "from_mdp", "init_stats", "make", "names", "normalize", "reset_mode",
+    "stack", "tabular",
     "to_gymnasium", "update_stats",
 ]

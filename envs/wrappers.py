@@ -110,6 +110,24 @@ class AutoResetState(NamedTuple):
   pool_used: chex.Array   # how many pool states have been handed out
 
 
+def cheap_reset(env: Environment) -> bool:
+  """Whether `env` is a gymnax or tabular env (under any wrappers): a reset costs
+  about a step, so an auto-reset may draw fresh initial states on every step
+  (`AutoReset` mode "every_step": no branch, fuses with the step). Any other env
+  (Brax, a user's own) keeps the pool, as its reset may be dear (Brax: a physics
+  initialisation)."""
+  from envs.gymnax_env import GymnaxEnv   # pylint: disable=import-outside-toplevel
+  from envs.tabular_env import TabularEnv  # pylint: disable=import-outside-toplevel
+  base = env.unwrapped if isinstance(env, Wrapper) else env
+  return isinstance(base, (GymnaxEnv, TabularEnv))
+
+
+def reset_mode(env: Environment) -> str:
+  """The `AutoReset` mode a learner's training env uses for `env`: "every_step"
+  where `cheap_reset(env)`, else "pool"."""
+  return "every_step" if cheap_reset(env) else "pool"
+
+
 class AutoReset(Wrapper):
   """Starts a new episode when one ends, from a freshly drawn initial state.
 

@@ -72,3 +72,23 @@ def test_offpolicy_pendulum_rows_report_every_seed(monkeypatch):
     assert r["seeds >= -200 at the end"] == f"{ok}/2"
   table = learners.offpolicy_table(rows)
   assert "SAC and TD3 on gymnax/Pendulum-v1" in table and "| td3 | 2 |" in table
+
+
+def test_learners_throughput_rows_race_the_same_day_purejaxrl_figures(monkeypatch,
+                                                                       tmp_path):
+  from benchmarks import learners
+  ref = tmp_path / "dqn.json"
+  ref.write_text(json.dumps({"compiled_program": {"seeds_1": {"env_steps_per_s": 1e3}}}))
+  monkeypatch.setattr(learners, "SAME_DAY_DQN", str(ref))
+  monkeypatch.setattr(learners, "THROUGHPUT", (
+      ("dqn", "gymnax/CartPole-v1", (1, 2), {},
+       {"total_steps": 2_000, "learning_starts": 500, "buffer_size": 1_000,
+        "hidden": [8]}),
+      ("q_learning", "tabular/chain", (1,), {}, {"total_steps": 16_000})))
+  one, two, tab = learners.throughput(1, quick=True)
+  # The 1-seed DQN row is held against PureJaxRL's 1-seed figure; 2 seeds and
+  # Q-learning have none.
+  assert one["PureJaxRL same day steps/s"] == 1e3
+  assert one["ratio"] == f"{one['env steps/s'] / 1e3:.2f}x"
+  assert "ratio" not in two and "ratio" not in tab
+  assert learners.same_day("compiled_program", 1, "q_learning") is None

@@ -43,6 +43,27 @@ def test_tabular_env_samples_the_model():
   assert float(out.reward.max()) == 0.0
 
 
+def test_inverse_cdf_sampling_never_draws_a_state_of_zero_probability():
+  from envs.tabular_env import invert_cdf, sample_index
+  below_one = np.nextafter(np.float32(1), np.float32(0))
+  p = jnp.array([0.0, 0.5, 0.0, 0.5, 0.0, 0.0])
+  # The ends of [0, 1) and the interval edges land on states of positive mass.
+  assert [int(invert_cdf(p, jnp.float32(u))) for u in (0.0, 0.4999, 0.5, below_one)] \
+      == [1, 1, 3, 3]
+  # float32 rows whose sum rounds below 1: the last positive state still ends it.
+  q = jnp.full((7,), 1 / 7, jnp.float32).at[6].set(0.0)
+  assert int(invert_cdf(q / q.sum(), jnp.float32(below_one))) == 5
+  # Batched rows (vmap and leading axes) and the frequencies of many draws.
+  rows = jax.random.dirichlet(jax.random.PRNGKey(0), jnp.ones(5), (3,)).at[:, 2].set(0.0)
+  rows = rows / rows.sum(-1, keepdims=True)
+  draws = sample_index(jax.random.PRNGKey(1), jnp.broadcast_to(rows, (40_000, 3, 5)))
+  assert draws.shape == (40_000, 3) and draws.dtype == jnp.int32
+  for r in range(3):
+    freq = np.bincount(np.asarray(draws[:, r]), minlength=5) / 40_000
+    assert freq[2] == 0.0
+    np.testing.assert_allclose(freq, rows[r], atol=0.01)
+
+
 def test_frozen_lake_rewards_are_per_transition():
   # Entering G pays exactly 1 (Gymnasium's reward), never an expectation.
   env, params = envs.make("tabular/frozen_lake", slippery=False)

@@ -1,14 +1,18 @@
-"""PureJaxRL's PPO on CartPole-v1, timed as `benchmarks.learners` times jaxrl.
+"""PureJaxRL's PPO or DQN on CartPole-v1, timed as `benchmarks.learners` times jaxrl.
 
-  python benchmarks/reference/run_purejaxrl.py SNAPSHOT [--site DIR] [--seeds 1,16]
-    [--total-steps 5e5] [--reps 3] [--out FILE]
+  python benchmarks/reference/run_purejaxrl.py SNAPSHOT [--algo ppo|dqn] [--site DIR]
+    [--seeds 1,16] [--total-steps 5e5] [--reps 3] [--out FILE]
 
 SNAPSHOT is PureJaxRL (github:luchris429/purejaxrl): a checkout holding
 purejaxrl/ppo.py, or a bare git directory (the files are read from --rev, HEAD by
-default). Its `make_train(config)` runs unchanged with the settings of its
-``__main__`` (4 envs x 128 steps, 500k steps, 4 epochs x 4 minibatches, lr 2.5e-4
-annealed) and DEBUG off, jitted, vmapped over seeds as in its README. Two views,
-as for jaxrl:
+default). Its `make_train(config)` runs unchanged, jitted, vmapped over seeds as
+in its README, with the settings of its own entry point:
+- ppo.py (`--algo ppo`, the default): its ``__main__`` (4 envs x 128 steps, 500k
+  steps, 4 epochs x 4 minibatches, lr 2.5e-4 annealed), DEBUG off;
+- dqn.py (`--algo dqn`): its ``main()`` (10 envs, 500k steps, buffer 10,000,
+  batch 128, one gradient step per vectorised step after 10,000 steps, hard
+  target copies every 500 steps, epsilon 1 -> 0.05 over 250k steps), wandb off.
+Two views, as for jaxrl:
 
 - compiled program only: `jit(...).lower(rng).compile()` timed apart, then the
  median of --reps runs of the compiled program (after one warm-up run);
@@ -19,17 +23,21 @@ as for jaxrl:
 PureJaxRL is not installable. Its ppo.py needs distrax, which needs TensorFlow
 Probability (on jax 0.9 only tfp-nightly imports: tfp 0.25 reads the removed
 `jax.interpreters.xla.pytype_aval_mappings`), and gymnax before 1.0 (it unpacks
-the 5-tuple `step` of gymnax 0.0.x; jaxrl uses gymnax 1.0). Install them apart,
-without touching jaxrl's environment (the --site folder comes first on sys.path):
+the 5-tuple `step` of gymnax 0.0.x; jaxrl uses gymnax 1.0); its dqn.py needs
+flashbax (its vault's tensorstore is not imported by the flat buffer). Install
+them apart, without touching jaxrl's environment (the --site folder comes first
+on sys.path):
 
   pip install --target /tmp/pjr_site --no-deps distrax tfp-nightly dm-tree gast \\
-    cloudpickle decorator "gymnax<1.0"
+    cloudpickle decorator "gymnax<1.0" flashbax
   python benchmarks/reference/run_purejaxrl.py /path/to/purejaxrl --site /tmp/pjr_site
 
-Its wrappers.py imports navix at the top (only its navix wrapper uses it): a
-stand-in module is used when navix is not installed. The figures are printed
-and, with --out, written as JSON in the layout of
-benchmarks/reference/purejaxrl_same_day.json.
+Its wrappers.py imports navix at the top (only its navix wrapper uses it), and
+dqn.py imports wandb (used only when WANDB_MODE is "online"): stand-in modules
+are used when they are not installed. dqn.py calls `jax.tree_map`, an alias of
+`jax.tree.map` that jax 0.6 removed: it is put back for the run. The figures are printed and, with --out,
+written as JSON in the layout of benchmarks/reference/purejaxrl_same_day.json
+(PPO) and purejaxrl_dqn_same_day.json (DQN).
 """
 
 from __future__ import annotations
@@ -44,6 +52,7 @@ import sys
 import tempfile
 import time
 import types
+from typing import Callable, NamedTuple
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))   # the repository root
@@ -59,11 +68,62 @@ CONFIG = {
   "CLIP_EPS": 0.2, "ENT_COEF": 0.01, "VF_COEF": 0.5, "MAX_GRAD_NORM": 0.5,
   "ACTIVATION": "tanh", "ENV_NAME": "CartPole-v1", "ANNEAL_LR": True, "DEBUG": False,
 }
-FILES = ("purejaxrl/ppo.py", "purejaxrl/wrappers.py")
+# PureJaxRL's dqn.py main() config, wandb disabled (SEED and NUM_SEEDS are main()'s
+# own; seeds are set here as for ppo.py).
+DQN_CONFIG = {
+  "NUM_ENVS": 10, "BUFFER_SIZE": 10000, "BUFFER_BATCH_SIZE": 128, "TOTAL_TIMESTEPS": 5e5,
+  "EPSILON_START": 1.0, "EPSILON_FINISH": 0.05, "EPSILON_ANNEAL_TIME": 25e4,
+  "TARGET_UPDATE_INTERVAL": 500, "LR": 2.5e-4, "LEARNING_STARTS": 10000,
+  "TRAINING_INTERVAL": 10, "LR_LINEAR_DECAY": False, "GAMMA": 0.99, "TAU": 1.0,
+  "ENV_NAME": "CartPole-v1", "WANDB_MODE": "disabled",
+}
+FILES = ("purejaxrl/ppo.py", "purejaxrl/dqn.py", "purejaxrl/wrappers.py")
+
+
+def ppo_env_steps(config: dict, seeds: int) -> int:
+  updates = int(config["TOTAL_TIMESTEPS"]) // config["NUM_STEPS"] // config["NUM_ENVS"]
+  return updates * config["NUM_STEPS"] * config["NUM_ENVS"] * seeds
+
+
+def ppo_final_return(out) -> float:
+  """Mean return of the episodes that ended in the last update (all seeds)."""
+  info = out["metrics"]
+  done = jax.device_get(info["returned_episode"])[..., -1, :, :]
+  ret = jax.device_get(info["returned_episode_returns"])[..., -1, :, :]
+  return float(ret[done].mean()) if done.any() else float("nan")
+
+
+def dqn_env_steps(config: dict, seeds: int) -> int:
+  return int(config["TOTAL_TIMESTEPS"] // config["NUM_ENVS"]) * config["NUM_ENVS"] * seeds
+
+
+def dqn_final_return(out) -> float:
+  """Mean over seeds and the last 1,000 vectorised steps of dqn.py's "returns"
+  metric (each env's last finished episode's return, averaged over envs)."""
+  ret = jax.device_get(out["metrics"]["returns"])
+  return float(ret[..., -1000:].mean())
+
+
+class Algo(NamedTuple):
+  module: str          # the PureJaxRL file, without .py
+  config: dict
+  env_steps: Callable  # (config, seeds) -> env steps one call trains
+  final_return: Callable
+  what: str
+
+
+ALGOS = {
+    "ppo": Algo("ppo", CONFIG, ppo_env_steps, ppo_final_return,
+                "PureJaxRL ppo.py make_train, CartPole-v1, its __main__ settings, "
+                "DEBUG off"),
+    "dqn": Algo("dqn", DQN_CONFIG, dqn_env_steps, dqn_final_return,
+                "PureJaxRL dqn.py make_train, CartPole-v1, its main() settings, "
+                "wandb disabled"),
+}
 
 
 def source_dir(snapshot: str, rev: str) -> tuple[str, str]:
-  """(folder holding ppo.py and wrappers.py, the commit they come from)."""
+  """(folder holding ppo.py, dqn.py and wrappers.py, the commit they come from)."""
   if os.path.exists(os.path.join(snapshot, FILES[0])):
     folder = os.path.join(snapshot, "purejaxrl")
     return folder, _git(["-C", snapshot, "rev-parse", "HEAD"], default="unknown")
@@ -85,24 +145,32 @@ def _git(args: list, default=None) -> str:
   return out.stdout.strip() or default
 
 
-def import_ppo(folder: str):
-  """PureJaxRL's ppo module (navix stood in for when it is not installed)."""
+def _stand_in(name: str) -> None:
   try:
-    importlib.import_module("distrax")
-  except ImportError as e:
-    raise SystemExit(f"PureJaxRL's ppo.py needs distrax ({e}); see this script's "
-                         "docstring for the install line and pass --site") from None
-  try:
-    importlib.import_module("navix")
+    importlib.import_module(name)
   except ImportError:
-    sys.modules["navix"] = types.ModuleType("navix")
+    sys.modules[name] = types.ModuleType(name)
+
+
+def import_module(folder: str, algo: Algo):
+  """PureJaxRL's `algo.module` (navix and wandb stood in for when not installed)."""
+  for needed in {"ppo": ("distrax",), "dqn": ("flashbax", "gymnax")}[algo.module]:
+    try:
+      importlib.import_module(needed)
+    except ImportError as e:
+      raise SystemExit(f"PureJaxRL's {algo.module}.py needs {needed} ({e}); see this "
+                       "script's docstring for the install line and pass --site") from None
+  _stand_in("navix")
+  _stand_in("wandb")
+  if not hasattr(jax, "tree_map"):   # dqn.py calls it; jax 0.6 removed the alias
+    jax.tree_map = jax.tree.map
   sys.path.insert(0, folder)
-  return importlib.import_module("ppo")
+  return importlib.import_module(algo.module)
 
 
-def train_fn(ppo, seeds: int, total_steps: float):
-  config = {**CONFIG, "TOTAL_TIMESTEPS": total_steps}
-  train = ppo.make_train(dict(config))
+def train_fn(module, algo: Algo, seeds: int, total_steps: float):
+  config = {**algo.config, "TOTAL_TIMESTEPS": total_steps}
+  train = module.make_train(dict(config))
   fn = jax.vmap(train) if seeds > 1 else train
   return jax.jit(fn), config
 
@@ -112,71 +180,61 @@ def rngs(seeds: int, i: int):
   return keys if seeds > 1 else keys[0]
 
 
-def env_steps(config: dict, seeds: int) -> int:
-  updates = int(config["TOTAL_TIMESTEPS"]) // config["NUM_STEPS"] // config["NUM_ENVS"]
-  return updates * config["NUM_STEPS"] * config["NUM_ENVS"] * seeds
-
-
-def final_return(out) -> float:
-  """Mean return of the episodes that ended in the last update (all seeds)."""
-  info = out["metrics"]
-  done = jax.device_get(info["returned_episode"])[..., -1, :, :]
-  ret = jax.device_get(info["returned_episode_returns"])[..., -1, :, :]
-  return float(ret[done].mean()) if done.any() else float("nan")
-
-
-def compiled_view(ppo, seeds: int, total_steps: float, reps: int) -> dict:
-  jitted, config = train_fn(ppo, seeds, total_steps)
+def compiled_view(module, algo: Algo, seeds: int, total_steps: float, reps: int) -> dict:
+  jitted, config = train_fn(module, algo, seeds, total_steps)
   compiled, compile_s = common.compile_timed(jitted, rngs(seeds, 0))
   t = common.timeit(lambda: compiled(rngs(seeds, 0)), reps=reps)
-  steps = env_steps(config, seeds)
+  steps = algo.env_steps(config, seeds)
   return {"seeds": seeds, "compile_s": compile_s, **t, "env_steps": steps,
       "env_steps_per_s": steps / t["median_s"],
-      "final_train_return": final_return(compiled(rngs(seeds, 0)))}
+      "final_train_return": algo.final_return(compiled(rngs(seeds, 0)))}
 
 
-def repeated_call_view(ppo, seeds: int, total_steps: float, reps: int) -> dict:
+def repeated_call_view(module, algo: Algo, seeds: int, total_steps: float,
+                       reps: int) -> dict:
   t0 = time.perf_counter()
-  jitted, config = train_fn(ppo, seeds, total_steps)
+  jitted, config = train_fn(module, algo, seeds, total_steps)
   out = jax.block_until_ready(jitted(rngs(seeds, 0)))
   first_s = time.perf_counter() - t0
   times = []
   for i in range(1, reps + 1):
     times.append(common.seconds(lambda: jitted(rngs(seeds, i))))
-  steps = env_steps(config, seeds)
+  steps = algo.env_steps(config, seeds)
   median = statistics.median(times)
   return {"seeds": seeds, "first_call_s": first_s, "median_s": median,
       "min_s": min(times), "max_s": max(times), "reps": reps, "env_steps": steps,
-      "env_steps_per_s": steps / median, "final_train_return": final_return(out)}
+      "env_steps_per_s": steps / median, "final_train_return": algo.final_return(out)}
 
 
 def main(argv=None) -> dict:
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("snapshot", help="PureJaxRL checkout or bare git directory")
+  p.add_argument("--algo", default="ppo", choices=sorted(ALGOS))
   p.add_argument("--rev", default="HEAD", help="commit to read from a git directory")
   p.add_argument("--site", help="folder with distrax and tfp-nightly (pip --target)")
   p.add_argument("--seeds", default="1,16")
-  p.add_argument("--total-steps", type=float, default=CONFIG["TOTAL_TIMESTEPS"])
+  p.add_argument("--total-steps", type=float, default=5e5)
   p.add_argument("--reps", type=int, default=3)
   p.add_argument("--out", help="write the figures to this JSON file")
   args = p.parse_args(argv)
   if args.site:
     sys.path.insert(0, os.path.abspath(args.site))
+  algo = ALGOS[args.algo]
   folder, commit = source_dir(args.snapshot, args.rev)
-  ppo = import_ppo(folder)
+  module = import_module(folder, algo)
   used = {name: getattr(sys.modules.get(name), "__version__", None)
-          for name in ("gymnax", "distrax", "tensorflow_probability", "flax", "optax")}
-  res = {"what": "PureJaxRL ppo.py make_train, CartPole-v1, its __main__ settings, "
-                   "DEBUG off", "purejaxrl_commit": commit,
+          for name in ("gymnax", "distrax", "tensorflow_probability", "flashbax",
+                       "flax", "optax")}
+  res = {"what": algo.what, "purejaxrl_commit": commit,
            "command": " ".join(["python", "benchmarks/reference/run_purejaxrl.py",
                 *(argv if argv is not None else sys.argv[1:])]),
-           "config": {**CONFIG, "TOTAL_TIMESTEPS": args.total_steps},
+           "config": {**algo.config, "TOTAL_TIMESTEPS": args.total_steps},
            "imported_versions": used, "machine": common.machine(),
            "compiled_program": {}, "repeated_call": {}}
   for seeds in (int(s) for s in args.seeds.split(",")):
     for view, fn in (("compiled_program", compiled_view),
                          ("repeated_call", repeated_call_view)):
-      r = fn(ppo, seeds, args.total_steps, args.reps)
+      r = fn(module, algo, seeds, args.total_steps, args.reps)
       res[view][f"seeds_{seeds}"] = r
       print(f"  PureJaxRL {view} {seeds} seed(s): {r['env_steps_per_s']:,.0f} "
          f"steps/s, final train return {r['final_train_return']:.1f}",

@@ -192,7 +192,8 @@ def chunk_metrics(state: TrainState, stats, epsilon: chex.Array,
 def make_program(config: Config, env, params) -> Program:
   """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
   net = nets.QNetwork(env.action_space(params).n, tuple(config.hidden), config.activation)
-  venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, config.num_envs)))
+  venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, config.num_envs),
+                                          envs.reset_mode(env)))
   setup = Setup(config, net, venv, params)
   iters = common.ceil_div(config.total_steps, config.num_envs * config.num_evals)
   evaluate = make_evaluate(env, params, config, net)

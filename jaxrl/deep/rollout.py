@@ -28,8 +28,6 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from envs.gymnax_env import GymnaxEnv
-from envs.tabular_env import TabularEnv
 from jaxrl.deep import networks as nets
 from jaxrl.deep import policy as pol
 
@@ -142,15 +140,10 @@ class Transition(NamedTuple):
   episode_done: chex.Array
 
 
-def cheap_reset(env: envs.Environment) -> bool:
-  """Whether `env` is a gymnax or tabular env (under any wrappers): a reset costs
-  about a step. Their training envs draw fresh initial states on every step
-  (`envs.AutoReset` mode "every_step": no branch, fuses with the step); any other
-  env (Brax, a user's own) keeps the pool of initial states, as its reset may be
-  dear (Brax: a physics initialisation). The draws differ from the pool's, so a
-  gymnax or tabular run differs from a pooled run of the same seed."""
-  base = env.unwrapped if isinstance(env, envs.Wrapper) else env
-  return isinstance(base, (GymnaxEnv, TabularEnv))
+# A gymnax or tabular env (under any wrappers): its training env draws fresh initial
+# states on every step. The draws differ from the pool's, so a gymnax or tabular
+# run differs from a pooled run of the same seed.
+cheap_reset = envs.cheap_reset
 
 
 def training_env(env: envs.Environment, num_envs: int, normalize_obs: bool,
@@ -160,8 +153,8 @@ def training_env(env: envs.Environment, num_envs: int, normalize_obs: bool,
   EpisodeStats sits inside the reward normaliser, so reported returns are raw.
   The auto-reset draws on every step where `cheap_reset(env)`, from a pool else.
   """
-  mode = "every_step" if cheap_reset(env) else "pool"
-  venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, num_envs), mode))
+  venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, num_envs),
+                                          envs.reset_mode(env)))
   if normalize_reward:
     venv = envs.NormalizeReward(venv, gamma=reward_gamma)
   return envs.NormalizeObservation(venv) if normalize_obs else venv
