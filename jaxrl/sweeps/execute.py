@@ -34,6 +34,8 @@ import numpy as np
 from jax.experimental import io_callback
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from jaxrl.program import one_trip
+
 RUNS = "runs"
 
 
@@ -70,7 +72,9 @@ def build(program, hparams_example, mesh: Mesh, batch_size: int, *,
   if sink is None:
     def step(states, hps, c0, tag):
       del tag
-      states, metrics = chunk(states, hps, c0)
+      # Inside a loop XLA keeps (see `jaxrl.program.one_trip`).
+      states, metrics = one_trip(lambda s: chunk(s, hps, c0), states)
+      metrics = jax.tree.map(lambda x: x[0], metrics)
       return states, jax.lax.with_sharding_constraint(metrics, repl)
   else:
     def step(states, hps, c0, tag):
