@@ -208,3 +208,30 @@ def test_rollout_and_brax_env_trace_the_physics_once(monkeypatch):
   counts.update(reset=0, step=0)
   jax.jit(lambda s: common.rollout(ac, s, 8)).trace(state)
   assert counts["step"] == 1, counts
+
+
+def test_a_run_of_one_chunk_keeps_its_loops_off_the_top_of_the_program():
+  # XLA drops a loop of one trip, and XLA:CPU spreads a top-level loop's small
+  # kernels over its threads (measured 1.5x slower for PPO on CartPole, 1 seed).
+  # `Program.train` with num_evals=1 runs its chunk inside a loop XLA keeps, and
+  # gives what the plain one-trip scan gives, bit for bit.
+  spec = algorithms.ALGORITHMS["ppo"]
+  env, params = envs.make("gymnax/CartPole-v1")
+  config, hp = algorithms.split_settings(spec, {"num_envs": 4, "num_steps": 8,
+                                                "total_steps": 7 * 32, "num_evals": 1,
+                                                "eval_episodes": 1})
+  prog = spec.make_program(config, env, params)
+  hp = algorithms.as_leaves(hp)
+  key = jax.random.PRNGKey(4)
+  new = jax.jit(prog.train).lower(key, hp).compile()
+  text = new.as_text()
+  comps = _computations(text)
+  entry = re.search(r"^ENTRY %?([^\s(]+)", text, re.M).group(1)
+  top = [line for line in comps[entry] if _opcode(line) == "while"]
+  assert top and not any('"n":"7"' in line for line in top)   # the 7 updates: nested
+  bodies = [_attr(line, "body") for line in top]
+  assert any(_opcode(x) == "while" and '"n":"7"' in x for b in bodies for x in comps[b])
+  old = jax.jit(lambda k, h: jax.lax.scan(lambda s, c: prog.chunk(s, h, c),
+                                          prog.init(k, h), jnp.arange(1, dtype=jnp.int32)))
+  for a, b in zip(jax.tree.leaves(old(key, hp)), jax.tree.leaves(new(key, hp))):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
