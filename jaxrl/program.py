@@ -44,8 +44,8 @@ def one_trip(chunk, state):
   """`lax.scan(chunk, state, length=1)` as a loop XLA cannot remove: (state,
   metrics stacked over [1]). XLA drops a loop of one trip and runs its body's
   loops at the top of the program, where XLA:CPU spreads every small kernel
-  over its thread pool: measured 1.35-1.5x slower for PPO and DQN on CartPole
-  with 1 seed (95k against 140k env steps/s) than the same loops inside a loop,
+  over its thread pool: measured 1.3-1.5x slower for PPO and DQN on CartPole
+  with 1 seed (PPO: 95k against 143k env steps/s) than the same loops inside a loop,
   which run on one thread. The trip count goes through an optimisation barrier,
   so the loop stays. `chunk` is traced once (a Brax chunk's trace costs seconds):
   its jaxpr gives the metrics' shapes and is replayed as the loop's body."""
