@@ -314,9 +314,10 @@ def run(quick: bool = False, out: str = ".") -> dict:
   # One Brax PPO compile costs ~50 s here: full mode only.
   res["brax_ppo"] = [] if quick else brax_time_to_950([None, 2048], 2_000_000)
   res["throughput"] = throughput(2 if quick else 3, quick)
+  # 1 seed only: 16 seeds of DQN take ~150 s per call here (the compiled-program
+  # row above has them), and this view's two variants x 4 calls would add ~20 min.
   res["dqn_cartpole_repeated"] = repeated_call(
-      "dqn", {"total_steps": 500_000}, 2 if quick else 3, 50_000 if quick else None,
-      (1,) if quick else (1, 16))
+      "dqn", {"total_steps": 500_000}, 2 if quick else 3, 50_000 if quick else None, (1,))
   res["offpolicy_pendulum"] = offpolicy_pendulum(2 if quick else 5)
   res["curves"] = curves(quick)
   res["plot"] = plot_curves(res["curves"], os.path.join(out, "learning_curves.png"))
