@@ -35,14 +35,15 @@ class Program(NamedTuple):
     """The whole run: (final state, metrics stacked over [num_evals])."""
     state = self.init(key, hp)
     if self.num_evals == 1:
-      return one_trip(lambda s: self.chunk(s, hp, jnp.int32(0)), state)
+      state, metrics = one_trip(lambda s: self.chunk(s, hp, jnp.int32(0)), state)
+      return state, jax.tree.map(lambda x: x[None], metrics)
     return jax.lax.scan(lambda s, c: self.chunk(s, hp, c), state,
                         jnp.arange(self.num_evals, dtype=jnp.int32))
 
 
 def one_trip(chunk, state):
-  """`lax.scan(chunk, state, length=1)` as a loop XLA cannot remove: (state,
-  metrics stacked over [1]). XLA drops a loop of one trip and runs its body's
+  """`chunk(state)` -> (state, metrics), run as a loop of one trip that XLA
+  cannot remove. XLA drops a loop of one trip and runs its body's
   loops at the top of the program, where XLA:CPU spreads every small kernel
   over its thread pool: measured 1.3-1.5x slower for PPO and DQN on CartPole
   with 1 seed (PPO: 95k against 143k env steps/s) than the same loops inside a loop,
@@ -57,7 +58,7 @@ def one_trip(chunk, state):
   state, metrics = jax.lax.fori_loop(
       0, n, lambda i, sm: jax.tree.unflatten(out_tree, body(*jax.tree.leaves(sm[0]))),
       (state, metrics))
-  return state, jax.tree.map(lambda x: x[None], metrics)
+  return state, metrics
 
 
 def ceil_div(a: int, b: int) -> int:

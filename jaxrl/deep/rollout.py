@@ -140,18 +140,14 @@ class Transition(NamedTuple):
   episode_done: chex.Array
 
 
-# A gymnax or tabular env (under any wrappers): its training env draws fresh initial
-# states on every step. The draws differ from the pool's, so a gymnax or tabular
-# run differs from a pooled run of the same seed.
-cheap_reset = envs.cheap_reset
-
-
 def training_env(env: envs.Environment, num_envs: int, normalize_obs: bool,
                  normalize_reward: bool = False, reward_gamma: float = 0.99):
   """N auto-reset copies with episode statistics and optional normalisers.
 
   EpisodeStats sits inside the reward normaliser, so reported returns are raw.
-  The auto-reset draws on every step where `cheap_reset(env)`, from a pool else.
+  The auto-reset draws on every step where `envs.cheap_reset(env)` (gymnax,
+  tabular), from a pool else; the draws differ from the pool's, so such a run
+  differs from a pooled run of the same seed.
   """
   venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, num_envs),
                                           envs.reset_mode(env)))

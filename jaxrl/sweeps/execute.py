@@ -74,7 +74,6 @@ def build(program, hparams_example, mesh: Mesh, batch_size: int, *,
       del tag
       # Inside a loop XLA keeps (see `jaxrl.program.one_trip`).
       states, metrics = one_trip(lambda s: chunk(s, hps, c0), states)
-      metrics = jax.tree.map(lambda x: x[0], metrics)
       return states, jax.lax.with_sharding_constraint(metrics, repl)
   else:
     def step(states, hps, c0, tag):
