@@ -161,9 +161,57 @@ def test_halving_stops_the_worst_configs_at_each_rung(tmp_path):
       assert max(l["eval"] for l in lines if l["config"] == c) == rung["eval"]
     live = kept
   assert r.best in live and r.ranking[0]["config"] == r.best
-  assert [len(b.runs) for b in r.batches] == [8, 4, 2]
+  # every rung runs in blocks of the 2 runs left at the end: 4 blocks, then 2, then 1
+  assert [(len(b.runs), b.size) for b in r.batches] == [(2, 2)] * 7
+  assert r.chunks_run == 4 * 1 + 2 * 1 + 1 * 4
   assert r.scheduler["env_steps"] == (8 * 1 + 4 * 1 + 2 * 4) * 1000
   assert r.scheduler["saved_fraction"] == pytest.approx(1 - 20 / 48)
+
+
+def _halving(out, **kw):
+  sched = kw.pop("scheduler", {"name": "halving", "eta": 2})
+  return jaxrl.sweep("q_learning", "tabular/frozen_lake", SPACE, seeds=2, out=str(out),
+                     scheduler=sched, **{**QL, **kw})
+
+
+def test_halving_compiles_one_program_for_every_rung(tmp_path, monkeypatch):
+  from jaxrl.sweeps import execute
+  built, orig = [], execute.build
+
+  def build(program, example, mesh, batch_size, **kw):
+    built.append(batch_size)
+    return orig(program, example, mesh, batch_size, **kw)
+  monkeypatch.setattr(execute, "build", build)
+  jaxrl.compiled.clear()
+  small = _halving(tmp_path / "small")
+  assert built == [2]          # 8 live runs, then 4, then 2: one program of 2 runs
+  # A block of 4 (padded once 2 runs are left) computes the same curves.
+  big = _halving(tmp_path / "big", scheduler={"name": "halving", "eta": 2, "block": 4})
+  assert built == [2, 4]
+  assert [(len(b.runs), b.size) for b in big.batches] == [(4, 4)] * 2 + [(4, 4), (2, 4)]
+  np.testing.assert_array_equal(big.metrics["eval_return"], small.metrics["eval_return"])
+  np.testing.assert_array_equal(big.best_result.q, small.best_result.q)
+
+
+def test_resume_after_a_halving_rung_equals_an_uninterrupted_run(tmp_path, monkeypatch):
+  full = _halving(tmp_path / "full")
+  out = tmp_path / "cut"
+  orig = Checkpoints.save
+
+  def save(self, step, state, meta):
+    orig(self, step, state, meta)
+    if step == 1:   # just after the first rung: 2 configs x 2 seeds in 2 blocks
+      raise _Stop()
+  with monkeypatch.context() as m:
+    m.setattr(Checkpoints, "save", save)
+    with pytest.raises(_Stop):
+      _halving(out)
+  resumed = _halving(out, resume=True)
+  assert resumed.chunks_run == 2 * 1 + 1 * 4   # point 1 in 2 blocks, the rest in 1
+  assert open(out / "metrics.jsonl").read() == \
+      open(tmp_path / "full" / "metrics.jsonl").read()
+  np.testing.assert_array_equal(resumed.best_result.q, full.best_result.q)
+  assert resumed.scheduler == full.scheduler
 
 
 @pytest.mark.parametrize("space, sched, match", [

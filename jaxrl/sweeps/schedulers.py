@@ -22,9 +22,14 @@ resumed run repeats them.
 **Successive halving** (Jamieson & Talwalkar, 2016; the rungs of ASHA, Li et al.,
 2020, run synchronously). Rungs at points `ready_every * eta**k`; at each, configs
 are ranked by the mean over seeds of their latest return, the top 1/eta (at least
-one) go on and the rest stop: their states are dropped and the program is rebuilt
-for the smaller batch, so stopped runs cost nothing after their rung (the freed
-share is not given to the survivors: each run keeps its budget).
+one) go on and the rest stop: their states are dropped, so stopped runs cost
+nothing after their rung (the freed share is not given to the survivors: each run
+keeps its budget). Every rung runs through **one** compiled program of `block`
+runs: the live runs are cut into blocks of that size (the last one padded), one
+program call per block and learning-curve point. The default block is the runs
+left after the last rung, so no rung compiles anything; a larger block trades
+padding in the late rungs (wasted work, free on an accelerator with room to
+spare) for fewer, larger calls in the early ones.
 """
 
 from __future__ import annotations
@@ -60,6 +65,7 @@ class Halving:
   """Successive halving over configs (see the module docstring)."""
   ready_every: int = 1
   eta: int = 3
+  block: Optional[int] = None   # runs per program call; None: those left at the end
   name: str = "halving"
 
 
@@ -138,6 +144,8 @@ def _check(sched: Scheduler, plan) -> None:
     if len(plan.configs) < eta:
       raise ValueError(f"successive halving keeps 1/eta = 1/{eta} of the configs at each "
                        f"rung; this sweep has {len(plan.configs)} config(s)")
+    if sched.block is not None:
+      checks.int_at_least(sched.block, "block", 1)
 
 
 def _check_bounds(plan, name: str) -> None:
@@ -238,6 +246,25 @@ def exploit(states: Any, src: jax.Array, salt: jax.Array) -> Any:
 
 
 # ----------------------------------------------------------------- halving
+def configs_left(sched: Halving, num_configs: int, num_evals: int) -> int:
+  """How many configs run past the last rung."""
+  n = num_configs
+  for c in range(num_evals):
+    if ready(sched, c, num_evals):
+      n = max(1, n // sched.eta)
+  return n
+
+
+def block_size(sched: Halving, num_configs: int, num_seeds: int, num_evals: int,
+               num_devices: int, max_parallel: Optional[int]) -> int:
+  """Runs per program call of a halving sweep: `block`, or the runs left after the
+  last rung, capped by `max_parallel`, rounded up to a multiple of the devices."""
+  want = sched.block or configs_left(sched, num_configs, num_evals) * num_seeds
+  if max_parallel:
+    want = min(want, max_parallel)
+  return -(-want // num_devices) * num_devices
+
+
 def survivors(sched: Halving, runs: list, returns: np.ndarray) -> list:
   """The configs that go on past a rung: the top 1/eta (at least one) of those in
   `runs` by mean over seeds of `returns` ([len(runs)], one per run)."""

@@ -248,8 +248,7 @@ def _locked_run(setup: _Setup) -> SweepResult:
       compile_s += seconds
       _record_size(setup, sizes, group.index, exe.batch_size)
       if opts.scheduler is not None:
-        t, n, more_s = _train_scheduled(setup, group, program, exe, report, best)
-        compile_s += more_s
+        t, n = _train_scheduled(setup, group, program, exe, report, best)
       else:
         t, n = _run_group(setup, group.index, group.runs, program.num_evals, exe,
                           report, best)
@@ -260,10 +259,22 @@ def _locked_run(setup: _Setup) -> SweepResult:
                  report.lines)
 
 
-def _layout(setup: _Setup, sizes: dict) -> list:
-  plan = setup.plan
-  return layout.groups([idx for _, idx in plan.groups], len(plan.seeds),
-                       len(setup.devices), setup.opts.max_parallel, sizes)
+def _layout(setup: _Setup, sizes: dict, population: bool = False) -> list:
+  """[layout.Group] with each group's runs per program (`sizes`: as a resumed sweep
+  ran them). A halving sweep's programs hold one block of runs. `population`: one
+  batch per group, as a scheduler checkpoints them (its whole population in one
+  directory, whatever the runs per program call)."""
+  plan, opts = setup.plan, setup.opts
+  groups = layout.groups([idx for _, idx in plan.groups], len(plan.seeds),
+                         len(setup.devices), opts.max_parallel, sizes)
+  if isinstance(opts.scheduler, schedulers.Halving):
+    block = schedulers.block_size(opts.scheduler, len(plan.configs), len(plan.seeds),
+                                  plan.statics[0].num_evals, len(setup.devices),
+                                  opts.max_parallel)
+    groups = [g._replace(size=sizes.get(g.index, block)) for g in groups]
+  if population:
+    groups = [g._replace(size=max(g.size, len(g.runs))) for g in groups]
+  return groups
 
 
 def _open_out(setup: _Setup):
@@ -281,7 +292,9 @@ def _open_out(setup: _Setup):
   try:
     resumed = rundir.NOT_RESUMED
     if opts.resume:
-      resumed = rundir.resumed(opts.out, lambda sizes: _layout(setup, sizes),
+      resumed = rundir.resumed(opts.out,
+                               lambda sizes: _layout(setup, sizes,
+                                                     opts.scheduler is not None),
                                plan.seeds, setup.writer,
                                subsets=isinstance(opts.scheduler, schedulers.Halving))
     rundir.barrier("jaxrl-sweep-prepared")
@@ -425,25 +438,34 @@ def _sharded(setup: _Setup, tree: Any) -> Any:
 
 # --------------------------------------------------------------- schedulers
 def _train_scheduled(setup: _Setup, group: layout.Group, program, exe, report: Report,
-                     best: BestStates) -> tuple[float, int, float]:
+                     best: BestStates) -> tuple[float, int]:
   """A group's runs as one population under a PBT or halving scheduler, acted on
-  between learning-curve points. Returns (run seconds, program calls, compile
-  seconds of the smaller programs halving builds)."""
+  between learning-curve points. The live runs are held in blocks of
+  `exe.batch_size` (PBT: one block, the whole population; halving: as many as the
+  live runs need, so every rung calls the one program). Returns (run seconds,
+  program calls)."""
   sched, plan, out = setup.opts.scheduler, setup.plan, setup.opts.out
   g, runs, num_evals = group.index, group.runs, program.num_evals
-  if exe.batch_size < len(runs):
+  b = exe.batch_size
+  halving = isinstance(sched, schedulers.Halving)
+  if not halving and b < len(runs):
     raise ValueError(f"a {sched.name} scheduler needs every run in one program; the "
-                     f"{len(runs)} runs were split into batches of {exe.batch_size} "
+                     f"{len(runs)} runs were split into batches of {b} "
                      "(max_parallel, or the memory estimate): use fewer configs or "
                      "seeds, or give max_parallel >= the number of runs")
-  example = algorithms.as_leaves(plan.hparams[group.runs[0][0]])
-  rebuild_s = 0.0
+  runs_sh = NamedSharding(setup.mesh, PartitionSpec(execute.RUNS))
+  gather = jax.jit(_take_runs, out_shardings=runs_sh)
+  exploit = jax.jit(schedulers.exploit, out_shardings=runs_sh)
 
-  def rebuild(size: int):
-    nonlocal rebuild_s
-    new = _executables(setup, plan.groups[g][0], program, example, size, 1, None)
-    rebuild_s += new.compile_s
-    return new
+  def cut(population, n: int) -> list:   # [n * b, ...] -> n blocks [b, ...]
+    if n == 1:
+      return [population]
+    return [gather([population], jnp.arange(j * b, (j + 1) * b)) for j in range(n)]
+
+  def hp_blocks(hp_host) -> list:   # numpy [n * b] -> n sharded blocks [b]
+    n = len(jax.tree.leaves(hp_host)[0]) // b
+    return [_sharded(setup, jax.tree.map(lambda x: np.asarray(x)[j * b:(j + 1) * b],
+                                         hp_host)) for j in range(n)]
 
   start = setup.resumed.positions.get((g, 0), 0)
   live = list(runs)
@@ -453,78 +475,90 @@ def _train_scheduled(setup: _Setup, group: layout.Group, program, exe, report: R
     if start:
       meta = ck.meta(start)
       live = [tuple(r) for r in meta["runs"]]
-      if len(live) < len(runs):
-        exe = rebuild(layout.batch_size(len(live), len(setup.devices), None))
-      states, _ = ck.restore(start, exe.state_shapes)
-      hp_host = _hparams_with(_host_hparams(plan, live, exe.batch_size), meta["hparams"])
+      nb = _ceil_div(len(live), b)
+      like = jax.tree.map(lambda x: jax.ShapeDtypeStruct((nb * b,) + x.shape[1:], x.dtype,
+                                                         sharding=x.sharding),
+                          exe.state_shapes)
+      population, _ = ck.restore(start, like)
+      states = cut(population, nb)
+      hp_host = _hparams_with(_host_hparams(plan, live, nb * b), meta["hparams"])
       report.progress.message(f"[jaxrl] resumed at learning-curve point "
                               f"{start}/{num_evals} ({len(live)} runs)")
     else:
-      hp_host = _host_hparams(plan, live, exe.batch_size)
-      keys, _ = _inputs(setup, live, exe.batch_size)
-      states = exe.init(keys, _sharded(setup, hp_host))
-    hps = _sharded(setup, hp_host)
-    tag = _new_batch(report, g, live, exe.batch_size)
+      hp_host = _host_hparams(plan, live, _ceil_div(len(live), b) * b)
+      states = []
+      for blk, hp in zip(layout.split(live, b), hp_blocks(hp_host)):
+        keys, _ = _inputs(setup, blk, b)
+        states.append(exe.init(keys, hp))
+    hps = hp_blocks(hp_host)
+    tags = [_new_batch(report, g, blk, b) for blk in layout.split(live, b)]
     report.progress.start(report.curves.steps_done())
-    runs_sh = NamedSharding(setup.mesh, PartitionSpec(execute.RUNS))
-    exploit = jax.jit(schedulers.exploit, out_shardings=runs_sh)
-    gather = jax.jit(_take_runs, out_shardings=runs_sh)
     t0 = time.perf_counter()
     for c in range(start, num_evals):
-      states, m = exe.step(states, hps, jnp.int32(c), jnp.int32(tag))
-      calls += 1
-      returns = np.asarray(m["eval_return"])
+      stepped = [exe.step(s, hp, jnp.int32(c), jnp.int32(t))
+                 for s, hp, t in zip(states, hps, tags)]   # dispatched back to back
+      calls += len(stepped)
+      states, ms = [s for s, _ in stepped], [m for _, m in stepped]
+      returns = np.concatenate([np.asarray(m["eval_return"]) for m in ms])
       extra = {i: {"hparams": {n: float(getattr(hp_host, n)[i]) for n in plan.swept}}
                for i in range(len(live))}
       acted = schedulers.ready(sched, c, num_evals)
-      if acted and isinstance(sched, schedulers.Halving):
+      if acted and halving:
         keep = schedulers.survivors(sched, live, returns[:len(live)])
         acted = len(keep) < len({r[0] for r in live})   # a rung that stops someone
-      if acted and isinstance(sched, schedulers.PBT):
+        if acted:
+          for i, r in enumerate(live):
+            if r[0] not in keep:
+              extra[i]["stopped"] = True
+      elif acted:
         current = {n: np.asarray(getattr(hp_host, n)) for n in plan.swept}
         src, new, copies = schedulers.pbt_step(sched, plan, c, returns, current,
                                                len(live))
         for i, j in copies.items():
           extra[i]["copied_from"] = [live[j][0], plan.seeds[live[j][1]]]
           extra[i]["next_hparams"] = {n: float(new[n][i]) for n in plan.swept}
-        report(tag, c, m, extra)
-        salt = np.arange(exe.batch_size, dtype=np.uint32) + np.uint32(
-            (c * exe.batch_size) % 2**31)
-        states = exploit(states, jnp.asarray(src), jnp.asarray(salt))
-        hp_host = dataclasses.replace(hp_host, **new)
-        hps = _sharded(setup, hp_host)
-      elif acted:
-        for i, r in enumerate(live):
-          if r[0] not in keep:
-            extra[i]["stopped"] = True
-        report(tag, c, m, extra)
+      for j, (t, m) in enumerate(zip(tags, ms)):
+        report(t, c, m, {i - j * b: extra[i]
+                         for i in range(j * b, min((j + 1) * b, len(live)))})
+      if acted and halving:
         idx = [i for i, r in enumerate(live) if r[0] in keep]
         live = [live[i] for i in idx]
-        exe = rebuild(layout.batch_size(len(live), len(setup.devices), None))
-        idx = np.asarray(idx + [idx[-1]] * (exe.batch_size - len(idx)))
-        states = gather(states, jnp.asarray(idx))
+        idx = np.asarray(layout.pad(idx, _ceil_div(len(idx), b) * b))
+        states = [gather(states, jnp.asarray(idx[k:k + b]))
+                  for k in range(0, len(idx), b)]
         hp_host = jax.tree.map(lambda x: np.asarray(x)[idx], hp_host)
-        hps = _sharded(setup, hp_host)
-        tag = _new_batch(report, g, live, exe.batch_size)
-      else:
-        report(tag, c, m, extra)
+        hps = hp_blocks(hp_host)
+        tags = [_new_batch(report, g, blk, b) for blk in layout.split(live, b)]
+      elif acted:
+        salt = np.arange(b, dtype=np.uint32) + np.uint32((c * b) % 2**31)
+        states = [exploit(states[0], jnp.asarray(src), jnp.asarray(salt))]
+        hp_host = dataclasses.replace(hp_host, **new)
+        hps = hp_blocks(hp_host)
       done = c + 1
       if ck is not None and (done % setup.opts.checkpoint_every == 0 or acted
                              or done == num_evals):
-        ck.save(done, states, {
-            "batch": tag, "next_eval": done, "runs": [list(r) for r in live],
+        population = states[0] if len(states) == 1 else \
+            gather(states, jnp.arange(len(states) * b))
+        ck.save(done, population, {
+            "batch": tags[0], "next_eval": done, "runs": [list(r) for r in live],
             "hparams": {n: [float(x) for x in np.asarray(getattr(hp_host, n))]
                         for n in plan.swept}})
     jax.block_until_ready(states)
     seconds = time.perf_counter() - t0
-  host = execute.host_copy(states)
-  best.add(live, jax.tree.map(lambda x: x[:len(live)], host), report.curves.score)
-  return seconds, calls, rebuild_s
+  host = jax.tree.map(lambda *xs: np.concatenate(xs)[:len(live)],
+                      *[execute.host_copy(s) for s in states])
+  best.add(live, host, report.curves.score)
+  return seconds, calls
 
 
-def _take_runs(states: Any, idx: jax.Array) -> Any:
-  """The runs `idx` of a batch of states (leaves [B, ...] -> [len(idx), ...])."""
-  return jax.tree.map(lambda x: x[idx], states)
+def _take_runs(blocks: list, idx: jax.Array) -> Any:
+  """The runs `idx` (into the blocks laid end to end) of a list of blocks of states
+  (leaves [b, ...] each -> [len(idx), ...])."""
+  return jax.tree.map(lambda *xs: jnp.concatenate(xs)[idx], *blocks)
+
+
+def _ceil_div(a: int, b: int) -> int:
+  return -(-a // b)
 
 
 def _new_batch(report: Report, g: int, live: list, size: int) -> int:
