@@ -9,17 +9,23 @@ Both: total wall time, compile included, persistent compilation cache off.
 Target: the sweep of 16 at least 3x faster than 16 sequential runs. Also a plot
 of sweep wall time against K.
 
-Schedulers (issue 18): on the same space (lr in [1e-4, 1e-2], 16 members = 16
-configs x 1 seed), the grid (16 log-spaced lrs), random search (16 log-uniform
-draws), PBT (starting from the grid; also at half the budget per member) and
-successive halving (eta 2), R repetitions with different seeds. Per method: the
-best member's final evaluation return (median and IQM over repetitions with
-bootstrap 95% CIs), wall time (compile included) and env steps.
+Schedulers (issue 18): on the same space (16 members = 16 configs x 1 seed), the
+grid (16 log-spaced lrs), random search (16 log-uniform draws), PBT (starting from
+the grid; also at half the budget per member) and successive halving (eta 2), R
+repetitions with different seeds. Per method: the best member's final evaluation
+return (median and IQM over repetitions with bootstrap 95% CIs), wall time
+(compile included), the sweep's run time (compile excluded) and env steps. The
+suite runs the CartPole race (lr in [1e-4, 1e-2]); the Brax pendulum race (lr in
+[1e-4, 1e-3], 32 envs per member) runs alone as a part, and the suite's report
+merges every part it finds in --out:
+
+    python -m benchmarks.sweeps --race pendulum --steps 65536 --reps 5 --out DIR
 """
 
 from __future__ import annotations
 
 import os
+import sys
 import time
 
 import numpy as np
@@ -82,20 +88,34 @@ def plot(rows: list[dict], path: str) -> str:
 METHODS = ("grid", "random", "pbt", "pbt_half", "halving")
 
 
+# The races: PPO's space of learning rates on an env; `settings` beside the
+# learner's defaults. CartPole saturates (the grid's best reaches 500 within 8k env
+# steps per member), so the Brax pendulum race narrows lr to [1e-4, 1e-3], where a
+# 16-lr grid at 64k steps per member has 1 to 3 members at the 1,000 maximum.
+RACES = {
+    "cartpole": {"env": ENV, "lr": (1e-4, 1e-2), "settings": {"eval_episodes": 8}},
+    "pendulum": {"env": "brax/inverted_pendulum", "lr": (1e-4, 1e-3),
+                 "settings": {"num_envs": 32, "eval_episodes": 4}},
+}
+
+
 def schedulers_race(total_steps: int, reps: int, members: int = 16,
-                    env: str = ENV) -> list[dict]:
-  """One row per (method, repetition): best final return, wall time, env steps."""
+                    race: str = "cartpole", methods=METHODS) -> list[dict]:
+  """One row per (method, repetition): best final return, wall time (compile
+  included), the sweep's own compile and run seconds, env steps."""
   import jax
   import jaxrl
   jax.config.update("jax_compilation_cache_dir", None)
-  base = {"num_evals": 8, "eval_episodes": 8, "progress": False, "compile_cache": None}
-  grid = {"lr": _lrs(members)}
+  spec = RACES[race]
+  low, high = spec["lr"]
+  base = {"num_evals": 8, "progress": False, "compile_cache": None, **spec["settings"]}
+  grid = {"lr": [float(x) for x in np.geomspace(low, high, members)]}
   rows = []
   for rep in range(reps):
     seeds = [100 * rep]
     runs = {
         "grid": dict(space=grid, total_steps=total_steps),
-        "random": dict(space={"lr": jaxrl.LogUniform(1e-4, 1e-2)},
+        "random": dict(space={"lr": jaxrl.LogUniform(low, high)},
                        num_samples=members, sample_seed=rep, total_steps=total_steps),
         "pbt": dict(space=grid, total_steps=total_steps,
                     scheduler=jaxrl.PBT(ready_every=2, seed=rep)),
@@ -104,10 +124,10 @@ def schedulers_race(total_steps: int, reps: int, members: int = 16,
         "halving": dict(space=grid, total_steps=total_steps,
                         scheduler=jaxrl.Halving(ready_every=1, eta=2)),
     }
-    for method, kw in runs.items():
+    for method in methods:
       jaxrl.compiled.clear()   # compile included in every wall time
       t0 = time.perf_counter()
-      res = jaxrl.sweep("ppo", env, seeds=seeds, **base, **kw)
+      res = jaxrl.sweep("ppo", spec["env"], seeds=seeds, **base, **runs[method])
       wall = time.perf_counter() - t0
       finals = res.metrics["eval_return"][:, 0, -1]
       if method == "halving":   # the survivor, not a config stopped early
@@ -117,7 +137,8 @@ def schedulers_race(total_steps: int, reps: int, members: int = 16,
         best = float(np.nanmax(finals))
         steps = int(np.nansum(res.metrics["step"][:, :, -1]))
       rows.append({"method": method, "rep": rep, "best_return": best, "wall_s": wall,
-                   "compile_s": res.compile_s, "env_steps": steps})
+                   "compile_s": res.compile_s, "run_s": res.run_s,
+                   "env_steps": steps})
   return rows
 
 
@@ -132,6 +153,7 @@ def summarise_race(rows: list[dict]) -> list[dict]:
     out.append({"method": m, "reps": len(mine), "median": agg["median"],
                 "median_ci": agg["median_ci"], "iqm": agg["iqm"], "iqm_ci": agg["iqm_ci"],
                 "wall_s": float(np.median([r["wall_s"] for r in mine])),
+                "run_s": float(np.median([r.get("run_s", np.nan) for r in mine])),
                 "env_steps": int(np.median([r["env_steps"] for r in mine]))})
   return out
 
@@ -154,7 +176,22 @@ def run(quick: bool = False, out: str = ".") -> dict:
           "target": "sweep of 16 >= 3x faster than 16 sequential runs",
           "repetitions": 1,
           "schedulers": {"rows": race, "summary": summarise_race(race),
-                         "total_steps": race_steps, "repetitions": reps}}
+                         "total_steps": race_steps, "repetitions": reps},
+          "race_parts": race_parts(out)}
+
+
+def race_parts(out: str) -> list:
+  """The races run alone as parts (`--race`, race_<race>_<steps>.json in `out`),
+  merged into the suite's report."""
+  import glob  # pylint: disable=import-outside-toplevel
+  import json  # pylint: disable=import-outside-toplevel
+  parts = []
+  for path in sorted(glob.glob(os.path.join(out, "race_*_*.json"))):
+    with open(path, encoding="utf-8") as f:
+      part = json.load(f)
+    if part.get("suite") == "sweeps-race" and part.get("race") in RACES:
+      parts.append({**part, "path": path})
+  return parts
 
 
 def report(res: dict) -> str:
@@ -174,27 +211,74 @@ def report(res: dict) -> str:
   lines.append(f"Plot: {res['plot']}")
   race = res.get("schedulers")
   if race:
-    lines += ["", f"### Schedulers: PPO on {ENV}, 16 members (lr in [1e-4, 1e-2]), "
-              f"{race['total_steps']} env steps per member (pbt_half: half), "
-              f"{race['repetitions']} repetitions", "",
-              common.table([{**r, "median_ci": _ci(r["median_ci"]),
-                             "iqm_ci": _ci(r["iqm_ci"])} for r in race["summary"]],
-                           ["method", "reps", "median", "median_ci", "iqm", "iqm_ci",
-                            "wall_s", "env_steps"]), ""]
-    by = {r["method"]: r for r in race["summary"]}
-    if "grid" in by and "pbt_half" in by:
-      g, p = by["grid"], by["pbt_half"]
-      ok = p["median"] >= g["median"] and p["wall_s"] <= g["wall_s"] / 2
-      lines.append(f"Goal (PBT's best >= the grid's best at <= half the grid's wall "
-                   f"time): PBT at half budget {p['median']:.4g} in {p['wall_s']:.1f} s "
-                   f"vs grid {g['median']:.4g} in {g['wall_s']:.1f} s: "
-                   f"{'met' if ok else 'NOT met'}.")
-    if "grid" in by and "halving" in by:
-      saved = 1 - by["halving"]["env_steps"] / by["grid"]["env_steps"]
-      lines.append(f"Halving used {100 * saved:.0f}% fewer env steps than the grid "
-                   f"(goal >= 40%), best {by['halving']['median']:.4g} vs "
-                   f"{by['grid']['median']:.4g}.")
+    lines += [""] + race_lines(race)
+  for part in res.get("race_parts", []):
+    lines += ["", f"(run alone: {part['path']}, {part['wall_s'] / 60:.0f} min)"] + \
+        race_lines(part)
   return "\n".join(lines)
+
+
+def race_lines(race: dict) -> list:
+  """The schedulers race's table and goals (`race`: as `run` or `race_main` wrote it)."""
+  spec = RACES[race.get("race", "cartpole")]
+  lines = [f"### Schedulers: PPO on {spec['env']}, 16 members (lr in "
+           f"[{spec['lr'][0]:g}, {spec['lr'][1]:g}]), {race['total_steps']} env steps "
+           f"per member (pbt_half: half), {race['repetitions']} repetitions", "",
+           "wall_s: the whole sweep call, compile included (median); run_s: the "
+           "sweep's programs running, compile excluded (the in-process cache shares "
+           "a compile between sweeps of one static setting).", "",
+           common.table([{**r, "median_ci": _ci(r["median_ci"]),
+                          "iqm_ci": _ci(r["iqm_ci"])} for r in race["summary"]],
+                        ["method", "reps", "median", "median_ci", "iqm", "iqm_ci",
+                         "wall_s", "run_s", "env_steps"]), ""]
+  by = {r["method"]: r for r in race["summary"]}
+  if "grid" in by and "pbt_half" in by:
+    g, p = by["grid"], by["pbt_half"]
+    for col in ("wall_s", "run_s"):
+      if p.get(col) is None or not np.isfinite(p[col]):
+        continue
+      ok = p["median"] >= g["median"] and p[col] <= g[col] / 2
+      lines.append(f"Goal (PBT's best >= the grid's best at <= half the grid's "
+                   f"{col}): PBT at half budget {p['median']:.4g} in {p[col]:.1f} s vs "
+                   f"grid {g['median']:.4g} in {g[col]:.1f} s: "
+                   f"{'met' if ok else 'NOT met'}.")
+  if "grid" in by and "halving" in by:
+    saved = 1 - by["halving"]["env_steps"] / by["grid"]["env_steps"]
+    lines.append(f"Halving used {100 * saved:.0f}% fewer env steps than the grid "
+                 f"(goal >= 40%), best {by['halving']['median']:.4g} vs "
+                 f"{by['grid']['median']:.4g}; wall {by['halving']['wall_s']:.1f} s vs "
+                 f"{by['grid']['wall_s']:.1f} s.")
+  return lines
+
+
+def race_main(argv: list) -> None:
+  """`python -m benchmarks.sweeps --race pendulum --steps 65536 --reps 5 --out DIR`:
+  one race alone (a part that fits a session), written to
+  DIR/race_<race>_<steps>.json and .md."""
+  import argparse  # pylint: disable=import-outside-toplevel
+  p = argparse.ArgumentParser(description="one schedulers race")
+  p.add_argument("--race", choices=sorted(RACES), required=True)
+  p.add_argument("--steps", type=int, required=True, help="env steps per member")
+  p.add_argument("--reps", type=int, default=5)
+  p.add_argument("--methods", default=",".join(METHODS))
+  p.add_argument("--out", default=os.path.join("benchmarks", "results", "latest"))
+  a = p.parse_args(argv)
+  methods = [m for m in a.methods.split(",") if m]
+  unknown = [m for m in methods if m not in METHODS]
+  if unknown:
+    p.error(f"unknown methods {unknown}; known: {', '.join(METHODS)}")
+  t0 = time.perf_counter()
+  rows = schedulers_race(a.steps, a.reps, race=a.race, methods=methods)
+  res = {"suite": "sweeps-race", "race": a.race, "machine": common.machine(),
+         "total_steps": a.steps, "repetitions": a.reps, "rows": rows,
+         "summary": summarise_race(rows), "wall_s": time.perf_counter() - t0}
+  stem = os.path.join(a.out, f"race_{a.race}_{a.steps}")
+  print("wrote", common.write_json(stem + ".json", res))
+  text = "\n".join(race_lines(res)) + "\n"
+  os.makedirs(a.out, exist_ok=True)
+  with open(stem + ".md", "w", encoding="utf-8") as f:
+    f.write(text)
+  print(text)
 
 
 def _ci(ci) -> str:
@@ -202,6 +286,9 @@ def _ci(ci) -> str:
 
 
 def main() -> None:
+  if "--race" in sys.argv[1:]:
+    race_main(sys.argv[1:])
+    return
   common.main("sweeps", __doc__, run, report)
 
 

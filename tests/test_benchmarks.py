@@ -92,3 +92,32 @@ def test_learners_throughput_rows_race_the_same_day_purejaxrl_figures(monkeypatc
   assert one["ratio"] == f"{one['env steps/s'] / 1e3:.2f}x"
   assert "ratio" not in two and "ratio" not in tab
   assert learners.same_day("compiled_program", 1, "q_learning") is None
+
+
+def test_the_schedulers_race_report_checks_its_goals_on_both_clocks(tmp_path):
+  from benchmarks import sweeps
+  rows = []
+  for rep, (g, p, h) in enumerate([(1000, 1000, 1000), (900, 1000, 950), (800, 700, 1000)]):
+    rows += [{"method": "grid", "rep": rep, "best_return": g, "wall_s": 60.0,
+              "run_s": 30.0, "env_steps": 1000},
+             {"method": "pbt_half", "rep": rep, "best_return": p, "wall_s": 45.0,
+              "run_s": 14.0, "env_steps": 500},
+             {"method": "halving", "rep": rep, "best_return": h, "wall_s": 40.0,
+              "run_s": 9.0, "env_steps": 300}]
+  summary = sweeps.summarise_race(rows)
+  assert [s["method"] for s in summary] == ["grid", "pbt_half", "halving"]
+  assert summary[0]["median"] == 900 and summary[1]["run_s"] == 14.0
+  part = {"suite": "sweeps-race", "race": "pendulum", "total_steps": 65536,
+          "repetitions": 3, "rows": rows, "summary": summary, "wall_s": 600.0}
+  text = "\n".join(sweeps.race_lines(part))
+  assert "brax/inverted_pendulum" in text and "[0.0001, 0.001]" in text
+  # median 1000 >= 900 at 14 <= 30/2 s of running, but 45 > 60/2 s of wall time
+  assert "half the grid's run_s): PBT at half budget 1000 in 14.0 s" in text
+  assert text.count("NOT met") == 1 and "grid's wall_s" in text
+  assert "Halving used 70% fewer env steps" in text
+  common_json = tmp_path / "race_pendulum_65536.json"
+  common_json.write_text(__import__("json").dumps(part))
+  (tmp_path / "race_other.json").write_text("{}")
+  assert [p["race"] for p in sweeps.race_parts(str(tmp_path))] == ["pendulum"]
+  with pytest.raises(SystemExit):
+    sweeps.race_main(["--race", "pendulum", "--steps", "8", "--methods", "grid,asha"])
