@@ -99,3 +99,33 @@ def test_actions_mapped_to_bounds():
   low, high = jnp.array([-2.0, 0.0]), jnp.array([2.0, 10.0])
   np.testing.assert_allclose(nets.to_bounds(jnp.array([0.0, 1.0]), low, high), [0, 10])
   np.testing.assert_allclose(nets.to_bounds(jnp.array([-5.0, 0.5]), low, high), [-2, 7.5])
+
+
+def test_the_guard_checks_the_gradient_norm_in_place_of_every_leaf():
+  import jax.numpy as jnp
+  from jaxrl.deep.guard import guard_update
+  old = (jnp.ones(3), jnp.zeros(2))
+  new = (jnp.full(3, 2.0), jnp.full(2, jnp.nan))   # a leaf the norm check does not read
+  kept, at = guard_update(jnp.float32(1.0), new, old, jnp.int32(7), jnp.int32(-1),
+                          grad_norm=jnp.float32(jnp.inf))
+  assert int(at) == 7 and all(bool((a == b).all()) for a, b in zip(kept, old))
+  taken, at = guard_update(jnp.float32(1.0), new, old, jnp.int32(7), jnp.int32(-1),
+                           grad_norm=jnp.float32(3.0))
+  assert int(at) == -1 and bool((taken[0] == 2.0).all())
+  # without a norm every leaf is checked
+  _, at = guard_update(jnp.float32(1.0), new, old, jnp.int32(7), jnp.int32(-1))
+  assert int(at) == 7
+  # a run already stopped keeps its old state and its first step
+  kept, at = guard_update(jnp.float32(1.0), new, old, jnp.int32(9), jnp.int32(7),
+                          grad_norm=jnp.float32(3.0))
+  assert int(at) == 7 and bool((kept[0] == 1.0).all())
+
+
+def test_dqn_divergence_stops_updates_and_keeps_finite_parameters():
+  import jax
+  import jaxrl
+  with pytest.warns(jaxrl.DivergenceWarning, match="non-finite at env step"):
+    res = jaxrl.train("dqn", "gymnax/CartPole-v1", total_steps=3_000, learning_starts=500,
+                      num_evals=2, eval_episodes=2, lr=1e30)
+  assert res.diverged_at is not None and res.diverged_at > 500
+  assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(res.params))

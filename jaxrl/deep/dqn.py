@@ -160,12 +160,12 @@ def optimizer(hp: HParams) -> optax.GradientTransformation:
 
 
 def learn(setup: Setup, state: TrainState, hp: HParams, key: chex.PRNGKey):
-  """One SGD step on a replayed minibatch: (params, opt_state, loss)."""
+  """One SGD step on a replayed minibatch: (params, opt_state, loss, gradient norm)."""
   batch = replay.sample(state.buffer, key, setup.config.batch_size)
   loss, grads = jax.value_and_grad(q_loss, argnums=1)(setup, state.params, state.target,
                                                        batch, hp)
   upd, opt_state = optimizer(hp).update(grads, state.opt_state, state.params)
-  return optax.apply_updates(state.params, upd), opt_state, loss
+  return optax.apply_updates(state.params, upd), opt_state, loss, optax.tree.norm(grads)
 
 
 def step(setup: Setup, hp: HParams, state: TrainState, i: chex.Array):
@@ -175,14 +175,21 @@ def step(setup: Setup, hp: HParams, state: TrainState, i: chex.Array):
   state, info = act_and_store(setup, state._replace(key=key),
                               _epsilon(config, hp)(state.t), k_act, k_env)
   do_learn = (state.t >= config.learning_starts) & (i % config.train_every == 0)
-  p_new, opt_new, loss = jax.lax.cond(
+  p_new, opt_new, loss, grad_norm = jax.lax.cond(
       do_learn, lambda s: learn(setup, s, hp, k_learn),
-      lambda s: (s.params, s.opt_state, jnp.float32(0.0)), state)
+      lambda s: (s.params, s.opt_state, jnp.float32(0.0), jnp.float32(0.0)), state)
+  # The guard checks the loss and the gradient's norm, not every leaf of the new
+  # parameters and Adam moments (see `guard.guard_update`).
   (p, opt_state), diverged_at = guard_update(
-      loss, (p_new, opt_new), (state.params, state.opt_state), state.t, state.diverged_at)
+      loss, (p_new, opt_new), (state.params, state.opt_state), state.t, state.diverged_at,
+      grad_norm)
+  # A cond, not a select over the target's leaves every step: every seed shares the
+  # step count, so under vmap over seeds the target moves only on its steps.
   sync = (i % config.target_every == 0) & do_learn
-  target = jax.tree.map(lambda tg, q: jnp.where(sync, hp.tau * q + (1 - hp.tau) * tg, tg),
-                        state.target, p)
+  target = jax.lax.cond(
+      sync, lambda: jax.tree.map(lambda tg, q: hp.tau * q + (1 - hp.tau) * tg,
+                                 state.target, p),
+      lambda: state.target)
   state = state._replace(params=p, opt_state=opt_state, target=target,
                          diverged_at=diverged_at)
   return state, (loss, do_learn, info["episode_return"].sum(), info["episode_done"].sum())
