@@ -121,22 +121,25 @@ class _Stop(Exception):
   pass
 
 
-def test_resume_through_an_exploit_step_equals_an_uninterrupted_run(pbt_run, tmp_path,
-                                                                    monkeypatch):
-  full_out, full = pbt_run
-  out = tmp_path / "cut"
-  saves = {"n": 0}
+def _stopped_after_checkpoint(monkeypatch, at: int, run) -> None:
+  """Runs `run()` until checkpoint `at` is on disk, then stops it (as a kill would)."""
   orig = Checkpoints.save
 
   def save(self, step, state, meta):
     orig(self, step, state, meta)
-    saves["n"] += 1
-    if step == 4:   # just after the second exploit
+    if step == at:
       raise _Stop()
   with monkeypatch.context() as m:
     m.setattr(Checkpoints, "save", save)
     with pytest.raises(_Stop):
-      _pbt(out)
+      run()
+
+
+def test_resume_through_an_exploit_step_equals_an_uninterrupted_run(pbt_run, tmp_path,
+                                                                    monkeypatch):
+  full_out, full = pbt_run
+  out = tmp_path / "cut"
+  _stopped_after_checkpoint(monkeypatch, 4, lambda: _pbt(out))  # after the 2nd exploit
   resumed = _pbt(out, resume=True)
   assert resumed.chunks_run == 2
   assert open(out / "metrics.jsonl").read() == open(full_out / "metrics.jsonl").read()
@@ -196,16 +199,8 @@ def test_halving_compiles_one_program_for_every_rung(tmp_path, monkeypatch):
 def test_resume_after_a_halving_rung_equals_an_uninterrupted_run(tmp_path, monkeypatch):
   full = _halving(tmp_path / "full")
   out = tmp_path / "cut"
-  orig = Checkpoints.save
-
-  def save(self, step, state, meta):
-    orig(self, step, state, meta)
-    if step == 1:   # just after the first rung: 2 configs x 2 seeds in 2 blocks
-      raise _Stop()
-  with monkeypatch.context() as m:
-    m.setattr(Checkpoints, "save", save)
-    with pytest.raises(_Stop):
-      _halving(out)
+  # stopped just after the first rung: 2 configs x 2 seeds in 2 blocks
+  _stopped_after_checkpoint(monkeypatch, 1, lambda: _halving(out))
   resumed = _halving(out, resume=True)
   assert resumed.chunks_run == 2 * 1 + 1 * 4   # point 1 in 2 blocks, the rest in 1
   assert open(out / "metrics.jsonl").read() == \
