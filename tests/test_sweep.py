@@ -286,6 +286,14 @@ MULTI_DEVICE = textwrap.dedent("""
                    "ret": r.metrics["eval_return"].tolist(),
                    "batches": [len(b) for _, b, _ in r.batches],
                    "sizes": [s for _, _, s in r.batches], "devices": r.devices}
+    for name, kw in [("halving_one", dict(devices=1)), ("halving_four", dict(devices=4)),
+                     ("pbt_one", dict(devices=1)), ("pbt_four", dict(devices=4))]:
+      sched = {"name": "halving", "eta": 2} if name.startswith("halving") else \
+          {"name": "pbt", "ready_every": 2}
+      r = jaxrl.sweep("q_learning", "tabular/frozen_lake", space, scheduler=sched,
+                      **ql, **kw)
+      out[name] = {"ret": r.metrics["eval_return"].tolist(),
+                   "sizes": [s for _, _, s in r.batches], "best": r.best}
     ppo = dict(seeds=2, total_steps=4096, num_envs=4, num_steps=64, num_evals=4,
                eval_episodes=2, hidden=[16, 16], progress=False, compile_cache=None)
     for name, kw in [("ppo_one", dict(devices=1)), ("ppo_four", dict(devices=4)),
@@ -304,6 +312,15 @@ def test_same_results_on_one_or_four_devices_chunked_or_not():
   for name in ("four", "chunked", "callback"):
     np.testing.assert_allclose(res[name]["td"], res["one"]["td"], rtol=1e-5, atol=1e-7)
     np.testing.assert_array_equal(res[name]["ret"], res["one"]["ret"])
+  # The schedulers: the same curves and best config on 4 devices (halving's blocks of
+  # 3 runs, those left after its last rung, become 4: a multiple of the mesh).
+  for sched in ("halving", "pbt"):
+    one, four = res[f"{sched}_one"], res[f"{sched}_four"]
+    np.testing.assert_array_equal(np.asarray(four["ret"], float),
+                                  np.asarray(one["ret"], float))
+    assert four["best"] == one["best"]
+  assert set(res["halving_one"]["sizes"]) == {3} and set(res["halving_four"]["sizes"]) == {4}
+  assert res["pbt_four"]["sizes"] == [12] and res["pbt_one"]["sizes"] == [9]
   # PPO on CartPole amplifies rounding differences between batch layouts within a
   # few hundred gradient steps; the first learning-curve point agrees to float
   # tolerance (1 vs 4 devices is even bit-identical here).

@@ -530,7 +530,9 @@ def _train_scheduled(setup: _Setup, group: layout.Group, program, exe, report: R
         hps = hp_blocks(hp_host)
         tags = [_new_batch(report, g, blk, b) for blk in layout.split(live, b)]
       elif acted:
-        salt = np.arange(b, dtype=np.uint32) + np.uint32((c * b) % 2**31)
+        # Salted by member and point, not by the padded batch size, so the copies'
+        # keys (and the run) are the same on any number of devices.
+        salt = np.arange(b, dtype=np.uint32) + np.uint32((c * len(runs)) % 2**31)
         states = [exploit(states[0], jnp.asarray(src), jnp.asarray(salt))]
         hp_host = dataclasses.replace(hp_host, **new)
         hps = hp_blocks(hp_host)
