@@ -35,8 +35,8 @@ from benchmarks import common
 ENV = "gymnax/CartPole-v1"
 
 
-def _lrs(k: int) -> list:
-  return [float(x) for x in np.geomspace(1e-4, 1e-2, k)] if k > 1 else [2.5e-4]
+def _lrs(k: int, low: float = 1e-4, high: float = 1e-2) -> list:
+  return [float(x) for x in np.geomspace(low, high, k)] if k > 1 else [2.5e-4]
 
 
 def sweep_vs_sequential(ks, total_steps: int, sequential_max: int) -> list[dict]:
@@ -109,7 +109,7 @@ def schedulers_race(total_steps: int, reps: int, members: int = 16,
   spec = RACES[race]
   low, high = spec["lr"]
   base = {"num_evals": 8, "progress": False, "compile_cache": None, **spec["settings"]}
-  grid = {"lr": [float(x) for x in np.geomspace(low, high, members)]}
+  grid = {"lr": _lrs(members, low, high)}
   rows = []
   for rep in range(reps):
     seeds = [100 * rep]
@@ -275,7 +275,6 @@ def race_main(argv: list) -> None:
   stem = os.path.join(a.out, f"race_{a.race}_{a.steps}")
   print("wrote", common.write_json(stem + ".json", res))
   text = "\n".join(race_lines(res)) + "\n"
-  os.makedirs(a.out, exist_ok=True)
   with open(stem + ".md", "w", encoding="utf-8") as f:
     f.write(text)
   print(text)

@@ -44,6 +44,7 @@ import numpy as np
 
 from envs import checks
 from jaxrl import algorithms
+from jaxrl.program import ceil_div
 from jaxrl.sweeps import space as space_mod
 
 NAMES = ("pbt", "halving")
@@ -262,7 +263,7 @@ def block_size(sched: Halving, num_configs: int, num_seeds: int, num_evals: int,
   want = sched.block or configs_left(sched, num_configs, num_evals) * num_seeds
   if max_parallel:
     want = min(want, max_parallel)
-  return -(-want // num_devices) * num_devices
+  return ceil_div(want, num_devices) * num_devices
 
 
 def survivors(sched: Halving, runs: list, returns: np.ndarray) -> list:

@@ -34,6 +34,7 @@ from jaxrl import cache as compile_cache_mod
 from jaxrl import algorithms, compiled, training
 from jaxrl.checkpoint import Checkpoints
 from jaxrl.devices import select_devices
+from jaxrl.program import ceil_div
 from jaxrl.sweeps import execute, layout, metrics as mlog, rundir, schedulers
 from jaxrl.sweeps import wandb_log
 from jaxrl.sweeps import summary as summ
@@ -475,7 +476,7 @@ def _train_scheduled(setup: _Setup, group: layout.Group, program, exe, report: R
     if start:
       meta = ck.meta(start)
       live = [tuple(r) for r in meta["runs"]]
-      nb = _ceil_div(len(live), b)
+      nb = ceil_div(len(live), b)
       like = jax.tree.map(lambda x: jax.ShapeDtypeStruct((nb * b,) + x.shape[1:], x.dtype,
                                                          sharding=x.sharding),
                           exe.state_shapes)
@@ -485,12 +486,11 @@ def _train_scheduled(setup: _Setup, group: layout.Group, program, exe, report: R
       report.progress.message(f"[jaxrl] resumed at learning-curve point "
                               f"{start}/{num_evals} ({len(live)} runs)")
     else:
-      hp_host = _host_hparams(plan, live, _ceil_div(len(live), b) * b)
-      states = []
-      for blk, hp in zip(layout.split(live, b), hp_blocks(hp_host)):
-        keys, _ = _inputs(setup, blk, b)
-        states.append(exe.init(keys, hp))
+      hp_host = _host_hparams(plan, live, ceil_div(len(live), b) * b)
     hps = hp_blocks(hp_host)
+    if not start:
+      states = [exe.init(_inputs(setup, blk, b)[0], hp)
+                for blk, hp in zip(layout.split(live, b), hps)]
     tags = [_new_batch(report, g, blk, b) for blk in layout.split(live, b)]
     report.progress.start(report.curves.steps_done())
     t0 = time.perf_counter()
@@ -523,7 +523,7 @@ def _train_scheduled(setup: _Setup, group: layout.Group, program, exe, report: R
       if acted and halving:
         idx = [i for i, r in enumerate(live) if r[0] in keep]
         live = [live[i] for i in idx]
-        idx = np.asarray(layout.pad(idx, _ceil_div(len(idx), b) * b))
+        idx = np.asarray(layout.pad(idx, ceil_div(len(idx), b) * b))
         states = [gather(states, jnp.asarray(idx[k:k + b]))
                   for k in range(0, len(idx), b)]
         hp_host = jax.tree.map(lambda x: np.asarray(x)[idx], hp_host)
@@ -557,10 +557,6 @@ def _take_runs(blocks: list, idx: jax.Array) -> Any:
   """The runs `idx` (into the blocks laid end to end) of a list of blocks of states
   (leaves [b, ...] each -> [len(idx), ...])."""
   return jax.tree.map(lambda *xs: jnp.concatenate(xs)[idx], *blocks)
-
-
-def _ceil_div(a: int, b: int) -> int:
-  return -(-a // b)
 
 
 def _new_batch(report: Report, g: int, live: list, size: int) -> int:
