@@ -112,11 +112,16 @@ _BRAX_ENV = {
                     "num_evals": 10, "eval_episodes": 4},
 }
 # benchmarks/tuning/sac_brax_hopper_2.toml and _3.toml (positional, one seed): every
-# set stands (~1000) by 20k steps and none hops steadily by 200k; halfcheetah's set
-# swung highest (1569 and 1749 at 100k and 140k, 1392 at 200k). Without observation
-# normalisation both lrs stayed at 270-1090. On the robots suite's SAC rung (3 seeds,
-# 2026-12-14) this set ended at 1090, 1579 and 1605 after 200k steps.
+# set stands (~1000) by 20k steps and none hops steadily by 200k; halfcheetah's
+# 256x256 set swung highest (1569 and 1749 at 100k and 140k, 1392 at 200k). Without
+# observation normalisation both lrs stayed at 270-1090. On the robots suite's SAC
+# rung (3 seeds, 2026-12-14) this set ended at 1090, 1579 and 1605 after 200k steps.
+# _4.toml: 128x128 ended lower (735, 729, 1563), so hopper keeps 256x256.
 _BRAX_ENV["hopper"] = dict(_BRAX_ENV["halfcheetah"])
+# benchmarks/tuning/sac_brax_halfcheetah_2.toml (2 seeds, 200k steps): 128x128, whose
+# gradient step costs 2.5x less here, at lr 2e-3 passed 2000 on both seeds (110k and
+# 70k steps); at lr 1e-3 one seed stayed near 1450.
+_BRAX_ENV["halfcheetah"].update(hidden=(128, 128), lr=2e-3, num_evals=20)
 
 
 def validate(config: Config, hp: HParams, env, params) -> None:
