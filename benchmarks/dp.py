@@ -47,7 +47,7 @@ GAMMA, TOL = 0.95, 1e-6
 
 CHECK_EVERY = (1, 8, 32)  # stopping-test periods timed beside the default
 MDPAX_PIP = (".venv/bin/pip install --no-deps mdpax==0.2.2 jaxtyping loguru numpyro "
-             "hydra-core omegaconf antlr4-python3-runtime (--no-deps: mdpax requires "
+             "hydra-core==1.3.8 omegaconf==2.3.0 antlr4-python3-runtime==4.9.3 (--no-deps: mdpax requires "
              "jax[cuda12] on Linux)")
 AGREE = 1e-3  # max |V_peer - V_jaxrl| every peer must meet
 

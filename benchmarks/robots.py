@@ -358,6 +358,12 @@ def summarize(runs: list[dict], threshold: float) -> dict:
   return {"runs": len(runs), "reached": sum(t is not None for _, t in hits),
           "seconds_to_threshold": med if np.isfinite(med) else None,
           "steps_to_threshold": [s for s, _ in hits],
+          # The median with every unreached seed at its last point's seconds: a
+          # lower bound of the median time to the threshold (those seeds would
+          # reach it later, if ever).
+          "seconds_lower_bound": float(np.median(
+              [t if t is not None else r["curve"]["seconds"][-1]
+               for (_, t), r in zip(hits, runs)])) if runs else None,
           "final_return": float(np.mean([r["curve"]["eval_return"][-1] for r in runs]))
                           if runs else None,
           "final_step": int(np.median([r["curve"]["step"][-1] for r in runs]))
@@ -384,7 +390,17 @@ def _rung_record(env: str, rung: Rung, runs: dict, brax_source: str, complete: b
           "ratio_jaxrl_over_brax": a / b if a is not None and b else None,
           "ratio_jaxrl_over_fastest_brax":
               a / fastest if a is not None and fastest else None,
+          # jaxrl reached the threshold and Brax did not (median over seeds) by
+          # the end of its runs: the ratio is below this.
+          "ratio_jaxrl_over_brax_below": _ratio_below(a, b, s["brax"]),
           "date": datetime.datetime.now().isoformat(timespec="seconds"), "runs": runs}
+
+
+def _ratio_below(a: Optional[float], b: Optional[float], brax: dict) -> Optional[float]:
+  """jaxrl's median seconds to the threshold over the lower bound of Brax's, when
+  only jaxrl's median reached it; None otherwise."""
+  low = brax.get("seconds_lower_bound")
+  return a / low if a is not None and b is None and low else None
 
 
 def run_rung(env: str, rung: Rung, out: str, tag: str, cap_s=None,
@@ -509,7 +525,10 @@ def _rung_row(rec: dict) -> dict:
   ratio, fastest = rec["ratio_jaxrl_over_brax"], rec.get("ratio_jaxrl_over_fastest_brax")
   return {"env": rec["env"], "backend": rec["backend"], "threshold": rec["threshold"],
           "jaxrl s to thr (reached)": _fmt_s(a), "Brax s to thr (reached)": _fmt_s(b),
-          "jaxrl / Brax": f"{ratio:.2f}x" if ratio else "-",
+          "jaxrl / Brax": f"{ratio:.2f}x" if ratio else (
+              f"< {rec['ratio_jaxrl_over_brax_below']:.2f}x (Brax not reached by "
+              f"{b['seconds_lower_bound']:.0f} s)"
+              if rec.get("ratio_jaxrl_over_brax_below") else "-"),
           "Brax alt set: s to thr (reached)":
               f"{rec['brax_alt']}: {_fmt_s(alt)}" if alt else "-",
           "jaxrl / fastest Brax": f"{fastest:.2f}x" if alt and fastest else "-",

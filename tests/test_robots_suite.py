@@ -63,6 +63,28 @@ def test_quick_cap_replaces_the_rungs_cap(tmp_path, monkeypatch):
   assert rec["ratio_jaxrl_over_brax"] is None
 
 
+def test_a_brax_run_that_never_reaches_the_threshold_bounds_the_ratio(tmp_path,
+                                                                     monkeypatch):
+  calls = []
+  # jaxrl reaches 10 at its 3rd point (3 s); Brax ends at 4 s without reaching it.
+  returns = {"jaxrl": [0.0, 5.0, 12.0], "brax": [0.0, 3.0, 4.0, 9.0]}
+  monkeypatch.setattr(robots, "jaxrl_run", _fake("jaxrl", calls, returns))
+  monkeypatch.setattr(robots, "brax_run", _fake("brax", calls, returns))
+  monkeypatch.setattr(robots, "plot_rung", lambda rec, path: path)
+  rung = robots.Rung("spring", 10.0, seeds=1, cap_s=42.0, brax_seeds=1)
+  rec = robots.run_rung("hopper", rung, str(tmp_path), "")
+  assert rec["ratio_jaxrl_over_brax"] is None
+  assert rec["summary"]["brax"]["seconds_lower_bound"] == 4.0
+  assert rec["ratio_jaxrl_over_brax_below"] == pytest.approx(0.75)
+  row = robots._rung_row(rec)
+  assert row["jaxrl / Brax"] == "< 0.75x (Brax not reached by 4 s)"
+  # Neither reaches it: no bound.
+  returns["jaxrl"] = [0.0, 1.0, 2.0]
+  rec = robots.run_rung("hopper", rung, str(tmp_path), "")
+  assert rec["ratio_jaxrl_over_brax_below"] is None
+  assert robots._rung_row(rec)["jaxrl / Brax"] == "-"
+
+
 def test_time_to_is_the_first_point_at_or_past_the_threshold():
   curve = {"step": [1, 2, 3, 4], "eval_return": [0.0, 9.0, 8.0, 10.0],
            "seconds": [0.5, 1.5, 2.5, 3.5]}
