@@ -13,11 +13,13 @@ from jaxrl.planning import _checks, proper
 from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh
 from jaxrl.planning.result import DPResult
 
-# Sweeps per test of the stopping rule (see `_iterate`); results do not depend on it.
-# Measured on 1,000 Garnets (S=50, A=4; dp suite, 2026-12-13): every 8 sweeps ran
-# 954k MDP-sweeps/s against 988k testing every sweep, and compiled slower (2.8 s vs
-# 2.0 s): the test is not what bounds the loop here, so the default tests every sweep.
-CHECK_EVERY = 1
+# Sweeps per test of the stopping rule in value_iteration and q_value_iteration (see
+# `_iterate`); results do not depend on it. Measured on 1,000 Garnets (S=50, A=4,
+# dense) on a quiet machine (2026-12-16, /tmp timings interleaved, 3 runs): with
+# 4-MDP chunks (bellman.DENSE_CHUNK_BYTES) every 8 sweeps ran 1.05M-1.14M
+# MDP-sweeps/s against 0.82M-1.0M for the old default (19-MDP chunks, every sweep).
+# (On 2026-12-13, with the machine loaded, every 8 sweeps had measured no gain.)
+CHECK_EVERY = 8
 
 
 def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_000,
@@ -37,7 +39,8 @@ def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_0
       rounding can resolve, so a tol below the precision still terminates.
     max_iters: most sweeps.
     chunk_size: MDPs of a batch vmapped together (default: as many as fit in
-      about 768 KiB, see `bellman.map_mdps`). Results do not depend on it.
+      160 KiB of dense or 768 KiB of sparse model, see `bellman.map_mdps`).
+      Results do not depend on it.
     devices: spread a batch of MDPs over devices: None (one device), "all" (every
       local device), a count, or a list of devices or ids; each device solves
       its share of the MDPs (results are the same, up to float rounding).
@@ -84,7 +87,7 @@ def rounding_floor(x):
   return 4 * jnp.finfo(x.dtype).eps * jnp.max(jnp.abs(x))
 
 
-def _iterate(backup, x0, tol, max_iters, check_every=CHECK_EVERY):
+def _iterate(backup, x0, tol, max_iters, check_every=1):
   """Runs x <- backup(x) until the sup-norm change is <= tol or max_iters sweeps.
 
   The threshold is floored at a few float-epsilons of the values' magnitude: below
