@@ -437,7 +437,9 @@ def plot(res: dict, path: str) -> str:
 
 
 def run(quick: bool = False, out: str = ".") -> dict:
-  reps = 3 if quick else 5
+  # 9 in full mode: on this shared 2-core machine single medians of 5 moved by up to
+  # 30% between invocations (2026-12-16); the ratios are of interleaved medians.
+  reps = 3 if quick else 9
   res = _run(quick, reps)
   res["plot"] = plot(res, os.path.join(out, "dp_vi_throughput.png"))
   return res
