@@ -116,7 +116,8 @@ _BRAX_ENV = {
 # 256x256 set swung highest (1569 and 1749 at 100k and 140k, 1392 at 200k). Without
 # observation normalisation both lrs stayed at 270-1090. On the robots suite's SAC
 # rung (3 seeds, 2026-12-14) this set ended at 1090, 1579 and 1605 after 200k steps.
-# _4.toml: 128x128 ended lower (735, 729, 1563), so hopper keeps 256x256.
+# _4.toml and _5.toml: 128x128 (lr 1e-3 and 2e-3) ended lower (735-1563 and
+# 800-1130), so hopper keeps 256x256.
 _BRAX_ENV["hopper"] = dict(_BRAX_ENV["halfcheetah"])
 # benchmarks/tuning/sac_brax_halfcheetah_2.toml (2 seeds, 200k steps): 128x128, whose
 # gradient step costs 2.5x less here, at lr 2e-3 passed 2000 on both seeds (110k and
