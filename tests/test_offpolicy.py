@@ -267,11 +267,13 @@ def test_sac_brax_defaults_are_per_robot_over_the_family_set():
   assert sac.defaults("brax/inverted_pendulum") == sac._BRAX   # no entry: the family
   cheetah = sac.defaults("brax/halfcheetah")
   assert cheetah == {**sac._BRAX, **sac._BRAX_ENV["halfcheetah"]}
-  assert cheetah["hidden"] == (256, 256) and cheetah["lr"] == sac._BRAX["lr"]
+  assert cheetah["hidden"] == (128, 128) and cheetah["lr"] == 2e-3
+  hopper = sac.defaults("brax/hopper")    # keeps the wider, slower-lr set
+  assert hopper["hidden"] == (256, 256) and hopper["lr"] == sac._BRAX["lr"]
   fields = set(sac.Config.__dataclass_fields__) | set(sac.HParams.__dataclass_fields__)
   for env, over in sac._BRAX_ENV.items():
     assert set(over) <= fields, env
     assert env in robots.SAC_RUNGS, env
   # a copy: changing it does not change the next call's
   sac.defaults("brax/halfcheetah")["hidden"] = (1,)
-  assert sac.defaults("brax/halfcheetah")["hidden"] == (256, 256)
+  assert sac.defaults("brax/halfcheetah")["hidden"] == (128, 128)
