@@ -167,6 +167,17 @@ def test_check_every_does_not_change_the_answer(garnets):
     jaxrl.value_iteration(dense, check_every=0)
 
 
+def test_default_chunks_fit_their_byte_budgets():
+  # Dense S=50, A=4 garnets solve 4 at a time (160 KiB), their sparse form (K=10)
+  # 49 at a time (768 KiB): about the sizes measured fastest here (bellman.py).
+  from jaxrl.planning import bellman
+  dense = envs.tabular.garnet(jax.random.PRNGKey(0), 2, 50, 4, 10, gamma=0.9)
+  assert bellman.default_chunk(dense) == 4
+  assert bellman.default_chunk(dense.to_sparse()) == 49
+  big = envs.tabular.garnet(jax.random.PRNGKey(0), 2, 300, 4, 10, gamma=0.9)
+  assert bellman.default_chunk(big) == 1     # one MDP over the budget: alone
+
+
 def test_two_batch_axes(garnets):
   dense, _ = garnets
   grid = jax.tree.map(lambda x: x.reshape((2, 4) + x.shape[1:]), dense)
