@@ -262,6 +262,17 @@ def test_the_sweeps_memory_estimate_counts_the_replay_buffer():
   assert sizes[21_000] - sizes[1_000] >= 4 * 20_000 * 33
 
 
+def test_td3_brax_defaults_are_per_robot():
+  cheetah = td3.defaults("brax/halfcheetah")
+  assert cheetah == td3._BRAX_ENV["halfcheetah"] and cheetah["lr"] == 1e-3
+  assert td3.defaults("brax/hopper") == {}          # not tuned: the class defaults
+  fields = set(td3.Config.__dataclass_fields__) | set(td3.HParams.__dataclass_fields__)
+  for env, over in td3._BRAX_ENV.items():
+    assert set(over) <= fields, env
+  td3.defaults("brax/halfcheetah")["lr"] = 1.0        # a copy
+  assert td3.defaults("brax/halfcheetah")["lr"] == 1e-3
+
+
 def test_sac_brax_defaults_are_per_robot_over_the_family_set():
   from benchmarks import robots
   assert sac.defaults("brax/inverted_pendulum") == sac._BRAX   # no entry: the family

@@ -75,13 +75,24 @@ learned = offpolicy.learned
 
 
 def defaults(env_name: str) -> dict:
-  """Tuned settings per env family (see `_DEFAULTS`)."""
+  """Tuned settings per env (see `_DEFAULTS`; `brax/<robot>`: `_BRAX_ENV`)."""
+  if env_name.startswith("brax/"):
+    return dict(_BRAX_ENV.get(env_name[len("brax/"):], {}))
   return dict(_DEFAULTS.get(env_name, {}))
 
 
 # gymnax/Pendulum-v1: SAC's Pendulum set (lr 1e-3, 1k-step warm-up, 64x64), 30k steps.
 _DEFAULTS = {"gymnax/Pendulum-v1": {"total_steps": 30_000, "lr": 1e-3,
                                     "learning_starts": 1_000, "hidden": (64, 64)}}
+# Brax robots (spring backend for halfcheetah): SAC's halfcheetah set (16 envs, 8
+# gradient steps per 16-env step, 128x128, observation normalisation) with TD3's
+# noise and delay; benchmarks/tuning/td3_brax_halfcheetah.toml (2 seeds, 200k
+# steps): lr 1e-3 passed 2000 on both seeds (150k and 110k steps; finals 2170 and
+# 2770), lr 2e-3 on one. Other robots: the class defaults (not tuned).
+_BRAX_ENV = {"halfcheetah": {"total_steps": 200_000, "num_envs": 16,
+                             "updates_per_step": 8, "batch_size": 256,
+                             "learning_starts": 5_000, "lr": 1e-3, "hidden": (128, 128),
+                             "normalize_obs": True, "num_evals": 20, "eval_episodes": 4}}
 
 
 def validate(config: Config, hp: HParams, env, params) -> None:
