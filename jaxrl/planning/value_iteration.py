@@ -15,9 +15,9 @@ from jaxrl.planning.result import DPResult
 
 # Sweeps per test of the stopping rule in value_iteration and q_value_iteration (see
 # `_iterate`); results do not depend on it. Measured on 1,000 Garnets (S=50, A=4,
-# dense) on a quiet machine (2026-12-16, /tmp timings interleaved, 3 runs): with
-# 4-MDP chunks (bellman.DENSE_CHUNK_BYTES) every 8 sweeps ran 1.05M-1.14M
-# MDP-sweeps/s against 0.82M-1.0M for the old default (19-MDP chunks, every sweep).
+# dense) on a quiet machine (2026-12-16, timings interleaved, 2 runs): with 4-MDP
+# chunks (bellman.DENSE_CHUNK_BYTES) every 8 sweeps ran 1.05M-1.14M MDP-sweeps/s
+# against 0.82M-1.0M for the old default (19-MDP chunks, every sweep).
 # (On 2026-12-13, with the machine loaded, every 8 sweeps had measured no gain.)
 CHECK_EVERY = 8
 
