@@ -24,6 +24,8 @@
    call, as PPO in 1(b). Baseline: PureJaxRL's dqn.py run the same day
    (`run_purejaxrl.py --algo dqn` writes
    benchmarks/reference/purejaxrl_dqn_same_day.json).
+5. PPO's minibatch gradient steps alone (`ppo_gradient_floor`): the bound that
+   the dots of those steps put on any PPO's throughput ratio over PureJaxRL here.
 """
 
 from __future__ import annotations
@@ -199,6 +201,99 @@ def repeated_call(algo: str, settings: dict, reps: int, total_steps=None,
   return out
 
 
+def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
+                       env_name: str = "gymnax/CartPole-v1") -> dict:
+  """What the minibatch gradient steps of PPO updates cost with nothing else.
+
+  Per seed count: `updates` updates' worth of PureJaxRL-setting minibatch steps
+  (update_epochs x num_minibatches steps on minibatches of 128), vmapped over
+  seeds as `jaxrl.train` vmaps them: jaxrl's PPO loss on jaxrl's network, plain
+  SGD (p - lr g: no Adam, no gradient clipping), on a fixed random batch; no
+  rollout, GAE, shuffle or guard. An update of any implementation of the same
+  algorithm runs these steps' dots and more, so the update time of PureJaxRL
+  divided by this one bounds the throughput ratio any PPO with these networks
+  reaches over it here (`ratio_bound` in the report). Beside it, jaxrl's own
+  rollout with its GAE (`rollout_ms_per_update`: the policy's forward pass, the
+  draws, the env step with auto-reset and episode statistics, V(final obs)),
+  under fixed network parameters.
+  """
+  from jaxrl.deep import common as dcommon, ppo, rollout as ro
+  env, params = envs.make(env_name)
+  config = ppo.Config(**{k: v for k, v in PUREJAXRL_SETTINGS.items()})
+  hp = ppo.HParams()
+  ac = ro.make_actor_critic(env, params, config)
+  mb = config.num_envs * config.num_steps // config.num_minibatches
+  steps = config.update_epochs * config.num_minibatches
+  obs_dim = env.observation_space(params).shape
+  n_actions = env.action_space(params).n
+
+  def run_one(key):
+    k_net, k_obs, k_act, k_f = jax.random.split(key, 4)
+    net_params = ac.net.init(k_net, jax.numpy.zeros((1,) + obs_dim))
+    data = ppo.Batch(jax.random.normal(k_obs, (steps, mb) + obs_dim),
+                     jax.random.randint(k_act, (steps, mb), 0, n_actions),
+                     *jax.random.normal(k_f, (4, steps, mb)))
+
+    def sgd(p, batch):
+      g = jax.grad(lambda q: ppo.ppo_loss(ac, config, q, batch, hp)[0])(p)
+      return jax.tree.map(lambda w, d: w - hp.lr * d, p, g), None
+
+    def update(p, _):
+      return jax.lax.scan(sgd, p, data)[0], None
+    return one_trip(lambda p: jax.lax.scan(update, p, None, updates), net_params)[0]
+
+  def rollouts(key):
+    state = dcommon.init_actor_critic(ac, dcommon.clipped_adam_direction(hp), key, hp)
+
+    def one(state, _):
+      carry, traj = dcommon.rollout(ac, state, config.num_steps)
+      adv, target = ppo.advantages(ac, state.params, traj, hp)
+      return state._replace(obs=carry.obs, env_state=carry.env_state, key=carry.key), (
+          adv.sum() + target.sum())
+    return one_trip(lambda s: jax.lax.scan(one, s, None, updates), state)[1]
+
+  # Inside a loop of one trip, as Program.train runs a one-chunk program: at the
+  # top of a program XLA:CPU spreads the loops' small kernels over its threads.
+  from jaxrl.program import one_trip
+
+  def timed(run_one, seeds):
+    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    fn = jax.jit(jax.vmap(run_one) if seeds > 1 else lambda k: run_one(k[0]))
+    jax.block_until_ready(fn(keys))
+    return float(np.median([common.seconds(lambda: fn(keys)) for _ in range(reps)]))
+
+  out = {"what": ppo_gradient_floor.__doc__.split("\n\n")[0], "updates": updates,
+         "minibatch_steps_per_update": steps, "minibatch_size": mb}
+  for seeds in seeds_list:
+    per_update = timed(run_one, seeds) / updates
+    row = {"seeds": seeds, "ms_per_update": 1e3 * per_update, "reps": reps,
+           "rollout_ms_per_update": 1e3 * timed(rollouts, seeds) / updates,
+           "env_steps_per_s_if_nothing_else": (config.num_envs * config.num_steps
+                                               * seeds / per_update)}
+    pjr = same_day("repeated_call", seeds)
+    if pjr:
+      pjr_update = config.num_envs * config.num_steps * seeds / pjr["env_steps_per_s"]
+      row["purejaxrl_ms_per_update"] = 1e3 * pjr_update
+      row["ratio_bound"] = pjr_update / per_update
+    print(f"  PPO gradient steps alone, {seeds} seed(s): {row['ms_per_update']:.2f} ms "
+          f"per update, jaxrl's rollout and GAE {row['rollout_ms_per_update']:.2f} ms"
+          + (f", bound {row['ratio_bound']:.2f}x PureJaxRL" if pjr else ""),
+          flush=True)
+    out[f"seeds_{seeds}"] = row
+  return out
+
+
+def floor_report(f: dict) -> str:
+  rows = [{"seeds": v["seeds"],
+           f"{f['minibatch_steps_per_update']} SGD steps alone, ms/update": v["ms_per_update"],
+           "as env steps/s": v["env_steps_per_s_if_nothing_else"],
+           "jaxrl rollout + GAE alone, ms/update": v["rollout_ms_per_update"],
+           "PureJaxRL same day, ms/update": v.get("purejaxrl_ms_per_update", "not run"),
+           "ratio bound": (f"{v['ratio_bound']:.2f}x" if "ratio_bound" in v else "")}
+          for k, v in sorted(f.items()) if k.startswith("seeds_")]
+  return common.table(rows, list(rows[0]))
+
+
 def brax_time_to_950(num_envs_list, total_steps: int) -> list[dict]:
   rows = []
   for n in num_envs_list:
@@ -312,6 +407,8 @@ def run(quick: bool = False, out: str = ".") -> dict:
   res["ppo_cartpole_repeated"] = ppo_cartpole_repeated(
       2 if quick else 3, 32_768 if quick else None, (1,) if quick else (1, 16))
   # One Brax PPO compile costs ~50 s here: full mode only.
+  res["ppo_gradient_floor"] = ppo_gradient_floor(2 if quick else 3,
+                                                 (1,) if quick else (1, 16))
   res["brax_ppo"] = [] if quick else brax_time_to_950([None, 2048], 2_000_000)
   res["throughput"] = throughput(2 if quick else 3, quick)
   # 1 seed only: 16 seeds of DQN take ~150 s per call here (the compiled-program
@@ -351,6 +448,12 @@ def report(res: dict) -> str:
               "(`jaxrl.train` as a user calls it; median of repeated calls after a "
               "first one; train steps/s counts training env steps only)",
               repeated_report(res["ppo_cartpole_repeated"])]
+  if "ppo_gradient_floor" in res:
+    lines += ["\n### PPO's minibatch gradient steps alone: a bound on the ratio "
+              "(plain SGD on jaxrl's PPO loss and network, PureJaxRL's minibatch "
+              "shapes; no rollout, GAE, shuffle, Adam or guard. PureJaxRL's whole "
+              "update over this is the most any PPO with these networks gains on it "
+              "here)", floor_report(res["ppo_gradient_floor"])]
   b = [{"num_envs": r["num_envs"], "compile s": r["compile_s"],
         "env steps/s": r["env_steps_per_s"], "steps to 950": r["steps_to_950"],
         "seconds to 950": r["seconds_to_950"],

@@ -121,3 +121,17 @@ def test_the_schedulers_race_report_checks_its_goals_on_both_clocks(tmp_path):
   assert [p["race"] for p in sweeps.race_parts(str(tmp_path))] == ["pendulum"]
   with pytest.raises(SystemExit):
     sweeps.race_main(["--race", "pendulum", "--steps", "8", "--methods", "grid,asha"])
+
+
+def test_the_ppo_gradient_floor_bounds_the_ratio_by_purejaxrls_update_time():
+  from benchmarks import learners
+  f = learners.ppo_gradient_floor(1, (1,), updates=2)
+  row = f["seeds_1"]
+  assert f["minibatch_steps_per_update"] == 16 and f["minibatch_size"] == 128
+  assert row["ms_per_update"] > 0 and row["rollout_ms_per_update"] > 0
+  pjr = learners.same_day("repeated_call", 1)
+  assert pjr is not None     # benchmarks/reference/purejaxrl_same_day.json is committed
+  assert row["purejaxrl_ms_per_update"] == pytest.approx(1e3 * 512 / pjr["env_steps_per_s"])
+  assert row["ratio_bound"] == pytest.approx(row["purejaxrl_ms_per_update"]
+                                             / row["ms_per_update"])
+  assert "| 1 |" in learners.floor_report(f)

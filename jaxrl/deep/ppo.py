@@ -22,6 +22,7 @@ from flax import struct
 from jaxrl.deep import common
 from jaxrl.deep import policy as pol
 from jaxrl.deep import rollout as ro
+from jaxrl.deep import shuffle
 from jaxrl.deep.common import TrainState
 from jaxrl.deep.gae import gae
 from jaxrl.program import Program
@@ -229,7 +230,7 @@ def update_epochs(ac, config, opt, hp, lr, p, opt_state, data: Batch, key):
   mb_size = batch // config.num_minibatches
 
   def epoch(carry, k):
-    perm = jax.random.permutation(k, batch)
+    perm = shuffle.permutation(k, batch)
     mbs = jax.tree.map(lambda x: x[perm].reshape((config.num_minibatches, mb_size)
                                                  + x.shape[1:]), data)
     return jax.lax.scan(lambda c, mb: minibatch_step(ac, config, opt, hp, lr, c, mb),
