@@ -147,28 +147,64 @@ def test_resume_through_an_exploit_step_equals_an_uninterrupted_run(pbt_run, tmp
   assert resumed.scheduler == full.scheduler
 
 
-def test_halving_stops_the_worst_configs_at_each_rung(tmp_path):
-  r = jaxrl.sweep("q_learning", "tabular/frozen_lake", SPACE, seeds=2,
-                  out=str(tmp_path / "h"), scheduler={"name": "halving", "eta": 2}, **QL)
-  lines = read_lines(str(tmp_path / "h"))
-  rungs = r.scheduler["rungs"]
-  assert [g["eval"] for g in rungs] == [0, 1]       # rungs at points 1, 2 (and 4: one left)
-  live = set(range(4))
-  for rung in rungs:
+def _check_rungs(lines, rungs, live, windows):
+  """Each rung kept the top half of the live configs by the mean over seeds of
+  their mean return over the rung's window of points, and the rest stopped there."""
+  for rung, window in zip(rungs, windows):
     mean = {c: np.mean([l["eval_return"] for l in lines
-                        if l["config"] == c and l["eval"] == rung["eval"]]) for c in live}
+                        if l["config"] == c and l["eval"] in window]) for c in live}
     kept = live - set(rung["stopped"])
     assert len(kept) == max(1, len(live) // 2)
     assert min(mean[c] for c in kept) >= max(mean[c] for c in rung["stopped"])
     for c in rung["stopped"]:   # no point after its rung
       assert max(l["eval"] for l in lines if l["config"] == c) == rung["eval"]
     live = kept
+  return live
+
+
+def test_halving_stops_the_worst_configs_at_each_rung(tmp_path):
+  r = jaxrl.sweep("q_learning", "tabular/frozen_lake", SPACE, seeds=2,
+                  out=str(tmp_path / "h"), scheduler={"name": "halving", "eta": 2}, **QL)
+  lines = read_lines(str(tmp_path / "h"))
+  rungs = r.scheduler["rungs"]
+  assert [g["eval"] for g in rungs] == [0, 1]       # rungs at points 1, 2 (and 4: one left)
+  live = _check_rungs(lines, rungs, set(range(4)), [[0], [1]])
   assert r.best in live and r.ranking[0]["config"] == r.best
   # every rung runs in blocks of the 2 runs left at the end: 4 blocks, then 2, then 1
   assert [(len(b.runs), b.size) for b in r.batches] == [(2, 2)] * 7
   assert r.chunks_run == 4 * 1 + 2 * 1 + 1 * 4
   assert r.scheduler["env_steps"] == (8 * 1 + 4 * 1 + 2 * 4) * 1000
   assert r.scheduler["saved_fraction"] == pytest.approx(1 - 20 / 48)
+
+
+def test_halving_ranks_on_the_mean_since_the_previous_rung(tmp_path):
+  # ready_every 2, eta 2, 8 points: rungs after points 1 and 3, on points [0, 1]
+  # and [2, 3]; "latest" ranks on points 1 and 3 alone.
+  mean = schedulers.Halving(ready_every=2, eta=2)
+  latest = schedulers.Halving(ready_every=2, eta=2, rank_by="latest")
+  assert [schedulers.rung_window(mean, c, 8) for c in (1, 3)] == [[0, 1], [2, 3]]
+  assert [schedulers.rung_window(latest, c, 8) for c in (1, 3)] == [[1], [3]]
+  # Config 0 has the best latest point, config 1 the best mean over the window.
+  runs = [(0, 0), (0, 1), (1, 0), (1, 1)]
+  points = {(0, 0, 2): {"eval_return": 0.0}, (0, 1, 2): {"eval_return": 0.1},
+            (1, 0, 2): {"eval_return": 0.8}, (1, 1, 2): {"eval_return": 0.7}}
+  at_3 = np.array([0.6, 0.5, 0.4, 0.45])
+  scores = schedulers.window_scores(mean, runs, 3, 8, points, at_3)
+  np.testing.assert_allclose(scores, [0.3, 0.3, 0.6, 0.575])
+  assert schedulers.survivors(mean, runs, scores) == [1]
+  assert schedulers.survivors(latest, runs, schedulers.window_scores(
+      latest, runs, 3, 8, points, at_3)) == [0]
+  points[(1, 1, 2)] = {"eval_return": float("nan")}     # a non-finite point sinks a run
+  assert schedulers.window_scores(mean, runs, 3, 8, points, at_3)[3] == -np.inf
+  # A whole sweep: both rungs' windows hold two points.
+  r = jaxrl.sweep("q_learning", "tabular/frozen_lake", SPACE, seeds=2,
+                  out=str(tmp_path / "h"), scheduler=mean, **{**QL, "num_evals": 8,
+                                                              "total_steps": 8_000})
+  rungs = r.scheduler["rungs"]
+  assert [g["eval"] for g in rungs] == [1, 3]
+  live = _check_rungs(read_lines(str(tmp_path / "h")), rungs, set(range(4)),
+                      [[0, 1], [2, 3]])
+  assert r.best in live
 
 
 def _halving(out, **kw):
@@ -216,6 +252,7 @@ def test_resume_after_a_halving_rung_equals_an_uninterrupted_run(tmp_path, monke
     (SPACE, {"name": "pbt", "ready_every": 6}, "not before the run's end"),
     (SPACE, {"name": "pbt", "ready": 2}, "unknown pbt setting 'ready'"),
     (SPACE, {"name": "halving", "eta": 5}, "has 4 config"),
+    (SPACE, {"name": "halving", "rank_by": "best"}, "unknown rank_by 'best'"),
     (SPACE, "asha", "unknown scheduler 'asha'"),
     ({"gamma": LogUniform(0.5, 1.0)}, "pbt", "gamma=1.0 is not valid"),
 ])

@@ -21,7 +21,10 @@ resumed run repeats them.
 
 **Successive halving** (Jamieson & Talwalkar, 2016; the rungs of ASHA, Li et al.,
 2020, run synchronously). Rungs at points `ready_every * eta**k`; at each, configs
-are ranked by the mean over seeds of their latest return, the top 1/eta (at least
+are ranked by the mean over seeds of each run's mean evaluation return since the
+previous rung (`rank_by="mean"`, the default: a single evaluation of a few
+episodes is noisy, and one lucky point should not carry a config past a rung), or
+of its latest return alone (`rank_by="latest"`, as ASHA); the top 1/eta (at least
 one) go on and the rest stop: their states are dropped, so stopped runs cost
 nothing after their rung (the freed share is not given to the survivors: each run
 keeps its budget). Every rung runs through **one** compiled program of `block`
@@ -48,6 +51,7 @@ from jaxrl.program import ceil_div
 from jaxrl.sweeps import space as space_mod
 
 NAMES = ("pbt", "halving")
+RANK_BY = ("mean", "latest")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,6 +71,7 @@ class Halving:
   ready_every: int = 1
   eta: int = 3
   block: Optional[int] = None   # runs per program call; None: those left at the end
+  rank_by: str = "mean"         # "mean" since the previous rung, or "latest"
   name: str = "halving"
 
 
@@ -109,6 +114,8 @@ def _check(sched: Scheduler, plan) -> None:
   if every >= num_evals:
     raise ValueError(f"ready_every={every} is not before the run's end: runs have "
                      f"{num_evals} learning-curve points (num_evals)")
+  if isinstance(sched, Halving):
+    checks.one_of(sched.rank_by, "rank_by", RANK_BY)
   if len(plan.groups) > 1:
     raise ValueError(f"a {sched.name} scheduler changes traced hyperparameters only; "
                      f"this space sweeps static settings {plan.static_swept} "
@@ -266,9 +273,34 @@ def block_size(sched: Halving, num_configs: int, num_seeds: int, num_evals: int,
   return ceil_div(want, num_devices) * num_devices
 
 
+def rung_window(sched: Halving, c: int, num_evals: int) -> list:
+  """The points (0-based) a rung after point c ranks runs on: those since the
+  previous rung (`rank_by="mean"`), or c alone ("latest")."""
+  if sched.rank_by == "latest":
+    return [c]
+  first = max((e + 1 for e in range(c) if ready(sched, e, num_evals)), default=0)
+  return list(range(first, c + 1))
+
+
+def window_scores(sched: Halving, runs: list, c: int, num_evals: int,
+                  points: dict, returns: np.ndarray) -> np.ndarray:
+  """[len(runs)] each run's score at the rung after point c: the mean of its
+  evaluation returns over `rung_window` (`points`: (config, seed index, point) ->
+  metrics of the points before c, as `Curves.points`; `returns`: point c's). A
+  non-finite return in the window makes the score -inf."""
+  window = rung_window(sched, c, num_evals)
+  out = np.empty(len(runs))
+  for i, (config, s) in enumerate(runs):
+    vals = [_score(returns[i]) if e == c else
+            _score(points[(config, s, e)].get("eval_return", math.nan)) for e in window]
+    out[i] = float(np.mean(vals))
+  return out
+
+
 def survivors(sched: Halving, runs: list, returns: np.ndarray) -> list:
   """The configs that go on past a rung: the top 1/eta (at least one) of those in
-  `runs` by mean over seeds of `returns` ([len(runs)], one per run)."""
+  `runs` by mean over seeds of `returns` ([len(runs)], one score per run, as
+  `window_scores` gives them)."""
   per: dict = {}
   for (config, _), r in zip(runs, returns):
     per.setdefault(config, []).append(_score(r))

@@ -504,7 +504,9 @@ def _train_scheduled(setup: _Setup, group: layout.Group, program, exe, report: R
                for i in range(len(live))}
       acted = schedulers.ready(sched, c, num_evals)
       if acted and halving:
-        keep = schedulers.survivors(sched, live, returns[:len(live)])
+        scores = schedulers.window_scores(sched, live, c, num_evals, report.curves.points,
+                                          returns[:len(live)])
+        keep = schedulers.survivors(sched, live, scores)
         acted = len(keep) < len({r[0] for r in live})   # a rung that stops someone
         if acted:
           for i, r in enumerate(live):
