@@ -218,8 +218,11 @@ def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
   under fixed network parameters.
   """
   from jaxrl.deep import common as dcommon, ppo, rollout as ro
+  # Both loops run inside a loop of one trip, as Program.train runs a one-chunk
+  # program: at the top of a program XLA:CPU spreads small kernels over its threads.
+  from jaxrl.program import one_trip
   env, params = envs.make(env_name)
-  config = ppo.Config(**{k: v for k, v in PUREJAXRL_SETTINGS.items()})
+  config = ppo.Config(**PUREJAXRL_SETTINGS)
   hp = ppo.HParams()
   ac = ro.make_actor_critic(env, params, config)
   mb = config.num_envs * config.num_steps // config.num_minibatches
@@ -251,10 +254,6 @@ def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
       return state._replace(obs=carry.obs, env_state=carry.env_state, key=carry.key), (
           adv.sum() + target.sum())
     return one_trip(lambda s: jax.lax.scan(one, s, None, updates), state)[1]
-
-  # Inside a loop of one trip, as Program.train runs a one-chunk program: at the
-  # top of a program XLA:CPU spreads the loops' small kernels over its threads.
-  from jaxrl.program import one_trip
 
   def timed(run_one, seeds):
     keys = jax.random.split(jax.random.PRNGKey(0), seeds)
@@ -406,9 +405,9 @@ def run(quick: bool = False, out: str = ".") -> dict:
   # --quick: one seed, a short run (the 16-seed first call alone is ~1 min here).
   res["ppo_cartpole_repeated"] = ppo_cartpole_repeated(
       2 if quick else 3, 32_768 if quick else None, (1,) if quick else (1, 16))
-  # One Brax PPO compile costs ~50 s here: full mode only.
   res["ppo_gradient_floor"] = ppo_gradient_floor(2 if quick else 3,
                                                  (1,) if quick else (1, 16))
+  # One Brax PPO compile costs ~50 s here: full mode only.
   res["brax_ppo"] = [] if quick else brax_time_to_950([None, 2048], 2_000_000)
   res["throughput"] = throughput(2 if quick else 3, quick)
   # 1 seed only: 16 seeds of DQN take ~150 s per call here (the compiled-program

@@ -11,8 +11,9 @@ of sweep wall time against K.
 
 Schedulers (issue 18): on the same space (16 members = 16 configs x 1 seed), the
 grid (16 log-spaced lrs), random search (16 log-uniform draws), PBT (starting from
-the grid; also at half the budget per member) and successive halving (eta 2), R
-repetitions with different seeds. Per method: the best member's final evaluation
+the grid; also at half the budget per member) and successive halving (eta 2; with
+`--methods ...,halving_latest`, also halving whose rungs rank on the latest point
+alone), R repetitions with different seeds. Per method: the best member's final evaluation
 return (median and IQM over repetitions with bootstrap 95% CIs), wall time
 (compile included), the sweep's run time (compile excluded) and env steps. The
 suite runs the CartPole race (lr in [1e-4, 1e-2]); the Brax pendulum race (lr in
@@ -85,7 +86,10 @@ def plot(rows: list[dict], path: str) -> str:
   return common.save_plot(fig, path)
 
 
-METHODS = ("grid", "random", "pbt", "pbt_half", "halving")
+METHODS = ("grid", "random", "pbt", "pbt_half", "halving", "halving_latest")
+# The suite's race: halving_latest (rungs ranked on the single latest point, the
+# rule before rank_by="mean") runs when asked for by --methods.
+RACE_METHODS = METHODS[:5]
 
 
 # The races: PPO's space of learning rates on an env; `settings` beside the
@@ -100,7 +104,7 @@ RACES = {
 
 
 def schedulers_race(total_steps: int, reps: int, members: int = 16,
-                    race: str = "cartpole", methods=METHODS) -> list[dict]:
+                    race: str = "cartpole", methods=RACE_METHODS) -> list[dict]:
   """One row per (method, repetition): best final return, wall time (compile
   included), the sweep's own compile and run seconds, env steps."""
   import jax
@@ -123,6 +127,9 @@ def schedulers_race(total_steps: int, reps: int, members: int = 16,
                          scheduler=jaxrl.PBT(ready_every=2, seed=rep)),
         "halving": dict(space=grid, total_steps=total_steps,
                         scheduler=jaxrl.Halving(ready_every=1, eta=2)),
+        "halving_latest": dict(space=grid, total_steps=total_steps,
+                               scheduler=jaxrl.Halving(ready_every=1, eta=2,
+                                                       rank_by="latest")),
     }
     for method in methods:
       jaxrl.compiled.clear()   # compile included in every wall time
@@ -130,7 +137,7 @@ def schedulers_race(total_steps: int, reps: int, members: int = 16,
       res = jaxrl.sweep("ppo", spec["env"], seeds=seeds, **base, **runs[method])
       wall = time.perf_counter() - t0
       finals = res.metrics["eval_return"][:, 0, -1]
-      if method == "halving":   # the survivor, not a config stopped early
+      if method.startswith("halving"):   # the survivor, not a config stopped early
         best = res.ranking[0]["mean"]
         steps = res.scheduler["env_steps"]
       else:
@@ -260,7 +267,7 @@ def race_main(argv: list) -> None:
   p.add_argument("--race", choices=sorted(RACES), required=True)
   p.add_argument("--steps", type=int, required=True, help="env steps per member")
   p.add_argument("--reps", type=int, default=5)
-  p.add_argument("--methods", default=",".join(METHODS))
+  p.add_argument("--methods", default=",".join(RACE_METHODS))
   p.add_argument("--out", default=os.path.join("benchmarks", "results", "latest"))
   a = p.parse_args(argv)
   methods = [m for m in a.methods.split(",") if m]
