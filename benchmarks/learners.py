@@ -230,12 +230,15 @@ def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
   obs_dim = env.observation_space(params).shape
   n_actions = env.action_space(params).n
 
-  def run_one(key):
+  def sgd_inputs(key):
     k_net, k_obs, k_act, k_f = jax.random.split(key, 4)
-    net_params = ac.net.init(k_net, jax.numpy.zeros((1,) + obs_dim))
-    data = ppo.Batch(jax.random.normal(k_obs, (steps, mb) + obs_dim),
-                     jax.random.randint(k_act, (steps, mb), 0, n_actions),
-                     *jax.random.normal(k_f, (4, steps, mb)))
+    return ac.net.init(k_net, jax.numpy.zeros((1,) + obs_dim)), ppo.Batch(
+        jax.random.normal(k_obs, (steps, mb) + obs_dim),
+        jax.random.randint(k_act, (steps, mb), 0, n_actions),
+        *jax.random.normal(k_f, (4, steps, mb)))
+
+  def sgd_steps(inputs):
+    net_params, data = inputs
 
     def sgd(p, batch):
       g = jax.grad(lambda q: ppo.ppo_loss(ac, config, q, batch, hp)[0])(p)
@@ -245,9 +248,10 @@ def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
       return jax.lax.scan(sgd, p, data)[0], None
     return one_trip(lambda p: jax.lax.scan(update, p, None, updates), net_params)[0]
 
-  def rollouts(key):
-    state = dcommon.init_actor_critic(ac, dcommon.clipped_adam_direction(hp), key, hp)
+  def rollout_inputs(key):
+    return dcommon.init_actor_critic(ac, dcommon.clipped_adam_direction(hp), key, hp)
 
+  def rollouts(state):
     def one(state, _):
       carry, traj = dcommon.rollout(ac, state, config.num_steps)
       adv, target = ppo.advantages(ac, state.params, traj, hp)
@@ -255,18 +259,20 @@ def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
           adv.sum() + target.sum())
     return one_trip(lambda s: jax.lax.scan(one, s, None, updates), state)[1]
 
-  def timed(run_one, seeds):
-    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
-    fn = jax.jit(jax.vmap(run_one) if seeds > 1 else lambda k: run_one(k[0]))
-    jax.block_until_ready(fn(keys))
-    return float(np.median([common.seconds(lambda: fn(keys)) for _ in range(reps)]))
+  def timed(make_inputs, run, seeds):   # the inputs are made once, outside the clock
+    inputs = jax.jit(jax.vmap(make_inputs))(jax.random.split(jax.random.PRNGKey(0), seeds))
+    if seeds == 1:   # one seed unbatched, as jaxrl.train runs it
+      inputs = jax.tree.map(lambda a: a[0], inputs)
+    fn = jax.jit(run if seeds == 1 else jax.vmap(run))
+    jax.block_until_ready(fn(inputs))
+    return float(np.median([common.seconds(lambda: fn(inputs)) for _ in range(reps)]))
 
   out = {"what": ppo_gradient_floor.__doc__.split("\n\n")[0], "updates": updates,
          "minibatch_steps_per_update": steps, "minibatch_size": mb}
   for seeds in seeds_list:
-    per_update = timed(run_one, seeds) / updates
+    per_update = timed(sgd_inputs, sgd_steps, seeds) / updates
     row = {"seeds": seeds, "ms_per_update": 1e3 * per_update, "reps": reps,
-           "rollout_ms_per_update": 1e3 * timed(rollouts, seeds) / updates,
+           "rollout_ms_per_update": 1e3 * timed(rollout_inputs, rollouts, seeds) / updates,
            "env_steps_per_s_if_nothing_else": (config.num_envs * config.num_steps
                                                * seeds / per_update)}
     pjr = same_day("repeated_call", seeds)

@@ -71,6 +71,14 @@ def validate_replay(config: Any) -> None:
                      f"num_evals = {config.num_envs * config.num_evals}")
 
 
+def per_robot(table: dict, env_name: str) -> dict:
+  """A copy of `table[robot]` for env_name "brax/<robot>" ({} for other envs or robots
+  without an entry): the learners' per-robot tuned settings."""
+  if not env_name.startswith("brax/"):
+    return {}
+  return dict(table.get(env_name[len("brax/"):], {}))
+
+
 def validate_rollout_budget(config: Any) -> None:
   """total_steps must hold one rollout of num_envs x num_steps per curve point."""
   batch = config.num_envs * config.num_steps

@@ -129,7 +129,7 @@ def defaults(env_name: str) -> dict:
   HParams defaults) for gymnax; for `brax/<env>`, `_BRAX` updated by
   `_BRAX_ENV[env]` where that env has its own."""
   if env_name.startswith("brax/"):
-    return {**_BRAX, **_BRAX_ENV.get(env_name[len("brax/"):], {})}
+    return {**_BRAX, **common.per_robot(_BRAX_ENV, env_name)}
   return {}
 
 
@@ -137,9 +137,7 @@ def env_defaults(env_name: str) -> dict:
   """The `envs.make` arguments the tuned settings train `env_name` with (brax/reacher:
   action_repeat 4, one decision per 4 physics steps, as Brax's notebook trains it);
   a user's env_kwargs override them (`jaxrl.algorithms.env_arguments`)."""
-  if env_name.startswith("brax/"):
-    return dict(_BRAX_ENV_MAKE.get(env_name[len("brax/"):], {}))
-  return {}
+  return common.per_robot(_BRAX_ENV_MAKE, env_name)
 
 
 def validate(config: Config, hp: HParams, env, params) -> None:

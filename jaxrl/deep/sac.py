@@ -88,7 +88,7 @@ def defaults(env_name: str) -> dict:
   if env_name.startswith("gymnax/"):
     return dict(_DEFAULTS.get(env_name, {}))
   if env_name.startswith("brax/"):
-    return {**_BRAX, **_BRAX_ENV.get(env_name[len("brax/"):], {})}
+    return {**_BRAX, **common.per_robot(_BRAX_ENV, env_name)}
   return {}
 
 

@@ -76,9 +76,7 @@ learned = offpolicy.learned
 
 def defaults(env_name: str) -> dict:
   """Tuned settings per env (see `_DEFAULTS`; `brax/<robot>`: `_BRAX_ENV`)."""
-  if env_name.startswith("brax/"):
-    return dict(_BRAX_ENV.get(env_name[len("brax/"):], {}))
-  return dict(_DEFAULTS.get(env_name, {}))
+  return common.per_robot(_BRAX_ENV, env_name) or dict(_DEFAULTS.get(env_name, {}))
 
 
 # gymnax/Pendulum-v1: SAC's Pendulum set (lr 1e-3, 1k-step warm-up, 64x64), 30k steps.
