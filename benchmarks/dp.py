@@ -327,7 +327,8 @@ def _fixed_sweeps(dense, n: int, reps: int) -> dict:
   @jax.jit
   def run(mdp):
     def one(m):
-      return jax.lax.fori_loop(0, n, lambda _, V: jnp.max(m.q_values(V), axis=-1),
+      q = jaxrl.planning.bellman.q_backup(m)   # value iteration's own sweep
+      return jax.lax.fori_loop(0, n, lambda _, V: jnp.max(q(V), axis=-1),
                                jnp.zeros(m.num_states, m.R.dtype))
     return jaxrl.planning.bellman.map_mdps(one, mdp, chunk_size=chunk)
 

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 from envs import TabularMDP, checks
 from jaxrl.actions import greedy
 from jaxrl.planning import _checks
-from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh
+from jaxrl.planning.bellman import default_chunk, expectation, map_mdps, mdp_mesh
 from jaxrl.planning.result import DPResult
 from jaxrl.planning.value_iteration import rounding_floor
 
@@ -68,17 +68,22 @@ def relative_value_iteration(mdp: TabularMDP, *, tol: float = 1e-6,
                       ref, chunk, mdp_mesh(devices, mdp))
 
 
-def undiscounted_q(m: TabularMDP, h, tau):
+def undiscounted_q(m: TabularMDP, h, tau, expected=None):
   """tau [R(x,u) + sum_x' p(x'|x,u) h(x')] + (1 - tau) h(x): the transformed
-  undiscounted backup of one MDP  # [S, A]."""
-  return tau * (m.R + m.expected(h)) + (1 - tau) * h[:, None]
+  undiscounted backup of one MDP  # [S, A]. `expected`: E[h(x')|x,u] as a
+  function of h (default `m.expected`; a solver's loop passes
+  `bellman.expectation(m)`)."""
+  ev = m.expected if expected is None else expected
+  return tau * (m.R + ev(h)) + (1 - tau) * h[:, None]
 
 
 @functools.partial(jax.jit, static_argnames=("ref", "chunk", "mesh"))
 def _relative_vi(mdp, tol, max_iters, tau, ref, chunk, mesh):
   def solve(m):
+    ev = expectation(m)
+
     def step(h):
-      w = jnp.max(undiscounted_q(m, h, tau), axis=-1)
+      w = jnp.max(undiscounted_q(m, h, tau, ev), axis=-1)
       d = w - h
       return w - w[ref], jnp.max(d), jnp.min(d), rounding_floor(w)
 
@@ -96,7 +101,7 @@ def _relative_vi(mdp, tol, max_iters, tau, ref, chunk, mesh):
         cond, body, (jnp.int32(0), h0, inf, -inf, jnp.zeros((), m.R.dtype)))
     span = hi - lo
     gain = (hi + lo) / 2 / tau
-    Q = m.R - gain + m.expected(h)
+    Q = m.R - gain + ev(h)
     ok = (span <= jnp.maximum(tol, floor)) & jnp.all(jnp.isfinite(h)) & \
         jnp.isfinite(gain)
     return DPResult(h, Q, greedy(Q), i, span, ok, gain)

@@ -22,6 +22,12 @@ from jaxrl.devices import select_devices
 # 377k for 10 and 341k for 4 (its gathers want wider batches).
 DENSE_CHUNK_BYTES = 160 << 10
 SPARSE_CHUNK_BYTES = 3 << 18
+# Dense models up to this many bytes per MDP are laid out for vector-matrix sweeps
+# (see `expectation`): they stay in a core's L2 (2 MiB here) across sweeps, where
+# the layout pays. Larger ones stream from memory at the same speed either way
+# (S=700, A=4: 0.18 ms/sweep as they are against 0.22 ms; S=2000, A=8 no faster), and
+# a second copy of P would cost its memory.
+TRANSPOSED_MAX_BYTES = 2 << 20
 MDPS = "mdps"  # the mesh axis batched solves are split along
 
 
@@ -30,6 +36,47 @@ def policy_table(policy: chex.Array, num_actions: int, dtype: Any) -> chex.Array
   if jnp.issubdtype(policy.dtype, jnp.integer):
     return jax.nn.one_hot(policy, num_actions, dtype=dtype)
   return policy.astype(dtype)
+
+
+def expectation(m: TabularMDP) -> Callable[[chex.Array], chex.Array]:
+  """V [S] -> E[V(x') | x, u] [S, A] for one unbatched MDP, for a solver's loop.
+
+  Same values as `m.expected` (up to float summation order). A dense P is laid
+  out once, before the loop, as [x', (x, u)]: each sweep is then the
+  vector-matrix product V @ P', which streams P' row by row into S*A
+  accumulators, where `m.expected`'s matrix-vector product over [(x, u), x']
+  sums rows of S into one value each. Measured on 1,000 garnets (S=50, A=4,
+  4-MDP chunks, 240 fixed sweeps, 2026-12-16): 2.48M MDP-sweeps/s against
+  1.51M; value iteration with its stopping rule 1.52M against 1.04M (dp suite).
+  Sparse models keep their gather; dense ones above `TRANSPOSED_MAX_BYTES` per MDP
+  keep `m.expected`.
+  """
+  if m.is_sparse or m.P.dtype.itemsize * m.P.size > TRANSPOSED_MAX_BYTES:
+    return m.expected
+  S, A = m.R.shape[-2:]
+  PT = jnp.transpose(m.P, (2, 0, 1)).reshape(S, S * A)
+  return lambda V: (V @ PT).reshape(S, A)
+
+
+def policy_expectation(m: TabularMDP, policy: chex.Array
+                       ) -> Callable[[chex.Array], chex.Array]:
+  """V [S] -> E[V(x') | x, policy(x)] [S] for one unbatched MDP and a
+  deterministic int policy [S], for a loop of policy-evaluation sweeps: a dense
+  P_pi is taken once, laid out as [x', x] (see `expectation`)."""
+  if m.is_sparse:
+    return lambda V: jnp.take_along_axis(m.expected(V), policy[:, None], -1)[:, 0]
+  P_pi = jnp.take_along_axis(m.P, policy[:, None, None], axis=1)[:, 0]   # [x, x']
+  if P_pi.dtype.itemsize * P_pi.size > TRANSPOSED_MAX_BYTES:
+    return lambda V: P_pi @ V
+  P_piT = P_pi.T
+  return lambda V: V @ P_piT
+
+
+def q_backup(m: TabularMDP) -> Callable[[chex.Array], chex.Array]:
+  """V [S] -> Q [S, A] = R + gamma E[V(x') | x, u]: `m.q_values` through
+  `expectation(m)` (its P laid out once, for a solver's loop)."""
+  ev = expectation(m)
+  return lambda V: m.R + m.gamma * ev(V)
 
 
 def default_chunk(mdp: TabularMDP) -> int:

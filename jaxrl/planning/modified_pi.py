@@ -16,7 +16,8 @@ import jax.numpy as jnp
 
 from envs import TabularMDP, checks
 from jaxrl.planning import _checks, proper
-from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh
+from jaxrl.planning.bellman import (default_chunk, map_mdps, mdp_mesh, policy_expectation,
+                                    q_backup)
 from jaxrl.planning.result import DPResult
 from jaxrl.planning.value_iteration import _iterate, rounding_floor
 
@@ -111,17 +112,19 @@ def start_values(m: TabularMDP) -> chex.Array:
 @functools.partial(jax.jit, static_argnames=("m", "chunk", "mesh", "episodic"))
 def _modified_pi(mdp, tol, max_iters, m, chunk, mesh, episodic):
   def solve(one):
+    q = q_backup(one)
+
     def improve(V):
-      Q = one.q_values(V)
+      Q = q(V)
       U = jnp.max(Q, axis=-1)
       return U, proper.greedy_policy(one, Q, episodic), jnp.max(jnp.abs(U - V))
 
     def evaluate(U, pol):
       R_pi = jnp.take_along_axis(one.R, pol[:, None], -1)[:, 0]
+      ev = policy_expectation(one, pol)
 
       def sweep(_, W):
-        EV = jnp.take_along_axis(one.expected(W), pol[:, None], -1)[:, 0]
-        return R_pi + one.gamma * EV
+        return R_pi + one.gamma * ev(W)
       return jax.lax.fori_loop(0, m, sweep, U)
 
     def cond(carry):
@@ -138,7 +141,7 @@ def _modified_pi(mdp, tol, max_iters, m, chunk, mesh, episodic):
     U0, pol0, res0 = improve(V0)
     i, _, U, _, res = jax.lax.while_loop(cond, body, (jnp.int32(1), V0, U0, pol0, res0))
     ok = (res <= jnp.maximum(tol, rounding_floor(U))) & jnp.all(jnp.isfinite(U))
-    Q = one.q_values(U)
+    Q = q(U)
     return DPResult(U, Q, proper.greedy_policy(one, Q, episodic), i, res, ok)
   return map_mdps(solve, mdp, chunk_size=chunk, mesh=mesh)
 

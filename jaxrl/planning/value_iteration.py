@@ -10,7 +10,7 @@ import jax.numpy as jnp
 
 from envs import TabularMDP, checks
 from jaxrl.planning import _checks, proper
-from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh
+from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh, q_backup
 from jaxrl.planning.result import DPResult
 
 # Sweeps per test of the stopping rule in value_iteration and q_value_iteration (see
@@ -137,10 +137,11 @@ def _iterate(backup, x0, tol, max_iters, check_every=1):
 def _value_iteration(mdp, tol, max_iters, chunk, mesh, episodic,
                      check_every=CHECK_EVERY):
   def solve(m):
+    q = q_backup(m)
     V0 = jnp.zeros(m.num_states, m.R.dtype)
-    i, V, res, ok = _iterate(lambda V: jnp.max(m.q_values(V), axis=-1), V0, tol,
+    i, V, res, ok = _iterate(lambda V: jnp.max(q(V), axis=-1), V0, tol,
                              max_iters, check_every)
-    Q = m.q_values(V)
+    Q = q(V)
     return DPResult(V, Q, proper.greedy_policy(m, Q, episodic), i, res, ok)
   return map_mdps(solve, mdp, chunk_size=chunk, mesh=mesh)
 
@@ -150,8 +151,9 @@ def _value_iteration(mdp, tol, max_iters, chunk, mesh, episodic,
 def _q_value_iteration(mdp, tol, max_iters, chunk, mesh, episodic,
                        check_every=CHECK_EVERY):
   def solve(m):
+    q = q_backup(m)
     Q0 = jnp.zeros(m.R.shape, m.R.dtype)
-    i, Q, res, ok = _iterate(lambda Q: m.q_values(jnp.max(Q, axis=-1)), Q0, tol,
+    i, Q, res, ok = _iterate(lambda Q: q(jnp.max(Q, axis=-1)), Q0, tol,
                              max_iters, check_every)
     return DPResult(jnp.max(Q, axis=-1), Q, proper.greedy_policy(m, Q, episodic), i, res, ok)
   return map_mdps(solve, mdp, chunk_size=chunk, mesh=mesh)
