@@ -151,14 +151,20 @@ def test_batched_equals_one_by_one(garnets, chunk_size):
 
 
 def test_check_every_does_not_change_the_answer(garnets):
-  # The stopping test runs once per block of check_every sweeps, but each sweep's
-  # change is measured, so V, the sweep count and the residual are bit for bit
-  # those of testing after every sweep; also when max_iters ends mid-block.
-  dense, _ = garnets
-  for kw in ({}, {"max_iters": 13}):
-    ref = jaxrl.value_iteration(dense, check_every=1, **kw)
+  # The fast phase tests one sweep per block of check_every, the exact phase
+  # each sweep of the last blocks, so V, the sweep count and the residual are
+  # bit for bit those of testing after every sweep: dense and sparse, in value
+  # and Q-value iteration, episodic (gamma = 1) too, also when max_iters ends
+  # mid-block or the first block converges.
+  dense, sparse = garnets
+  episodic = envs.tabular.gridworld("4.1")
+  cases = [(jaxrl.value_iteration, m, kw) for m in (dense, sparse)
+           for kw in ({}, {"max_iters": 13}, {"tol": 1e-2})]
+  cases += [(jaxrl.q_value_iteration, dense, {}), (jaxrl.value_iteration, episodic, {})]
+  for solve, mdp, kw in cases:
+    ref = solve(mdp, check_every=1, **kw)
     for k in (5, 8):
-      res = jaxrl.value_iteration(dense, check_every=k, **kw)
+      res = solve(mdp, check_every=k, **kw)
       for a, b in zip(res, ref):
         if a is not None:
           np.testing.assert_array_equal(a, b)

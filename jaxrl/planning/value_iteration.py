@@ -15,10 +15,8 @@ from jaxrl.planning.result import DPResult
 
 # Sweeps per test of the stopping rule in value_iteration and q_value_iteration (see
 # `_iterate`); results do not depend on it. Measured on 1,000 Garnets (S=50, A=4,
-# dense) on a quiet machine (2026-12-16, timings interleaved, 2 runs): with 4-MDP
-# chunks (bellman.DENSE_CHUNK_BYTES) every 8 sweeps ran 1.05M-1.14M MDP-sweeps/s
-# against 0.82M-1.0M for the old default (19-MDP chunks, every sweep).
-# (On 2026-12-13, with the machine loaded, every 8 sweeps had measured no gain.)
+# dense, 4-MDP chunks) on a quiet machine (dp suite, 2026-12-16, medians of 9):
+# every 8 sweeps 1.63M MDP-sweeps/s, every 32 1.60M, every sweep 1.25M.
 CHECK_EVERY = 8
 
 
@@ -44,11 +42,11 @@ def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_0
     devices: spread a batch of MDPs over devices: None (one device), "all" (every
       local device), a count, or a list of devices or ids; each device solves
       its share of the MDPs (results are the same, up to float rounding).
-    check_every: sweeps per test of the stopping rule (>= 1). Each sweep's change
-      is still measured and the first within tol stops the count, so V,
-      iterations and residual do not depend on it; a larger value runs the
-      loop's test less often, at the cost of up to check_every - 1 dropped
-      sweeps at the end.
+    check_every: sweeps per test of the stopping rule (>= 1) until the change
+      nears tol; from there each sweep's change is measured and the first within
+      tol stops the count, so V, iterations and residual do not depend on it (see
+      `_iterate`); a larger value runs the loop's test less often, at the cost of
+      up to check_every - 1 dropped sweeps at the end.
   Returns:
     DPResult: V [..., S] (the last iterate), Q [..., S, A] (one backup of V),
     greedy policy [..., S] (lowest index on ties; with gamma = 1, a proper one
@@ -87,6 +85,11 @@ def rounding_floor(x):
   return 4 * jnp.finfo(x.dtype).eps * jnp.max(jnp.abs(x))
 
 
+# The fast phase of `_iterate` hands over to the exact one once a block's last
+# change is within NEAR times the threshold.
+NEAR = 4.0
+
+
 def _iterate(backup, x0, tol, max_iters, check_every=1):
   """Runs x <- backup(x) until the sup-norm change is <= tol or max_iters sweeps.
 
@@ -94,13 +97,21 @@ def _iterate(backup, x0, tol, max_iters, check_every=1):
   that the change is rounding noise (float32 values near 17 cannot move by less
   than 2e-6), and waiting for it would run to max_iters.
 
-  The loop body is a block of `check_every` plain sweeps (unrolled, as a fixed
-  count of sweeps would be); the block's iterates are kept, and after it the
-  change of each of its sweeps is measured at once: the first sweep within the
-  threshold (or the max_iters-th) ends the loop and its iterate is the result.
-  So x, iterations and residual are those of testing after every sweep, while
-  the test (and the loop's condition) runs once per block; at most
-  check_every - 1 sweeps are computed and dropped at the end.
+  Two phases, each a loop over blocks of `check_every` plain sweeps:
+  - fast: each block tests only its last sweep's change, against NEAR times the
+    threshold (or max_iters reached);
+  - exact: from the first iterate of the block that passed, each block keeps its
+    iterates and measures every sweep's change: the first sweep within the
+    threshold (or the max_iters-th) ends the count, and its iterate is the result.
+  The Bellman operators iterated here are sup-norm non-expansions (gamma <= 1), so
+  the change does not grow from one sweep to the next: no sweep is within the
+  threshold while a later one is NEAR times above it, and x, iterations and
+  residual are those of testing after every sweep (bit for bit on the test
+  garnets, whose float32 rounding does make the change wobble at the
+  threshold's floor). Testing once per block in the fast phase: 2.0M against
+  1.5M MDP-sweeps/s on 1,000 garnets (S=50, A=4, 8-sweep blocks, 2026-12-16);
+  the exact phase takes the last log(NEAR) / log(1/gamma) sweeps or so. At most
+  check_every - 1 sweeps are computed and dropped at each phase's end.
   Returns (iterations, x, residual, converged); converged implies x is finite.
   """
   k = check_every
@@ -108,7 +119,18 @@ def _iterate(backup, x0, tol, max_iters, check_every=1):
   def threshold(x):
     return jnp.maximum(tol, rounding_floor(x))
 
-  def block(carry):
+  def fast(carry):
+    i, x, _, _ = carry
+    start = x
+    # A rolled loop: unrolled, XLA:CPU ran chained sparse sweeps (gathers) 2-4
+    # orders of magnitude slower (8-sweep blocks: 2k MDP-sweeps/s against 530k).
+    x = jax.lax.fori_loop(0, k - 1, lambda _, x: backup(x), x)
+    x_new = backup(x)
+    # `~(change > ...)`: an overflow (inf or NaN change) also hands over.
+    near = ~(jnp.max(jnp.abs(x_new - x)) > NEAR * threshold(x_new)) | (i + k >= max_iters)
+    return i + k, x_new, start, near
+
+  def exact(carry):
     i, x, _, _ = carry
     def sweep(x, _):
       x_new = backup(x)
@@ -119,14 +141,17 @@ def _iterate(backup, x0, tol, max_iters, check_every=1):
     change = jnp.max(jnp.abs(X[1:] - X[:-1]), axis=axes)                 # [k]
     floor = 4 * jnp.finfo(X.dtype).eps * jnp.max(jnp.abs(X[1:]), axis=axes)
     count = i + jnp.arange(1, k + 1, dtype=i.dtype)  # sweeps done after each
-    # `~(change > ...)`: an overflow (inf or NaN change) also stops, as before.
+    # `~(change > ...)`: an overflow (inf or NaN change) also stops.
     ends = (count <= max_iters) & (~(change > jnp.maximum(tol, floor))
                                    | (count == max_iters))
     n = jnp.where(jnp.any(ends), jnp.argmax(ends) + 1, k)
     return i + n, X[n], change[n - 1], jnp.any(ends)
 
-  init = (jnp.int32(0), x0, jnp.asarray(jnp.inf, x0.dtype), jnp.bool_(False))
-  i, x, res, _ = jax.lax.while_loop(lambda carry: ~carry[3], block, init)
+  inf = jnp.asarray(jnp.inf, x0.dtype)
+  i, _, start, _ = jax.lax.while_loop(lambda carry: ~carry[3], fast,
+                                      (jnp.int32(0), x0, x0, jnp.bool_(False)))
+  i, x, res, _ = jax.lax.while_loop(lambda carry: ~carry[3], exact,
+                                    (i - k, start, inf, jnp.bool_(False)))
   # An overflow to inf also stops the loop (its floor is inf): not convergence.
   ok = (res <= threshold(x)) & jnp.all(jnp.isfinite(x))
   return i, x, res, ok
