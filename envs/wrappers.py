@@ -9,6 +9,7 @@ normaliser statistics merged across the batch).
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple, Optional
 
 import chex
@@ -140,7 +141,7 @@ class AutoReset(Wrapper):
   - ``"pool"`` (default): on a batch of N envs, new episodes start from a pool of
     N initial states drawn by one batched reset, each handed out once, in order,
     and the pool is redrawn (with a new key) when the next step's finished
-    episodes would exhaust it. So the batched reset runs once per ~N finished
+    episodes would exhaust it (it starts exhausted: the first ended episode draws it). So the batched reset runs once per ~N finished
     episodes instead of on every step where any env finished (which, with many
     envs, is nearly every step). Unbatched, a finished episode is reset under one
     `lax.cond`. For envs whose reset is dear (Brax's physics initialisation).
@@ -166,8 +167,12 @@ class AutoReset(Wrapper):
     obs, inner = self.env.reset(key, params)
     if not self._pooled():
       return obs, AutoResetState(inner, None, None, jnp.int32(0))
-    pool_obs, pool_state = self.env.reset(jax.random.fold_in(key, 1), params)
-    return obs, AutoResetState(inner, pool_obs, pool_state, jnp.int32(0))
+    # The pool starts spent (a copy of the first states, every entry used): the
+    # first step where an episode ends draws it. One reset here instead of two
+    # keeps a Brax program's physics initialisation compiled once less (inverted
+    # pendulum, generalized: ~2 s of XLA per program).
+    n = math.prod(self.batch_shape)
+    return obs, AutoResetState(inner, obs, inner, jnp.int32(n))
 
   def _step(self, key, state, action, params):
     k_step, k_reset = jax.random.split(key)

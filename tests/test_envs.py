@@ -171,9 +171,9 @@ def test_wrapped_step_traces_reset_once_for_its_state_check():
   calls.clear()
   jax.jit(venv.step).trace(jax.random.PRNGKey(1), s, jnp.zeros(4, jnp.int32), params)
   # The outermost state check traces the stack's reset once (AutoReset's reset draws
-  # the first states and the pool: 2 base resets), the pool's refill 1 more. Every
-  # layer checking its own state traced 9.
-  assert len(calls) == 3, len(calls)
+  # the first states alone: 1 base reset; the pool starts spent), the pool's refill
+  # 1 more. Every layer checking its own state traced 9 (with a drawn pool).
+  assert len(calls) == 2, len(calls)
   # and a state of another batch size is still caught, at the outermost layer
   _, s8 = envs.NormalizeObservation(envs.EpisodeStats(envs.AutoReset(
       envs.VecEnv(env, 8), "pool"))).reset(jax.random.PRNGKey(0), params)

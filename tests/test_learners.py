@@ -189,7 +189,8 @@ def test_reinforce_brax_inverted_pendulum_defaults_learn():
 def test_a2c_brax_inverted_pendulum_defaults_learn():
   # The tuned Brax defaults (64 envs x 16 steps, reward and observation
   # normalisation, lr 1e-3 annealed, log_std_init -1, GAE 0.9): the tuning sweep's
-  # seeds were at 1000 from 300k steps on; the test allows 400k of the 600k budget.
-  res = jaxrl.train("a2c", "brax/inverted_pendulum", seed=0, total_steps=400_000,
-                    num_evals=4)
-  assert res.metrics["eval_return"].max() >= 900, res.metrics["eval_return"]
+  # seeds were at 1000 from 300k steps on. The whole 600k budget: cut to 400k (lr
+  # annealed over it), seed 0 stayed below 900 once the pool's first draw moved
+  # (2026-12-16); on 600k seeds 0, 1 and 2 were at 1000 from 400k on.
+  res = jaxrl.train("a2c", "brax/inverted_pendulum", seed=0, num_evals=6)
+  assert res.metrics["eval_return"][-1] >= 900, res.metrics["eval_return"]
