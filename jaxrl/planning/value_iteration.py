@@ -16,7 +16,7 @@ from jaxrl.planning.result import DPResult
 # Sweeps per test of the stopping rule in value_iteration and q_value_iteration (see
 # `_iterate`); results do not depend on it. Measured on 1,000 Garnets (S=50, A=4,
 # dense, 4-MDP chunks) on a quiet machine (dp suite, 2026-12-16, medians of 9):
-# every 8 sweeps 1.63M MDP-sweeps/s, every 32 1.60M, every sweep 1.25M.
+# every 8 sweeps 1.63M-1.75M MDP-sweeps/s, every 32 1.55M-1.60M, every sweep 1.23M-1.25M.
 CHECK_EVERY = 8
 
 
@@ -104,14 +104,17 @@ def _iterate(backup, x0, tol, max_iters, check_every=1):
     iterates and measures every sweep's change: the first sweep within the
     threshold (or the max_iters-th) ends the count, and its iterate is the result.
   The Bellman operators iterated here are sup-norm non-expansions (gamma <= 1), so
-  the change does not grow from one sweep to the next: no sweep is within the
-  threshold while a later one is NEAR times above it, and x, iterations and
-  residual are those of testing after every sweep (bit for bit on the test
-  garnets, whose float32 rounding does make the change wobble at the
-  threshold's floor). Testing once per block in the fast phase: 2.0M against
-  1.5M MDP-sweeps/s on 1,000 garnets (S=50, A=4, 8-sweep blocks, 2026-12-16);
-  the exact phase takes the last log(NEAR) / log(1/gamma) sweeps or so. At most
-  check_every - 1 sweeps are computed and dropped at each phase's end.
+  in exact arithmetic the change never grows from one sweep to the next: no
+  sweep is within the threshold while a later one is NEAR times above it, and x,
+  iterations and residual are those of testing after every sweep. In float32 the
+  change wobbles by rounding at the threshold's floor; only a wobble past NEAR
+  times the threshold inside one block could make the count end at a later
+  sweep (still within the threshold). The tests assert bit-equality with
+  check_every=1 on garnets, in the floor's regime, and on an episodic gridworld.
+  Speed (dp suite, 1,000 garnets, S=50, A=4, 2026-12-16): 1.75M MDP-sweeps/s
+  with 8-sweep blocks against 1.23M testing every sweep; the exact phase takes
+  the last log(NEAR) / log(1/gamma) sweeps or so. At most check_every - 1 sweeps
+  are computed and dropped at each phase's end.
   Returns (iterations, x, residual, converged); converged implies x is finite.
   """
   k = check_every
