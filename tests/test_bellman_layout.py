@@ -28,6 +28,9 @@ def test_loop_backups_equal_the_models_own(layout, monkeypatch):
   np.testing.assert_allclose(bellman.policy_expectation(m, pol)(V),
                              want[np.arange(m.num_states), np.asarray(pol)],
                              rtol=1e-5, atol=1e-6)
+  pi = jax.nn.softmax(jax.random.normal(jax.random.PRNGKey(5), want.shape), -1)
+  np.testing.assert_allclose(bellman.policy_expectation(m, pi)(V),
+                             (np.asarray(pi) * want).sum(-1), rtol=1e-5, atol=1e-6)
   # Under jit and vmap over MDPs too, as the solvers call them.
   ms = envs.tabular.garnet(jax.random.PRNGKey(4), 3, 20, 3, 5, gamma=0.9,
                            sparse=layout == "sparse")

@@ -11,7 +11,8 @@ import jax.numpy as jnp
 from envs import TabularMDP, checks
 from jaxrl.planning import _checks, proper
 from jaxrl.actions import greedy
-from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh, policy_table
+from jaxrl.planning.bellman import (default_chunk, map_mdps, mdp_mesh, policy_expectation,
+                                    policy_table)
 from jaxrl.planning.result import DPResult
 from jaxrl.planning.value_iteration import _iterate
 
@@ -113,9 +114,10 @@ def _evaluate(m: TabularMDP, pi, tol, max_iters, method, episodic=True):
   """
   solved = proper.proper_states(m, pi, episodic)
   R_pi = jnp.sum(pi * m.R, axis=-1)
+  ev = policy_expectation(m, pi)
 
   def backup(V):
-    return jnp.where(solved, jnp.sum(pi * m.q_values(V), axis=-1), 0.0)
+    return jnp.where(solved, R_pi + m.gamma * ev(V), 0.0)
 
   if method == "iterative":
     i, V, res, ok = _iterate(backup, jnp.zeros_like(R_pi), tol, max_iters)
