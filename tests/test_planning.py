@@ -173,6 +173,30 @@ def test_check_every_does_not_change_the_answer(garnets):
     jaxrl.value_iteration(dense, check_every=0)
 
 
+def test_iterative_policy_evaluation_blocks_do_not_change_the_answer(garnets,
+                                                                    monkeypatch):
+  # Iterative policy evaluation tests once per CHECK_EVERY sweeps until the
+  # change nears tol (see value_iteration._iterate): bit for bit the answer of
+  # testing after every sweep, for int policies and policy tables, dense and sparse.
+  import importlib
+  pi_mod = importlib.import_module("jaxrl.planning.policy_iteration")
+  dense, sparse = garnets
+  pol = np.asarray(jaxrl.value_iteration(dense).policy)
+  table = jax.nn.softmax(jax.random.normal(jax.random.PRNGKey(7), dense.R.shape), -1)
+  cases = [(m, p) for m in (dense, sparse) for p in (pol, table)]
+  got = [jaxrl.policy_evaluation(m, p, method="iterative") for m, p in cases]
+  monkeypatch.setattr(pi_mod, "CHECK_EVERY", 1)
+  pi_mod._policy_evaluation.clear_cache()
+  try:
+    for (m, p), res in zip(cases, got):
+      ref = jaxrl.policy_evaluation(m, p, method="iterative")
+      for a, b in zip(res, ref):
+        if a is not None:
+          np.testing.assert_array_equal(a, b)
+  finally:
+    pi_mod._policy_evaluation.clear_cache()
+
+
 def test_default_chunks_fit_their_byte_budgets():
   # Dense S=50, A=4 garnets solve 4 at a time (160 KiB), their sparse form (K=10)
   # 49 at a time (768 KiB): about the sizes measured fastest here (bellman.py).

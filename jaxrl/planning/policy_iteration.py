@@ -14,7 +14,7 @@ from jaxrl.actions import greedy
 from jaxrl.planning.bellman import (default_chunk, map_mdps, mdp_mesh, policy_expectation,
                                     policy_table)
 from jaxrl.planning.result import DPResult
-from jaxrl.planning.value_iteration import _iterate
+from jaxrl.planning.value_iteration import CHECK_EVERY, _iterate
 
 METHODS = ("iterative", "exact")
 # Above this many states the exact (dense S x S linear solve) method is refused.
@@ -120,7 +120,7 @@ def _evaluate(m: TabularMDP, pi, tol, max_iters, method, episodic=True):
     return jnp.where(solved, R_pi + m.gamma * ev(V), 0.0)
 
   if method == "iterative":
-    i, V, res, ok = _iterate(backup, jnp.zeros_like(R_pi), tol, max_iters)
+    i, V, res, ok = _iterate(backup, jnp.zeros_like(R_pi), tol, max_iters, CHECK_EVERY)
   else:
     i, V = jnp.int32(1), _solve(m, pi, R_pi, m.terminal | ~solved)
     res = jnp.max(jnp.abs(backup(V) - V))
