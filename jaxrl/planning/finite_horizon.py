@@ -12,7 +12,7 @@ import numpy as np
 from envs import TabularMDP, checks
 from jaxrl.planning import _checks
 from jaxrl.actions import greedy
-from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh
+from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh, q_backup
 from jaxrl.planning.result import DPResult
 
 
@@ -54,8 +54,10 @@ def finite_horizon(mdp: TabularMDP, horizon: int, *, terminal_values: Any = None
 @functools.partial(jax.jit, static_argnames=("horizon", "chunk", "mesh"))
 def _finite_horizon(mdp, terminal_values, horizon, chunk, mesh):
   def solve(m, g):
+    q = q_backup(m)
+
     def stage(V_next, _):
-      Q = m.q_values(V_next)
+      Q = q(V_next)
       V = jnp.max(Q, axis=-1)
       return V, (V, Q, greedy(Q))
 
