@@ -141,9 +141,10 @@ class AutoReset(Wrapper):
   - ``"pool"`` (default): on a batch of N envs, new episodes start from a pool of
     N initial states drawn by one batched reset, each handed out once, in order,
     and the pool is redrawn (with a new key) when the next step's finished
-    episodes would exhaust it (it starts exhausted: the first ended episode draws it). So the batched reset runs once per ~N finished
-    episodes instead of on every step where any env finished (which, with many
-    envs, is nearly every step). Unbatched, a finished episode is reset under one
+    episodes would exhaust it (it starts exhausted: the first ended episode
+    draws it). So the batched reset runs once per ~N finished episodes instead
+    of on every step where any env finished (which, with many envs, is nearly
+    every step). Unbatched, a finished episode is reset under one
     `lax.cond`. For envs whose reset is dear (Brax's physics initialisation).
   - ``"every_step"``: every step also draws a fresh initial state for every env
     (one batched reset) and a finished env takes its own. No branch and no
