@@ -58,21 +58,25 @@ def expectation(m: TabularMDP) -> Callable[[chex.Array], chex.Array]:
   return lambda V: (V @ PT).reshape(S, A)
 
 
+def policy_matrix(m: TabularMDP, policy: chex.Array) -> chex.Array:
+  """P_pi [x, x'] = sum_u pi(u | x) p(x' | x, u) of one unbatched dense MDP, for a
+  deterministic int policy [S] (its rows taken) or a policy table [S, A]."""
+  if jnp.issubdtype(policy.dtype, jnp.integer):
+    return jnp.take_along_axis(m.P, policy[:, None, None], axis=1)[:, 0]
+  return jnp.einsum("xu,xuy->xy", policy, m.P)
+
+
 def policy_expectation(m: TabularMDP, policy: chex.Array
                        ) -> Callable[[chex.Array], chex.Array]:
   """V [S] -> E[V(x') | x, u ~ policy(x)] [S] for one unbatched MDP and a
   deterministic int policy [S] or a policy table pi(u | x) [S, A], for a loop of
   policy-evaluation sweeps: a dense P_pi [x, x'] is formed once (S^2 per sweep
   instead of S^2 A), laid out as [x', x] (see `expectation`)."""
-  integer = jnp.issubdtype(policy.dtype, jnp.integer)
   if m.is_sparse:
-    if integer:
+    if jnp.issubdtype(policy.dtype, jnp.integer):
       return lambda V: jnp.take_along_axis(m.expected(V), policy[:, None], -1)[:, 0]
     return lambda V: jnp.sum(policy * m.expected(V), axis=-1)
-  if integer:
-    P_pi = jnp.take_along_axis(m.P, policy[:, None, None], axis=1)[:, 0]   # [x, x']
-  else:
-    P_pi = jnp.einsum("xu,xuy->xy", policy, m.P)
+  P_pi = policy_matrix(m, policy)
   if P_pi.dtype.itemsize * P_pi.size > TRANSPOSED_MAX_BYTES:
     return lambda V: P_pi @ V
   P_piT = P_pi.T

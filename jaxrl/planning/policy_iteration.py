@@ -12,7 +12,7 @@ from envs import TabularMDP, checks
 from jaxrl.planning import _checks, proper
 from jaxrl.actions import greedy
 from jaxrl.planning.bellman import (default_chunk, map_mdps, mdp_mesh, policy_expectation,
-                                    policy_table)
+                                    policy_matrix, policy_table)
 from jaxrl.planning.result import DPResult
 from jaxrl.planning.value_iteration import CHECK_EVERY, _iterate
 
@@ -136,7 +136,7 @@ def _solve(m: TabularMDP, pi, R_pi, fixed):
     rows = jnp.broadcast_to(jnp.arange(S)[:, None, None], m.next_states.shape)
     P_pi = jnp.zeros((S, S), m.R.dtype).at[rows, m.next_states].add(pi[..., None] * m.probs)
   else:
-    P_pi = jnp.einsum("xu,xuy->xy", pi, m.P)
+    P_pi = policy_matrix(m, pi)
   eye = jnp.eye(S, dtype=m.R.dtype)
   # Terminal rows (and those of improper states, which solved states never reach)
   # become V(x) = 0: (I - P_pi) is singular there when gamma = 1.
