@@ -331,6 +331,31 @@ MULTI_DEVICE = textwrap.dedent("""
               "V": np.asarray(r.V).tolist(), "policy": np.asarray(r.policy).tolist(),
               "iterations": np.asarray(r.iterations).tolist(),
               "devices": len(r.V.sharding.device_set)}
+    # Batches whose leading axis divides over the devices are placed on the mesh
+    # before the solve, sharing the arrays' memory on CPU (no copy).
+    from jaxrl.planning import bellman
+    eight = envs.tabular.garnet(jax.random.PRNGKey(2), 8, 20, 3, 5, gamma=0.9)
+    for mdp_name, mdp in (("eight", eight), ("eight2x4", jax.tree.map(
+        lambda x: x.reshape((2, 4) + x.shape[1:]), eight)), ("eight_sparse",
+                                                             eight.to_sparse())):
+      for devices in (None, "all", 3, [2, 0]):
+        for name, f in (("vi", jaxrl.value_iteration), ("pi", jaxrl.policy_iteration)):
+          r = f(mdp, devices=devices)
+          out[f"{mdp_name}/{name}/{devices}"] = {
+              "V": np.asarray(r.V).tolist(), "policy": np.asarray(r.policy).tolist(),
+              "iterations": np.asarray(r.iterations).tolist(),
+              "devices": len(r.V.sharding.device_set)}
+    placed = {}
+    for devices in ("all", 3, [2, 0]):
+      for mdp_name, mdp in (("eight", eight), ("seven", dense)):
+        m, mesh = bellman.spread(devices, mdp)
+        base = mdp.P.unsafe_buffer_pointer()
+        row = mdp.P[0].size * mdp.P.dtype.itemsize
+        placed[f"{mdp_name}/{devices}"] = [
+            [s.device.id, s.index[0].start or 0, s.data.unsafe_buffer_pointer() - base,
+             row * (s.index[0].start or 0)]
+            for s in m.P.addressable_shards] if m.P is not mdp.P else None
+    out["placed"] = placed
     # A new call with the same devices builds an equal mesh: no retrace.
     import importlib
     vi_mod = importlib.import_module("jaxrl.planning.value_iteration")
@@ -342,10 +367,22 @@ MULTI_DEVICE = textwrap.dedent("""
 
 
 def test_batched_solvers_spread_over_devices_give_the_same_answers():
-  # 7 MDPs over 4, 3 and 2 devices (padded to 8, 9, 8): every solver, dense and
-  # sparse, agrees with the one-device solve, and the work was placed on the mesh.
+  # 7 MDPs over 4, 3 and 2 devices (padded to 8, 9, 8), and 8 (placed on the mesh
+  # before the solve where they divide evenly, also as a 2 x 4 batch): every
+  # solver, dense and sparse, agrees with the one-device solve, and the work was
+  # placed on the mesh.
   res = run_result(MULTI_DEVICE, timeout=300)
   assert res.pop("retraced") == 0
+  placed = res.pop("placed")
+  # 8 MDPs over 4 or 2 devices are placed as views of their memory; over 3
+  # devices, or 7 MDPs (padded), the solve splits them itself.
+  assert placed["eight/3"] is None and placed["seven/all"] is None
+  for key, count in (("eight/all", 4), ("eight/[2, 0]", 2)):
+    shards = placed[key]
+    assert sorted(s[1] for s in shards) == [8 // count * i for i in range(count)]
+    assert len({s[0] for s in shards}) == count
+    for _, _, offset, expected in shards:
+      assert offset == expected, key
   for key, r in res.items():
     base = res[key.rsplit("/", 1)[0] + "/None"]
     assert r["devices"] == {"None": 1, "all": 4, "3": 3, "[2, 0]": 2}[key.rsplit("/", 1)[1]]

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 from envs import TabularMDP, checks
 from jaxrl.actions import greedy
 from jaxrl.planning import _checks
-from jaxrl.planning.bellman import default_chunk, expectation, map_mdps, mdp_mesh
+from jaxrl.planning.bellman import default_chunk, expectation, map_mdps, spread
 from jaxrl.planning.result import DPResult
 from jaxrl.planning.value_iteration import rounding_floor
 
@@ -64,8 +64,9 @@ def relative_value_iteration(mdp: TabularMDP, *, tol: float = 1e-6,
   checks.float_in_range(tau, "tau", 0.0, 1.0, low_open=True)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
   dtype = mdp.R.dtype
+  mdp, mesh = spread(devices, mdp)
   return _relative_vi(mdp, jnp.asarray(tol, dtype), max_iters, jnp.asarray(tau, dtype),
-                      ref, chunk, mdp_mesh(devices, mdp))
+                      ref, chunk, mesh)
 
 
 def undiscounted_q(m: TabularMDP, h, tau, expected=None):

@@ -9,9 +9,9 @@ import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, PartitionSpec
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from envs import TabularMDP
+from envs import TabularMDP, checks
 from jaxrl.devices import select_devices
 
 # Bytes of model one chunk of vmapped MDPs may hold: well inside one core's L2, so a
@@ -113,6 +113,40 @@ def mdp_mesh(devices: Any, mdp: TabularMDP) -> Optional[Mesh]:
   return Mesh(np.array(devs), (MDPS,))
 
 
+def spread(devices: Any, mdp: TabularMDP) -> tuple[TabularMDP, Optional[Mesh]]:
+  """`mdp_mesh(devices, mdp)` and the MDP placed on it, for a solver's entry
+  (eager, before its jitted solve).
+
+  With a mesh, a concrete batch whose leading axis divides evenly over the
+  devices is placed along "mdps" as `map_mdps` splits it, so the jitted solve
+  starts on data already in place. On CPU the shards are views of the host
+  memory the arrays already occupy (no copy): moving the half of 1,000 garnets'
+  P (20 MB) to a second CPU device inside the solve took 9-25 ms of a 62 ms
+  two-device solve (2026-12-16). Other batches are split inside the solve.
+  """
+  mesh = mdp_mesh(devices, mdp)
+  if mesh is None or not checks.is_concrete(mdp):
+    return mdp, mesh
+  d = mesh.devices.size
+  batch = mdp.batch_shape
+  if batch[0] % d:
+    return mdp, mesh
+  along = NamedSharding(mesh, PartitionSpec(MDPS))
+  on_cpu = all(dev.platform == "cpu" for dev in mesh.devices.flat)
+
+  def place(x):
+    if x.ndim < len(batch) or x.shape[:len(batch)] != batch:
+      return x
+    if isinstance(x, jax.Array) and x.sharding.is_equivalent_to(along, x.ndim):
+      return x
+    if not on_cpu:
+      return jax.device_put(x, along)
+    host = np.asarray(x)  # a view of a CPU array's buffer
+    return jax.make_array_from_callback(host.shape, along, lambda idx: host[idx])
+
+  return jax.tree.map(place, mdp), mesh
+
+
 def map_mdps(fn: Callable, mdp: TabularMDP, *per_mdp: Any, chunk_size: int,
              mesh: Optional[Mesh] = None) -> Any:
   """Applies ``fn(mdp_i, *per_mdp_i)`` to every MDP of a (batched) TabularMDP.
@@ -150,4 +184,11 @@ def map_mdps(fn: Callable, mdp: TabularMDP, *per_mdp: Any, chunk_size: int,
     out = jax.shard_map(solve, mesh=mesh, in_specs=PartitionSpec(MDPS),
                         out_specs=PartitionSpec(MDPS), check_vma=False)(flat)
     out = jax.tree.map(lambda x: x[:n], out)
-  return jax.tree.map(lambda x: x.reshape(batch + x.shape[1:]), out)
+  out = jax.tree.map(lambda x: x.reshape(batch + x.shape[1:]), out)
+  if mesh is not None:
+    # Results stay split along the leading batch axis where it divides over the
+    # devices (else replicated): a reshape of the split flat batch into (2, 4)
+    # over 4 devices would carry a 2 x 2 tiling that no 1-D mesh spec names.
+    spec = PartitionSpec(MDPS) if batch[0] % mesh.devices.size == 0 else PartitionSpec()
+    out = jax.lax.with_sharding_constraint(out, NamedSharding(mesh, spec))
+  return out

@@ -12,7 +12,7 @@ import numpy as np
 from envs import TabularMDP, checks
 from jaxrl.planning import _checks
 from jaxrl.actions import greedy
-from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh, q_backup
+from jaxrl.planning.bellman import default_chunk, map_mdps, q_backup, spread
 from jaxrl.planning.result import DPResult
 
 
@@ -48,7 +48,8 @@ def finite_horizon(mdp: TabularMDP, horizon: int, *, terminal_values: Any = None
       raise ValueError("terminal_values must be finite numbers")
     g = jnp.asarray(g, mdp.R.dtype)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
-  return _finite_horizon(mdp, g, horizon, chunk, mdp_mesh(devices, mdp))
+  mdp, mesh = spread(devices, mdp)
+  return _finite_horizon(mdp, g, horizon, chunk, mesh)
 
 
 @functools.partial(jax.jit, static_argnames=("horizon", "chunk", "mesh"))

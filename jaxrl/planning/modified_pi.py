@@ -16,7 +16,7 @@ import jax.numpy as jnp
 
 from envs import TabularMDP, checks
 from jaxrl.planning import _checks, proper
-from jaxrl.planning.bellman import (default_chunk, map_mdps, mdp_mesh, policy_expectation,
+from jaxrl.planning.bellman import (default_chunk, map_mdps, spread, policy_expectation,
                                     q_backup)
 from jaxrl.planning.result import DPResult
 from jaxrl.planning.value_iteration import _iterate, rounding_floor
@@ -58,8 +58,9 @@ def modified_policy_iteration(mdp: TabularMDP, *, m: int = 5, tol: float = 1e-6,
   m = checks.int_at_least(m, "m", 1)
   tol, max_iters = _checks.tol_iters(tol, max_iters)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
+  mdp, mesh = spread(devices, mdp)
   return _modified_pi(mdp, jnp.asarray(tol, mdp.R.dtype), max_iters, m, chunk,
-                      mdp_mesh(devices, mdp), proper.episodic(mdp))
+                      mesh, proper.episodic(mdp))
 
 
 def gauss_seidel_value_iteration(mdp: TabularMDP, *, tol: float = 1e-6,
@@ -83,8 +84,9 @@ def gauss_seidel_value_iteration(mdp: TabularMDP, *, tol: float = 1e-6,
   _checks.mdp(mdp, discounted=True)
   tol, max_iters = _checks.tol_iters(tol, max_iters)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
+  mdp, mesh = spread(devices, mdp)
   return _gauss_seidel(mdp, jnp.asarray(tol, mdp.R.dtype), max_iters, chunk,
-                       mdp_mesh(devices, mdp), proper.episodic(mdp))
+                       mesh, proper.episodic(mdp))
 
 
 def row_q(m: TabularMDP, x: chex.Array, V: chex.Array) -> chex.Array:

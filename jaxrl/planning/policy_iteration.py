@@ -11,7 +11,7 @@ import jax.numpy as jnp
 from envs import TabularMDP, checks
 from jaxrl.planning import _checks, proper
 from jaxrl.actions import greedy
-from jaxrl.planning.bellman import (default_chunk, map_mdps, mdp_mesh, policy_expectation,
+from jaxrl.planning.bellman import (default_chunk, map_mdps, spread, policy_expectation,
                                     policy_matrix, policy_table)
 from jaxrl.planning.result import DPResult
 from jaxrl.planning.value_iteration import CHECK_EVERY, _iterate
@@ -60,8 +60,9 @@ def policy_evaluation(mdp: TabularMDP, policy: Any, *, method: str = "exact",
                      f"{mdp.num_states} > {EXACT_MAX_STATES}: use method='iterative'")
   pol = jnp.asarray(_checks.policy(policy, mdp))
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
+  mdp, mesh = spread(devices, mdp)
   return _policy_evaluation(mdp, pol, jnp.asarray(tol, mdp.R.dtype), max_iters,
-                            method, chunk, mdp_mesh(devices, mdp), proper.episodic(mdp))
+                            method, chunk, mesh, proper.episodic(mdp))
 
 
 def policy_iteration(mdp: TabularMDP, *, max_iters: int = 1_000,
@@ -100,8 +101,9 @@ def policy_iteration(mdp: TabularMDP, *, max_iters: int = 1_000,
     evaluation = "exact" if mdp.num_states <= EXACT_MAX_STATES else "iterative"
   eval_tol, eval_max_iters = _checks.tol_iters(eval_tol, eval_max_iters)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
+  mdp, mesh = spread(devices, mdp)
   return _policy_iteration(mdp, max_iters, jnp.asarray(eval_tol, mdp.R.dtype),
-                           eval_max_iters, evaluation, chunk, mdp_mesh(devices, mdp),
+                           eval_max_iters, evaluation, chunk, mesh,
                            proper.episodic(mdp))
 
 

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 
 from envs import TabularMDP, checks
 from jaxrl.planning import _checks, proper
-from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh, q_backup
+from jaxrl.planning.bellman import default_chunk, map_mdps, q_backup, spread
 from jaxrl.planning.result import DPResult
 
 # Sweeps per test of the stopping rule in value_iteration and q_value_iteration (see
@@ -59,8 +59,9 @@ def value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_0
   tol, max_iters = _checks.tol_iters(tol, max_iters)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
   k = checks.int_at_least(check_every, "check_every", 1)
+  mdp, mesh = spread(devices, mdp)
   return _value_iteration(mdp, jnp.asarray(tol, mdp.R.dtype), max_iters, chunk,
-                          mdp_mesh(devices, mdp), proper.episodic(mdp), k)
+                          mesh, proper.episodic(mdp), k)
 
 
 def q_value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10_000,
@@ -76,8 +77,9 @@ def q_value_iteration(mdp: TabularMDP, *, tol: float = 1e-6, max_iters: int = 10
   tol, max_iters = _checks.tol_iters(tol, max_iters)
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
   k = checks.int_at_least(check_every, "check_every", 1)
+  mdp, mesh = spread(devices, mdp)
   return _q_value_iteration(mdp, jnp.asarray(tol, mdp.R.dtype), max_iters, chunk,
-                            mdp_mesh(devices, mdp), proper.episodic(mdp), k)
+                            mesh, proper.episodic(mdp), k)
 
 
 def rounding_floor(x):
