@@ -97,6 +97,9 @@ def garnet_batch(num_mdps: int, num_baseline: int, reps: int, num_mdpax_single: 
 def _ratios(out: dict) -> None:
   """jaxrl dense (and spread over the devices) against each baseline and peer."""
   base, ours = out["baseline"], out["jaxrl_dense"]
+  if "jaxrl_dense_all_devices" in out:
+    out["all_devices_over_one"] = (out["jaxrl_dense_all_devices"]["sweeps_per_s"]
+                                   / ours["sweeps_per_s"])
   if base.get("sweeps_per_s"):
     out["ratio_sweeps"] = ours["sweeps_per_s"] / base["sweeps_per_s"]
     out["ratio_mdps"] = ours["mdps_per_s"] / base["mdps_per_s"]
@@ -549,6 +552,9 @@ def _garnet_notes(g: dict) -> list:
                    "on one core).")
   else:
     lines.append(f"\nBaseline skipped: {b.get('skipped')}")
+  if "all_devices_over_one" in g:
+    lines.append(f"devices='all' ({g['devices']} CPU devices) against one device: "
+                 f"**{g['all_devices_over_one']:.2f}x** (target >= 1.8x).")
   if "fastest_peer" in g:
     lines.append(f"Fastest JAX peer (MDPs solved/s): {PEER_LABELS[g['fastest_peer']]}; "
                  f"jaxrl dense is **{g['ratio_mdps_fastest_peer']:.1f}x** it "
