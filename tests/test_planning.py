@@ -356,11 +356,12 @@ MULTI_DEVICE = textwrap.dedent("""
              row * (s.index[0].start or 0)]
             for s in m.P.addressable_shards] if m.P is not mdp.P else None
     out["placed"] = placed
-    # A new call with the same devices builds an equal mesh: no retrace.
+    # A new call with the same devices builds an equal mesh (and placement): no retrace.
     import importlib
     vi_mod = importlib.import_module("jaxrl.planning.value_iteration")
     n0 = vi_mod._value_iteration._cache_size()
     jaxrl.value_iteration(dense, devices="all")
+    jaxrl.value_iteration(eight, devices="all")   # placed again: the same signature
     out["retraced"] = vi_mod._value_iteration._cache_size() - n0
     print("RESULT" + json.dumps(out))
 """)

@@ -16,8 +16,8 @@ import jax.numpy as jnp
 
 from envs import TabularMDP, checks
 from jaxrl.planning import _checks, proper
-from jaxrl.planning.bellman import (default_chunk, map_mdps, spread, policy_expectation,
-                                    q_backup)
+from jaxrl.planning.bellman import (default_chunk, map_mdps, policy_expectation, q_backup,
+                                    spread)
 from jaxrl.planning.result import DPResult
 from jaxrl.planning.value_iteration import _iterate, rounding_floor
 

@@ -11,8 +11,8 @@ import jax.numpy as jnp
 from envs import TabularMDP, checks
 from jaxrl.planning import _checks, proper
 from jaxrl.actions import greedy
-from jaxrl.planning.bellman import (default_chunk, map_mdps, spread, policy_expectation,
-                                    policy_matrix, policy_table)
+from jaxrl.planning.bellman import (default_chunk, map_mdps, policy_expectation, policy_matrix,
+                                    policy_table, spread)
 from jaxrl.planning.result import DPResult
 from jaxrl.planning.value_iteration import CHECK_EVERY, _iterate
 
