@@ -18,8 +18,9 @@ import jax
 def timeit(fn: Callable[[], Any], *, reps: int = 5, warmup: int = 1) -> dict:
   """Median wall time of `fn()` (blocked until ready) after `warmup` calls.
 
-  Returns {"median_s", "min_s", "max_s", "reps", "first_s"}; first_s is the
-  first warm-up call, which includes compilation.
+  Returns {"median_s", "min_s", "max_s", "reps", "first_s", "cores"}; first_s is
+  the first warm-up call, which includes compilation; cores is the median of the
+  process's CPU seconds over wall seconds per call (1.0: one core busy).
   """
   return timeit_interleaved({"fn": fn}, reps=reps, warmup=warmup)["fn"]
 
@@ -27,7 +28,7 @@ def timeit(fn: Callable[[], Any], *, reps: int = 5, warmup: int = 1) -> dict:
 def timeit_interleaved(fns: dict, *, reps: int = 5, warmup: int = 1) -> dict:
   """`timeit` for several functions measured in turns (A B A B ...), so drift in
   a shared machine's speed hits each alike; name -> the same fields as timeit."""
-  first, times = {}, {k: [] for k in fns}
+  first, times, cores = {}, {k: [] for k in fns}, {k: [] for k in fns}
   for k, fn in fns.items():
     for i in range(warmup):
       t = seconds(fn)
@@ -35,9 +36,12 @@ def timeit_interleaved(fns: dict, *, reps: int = 5, warmup: int = 1) -> dict:
         first[k] = t
   for _ in range(reps):
     for k, fn in fns.items():
+      cpu = time.process_time()
       times[k].append(seconds(fn))
+      cores[k].append((time.process_time() - cpu) / max(times[k][-1], 1e-9))
   return {k: {"median_s": statistics.median(v), "min_s": min(v), "max_s": max(v),
-              "reps": reps, "first_s": first.get(k)} for k, v in times.items()}
+              "reps": reps, "first_s": first.get(k),
+              "cores": statistics.median(cores[k])} for k, v in times.items()}
 
 
 def seconds(fn: Callable[[], Any]) -> float:

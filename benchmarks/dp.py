@@ -153,7 +153,7 @@ def _pymdptoolbox(dense, n: int, V_jax: np.ndarray, iters_jax: np.ndarray) -> di
   P /= P.sum(-1, keepdims=True)  # pymdptoolbox checks rows to 10 float64 eps
   R = np.asarray(dense.R, np.float64)
   sweeps, Vs = 0, []
-  t0 = time.perf_counter()
+  t0, cpu0 = time.perf_counter(), time.process_time()
   for i in range(n):
     vi = mdptoolbox.mdp.ValueIteration(P[i].transpose(1, 0, 2), R[i], GAMMA,
                                        epsilon=TOL * GAMMA / (1 - GAMMA))
@@ -163,7 +163,7 @@ def _pymdptoolbox(dense, n: int, V_jax: np.ndarray, iters_jax: np.ndarray) -> di
     Vs.append(vi.V)
   dt = time.perf_counter() - t0
   return {"mdps": n, "seconds": dt, "sweeps": sweeps, "sweeps_per_s": sweeps / dt,
-          "mdps_per_s": n / dt,
+          "mdps_per_s": n / dt, "cores": (time.process_time() - cpu0) / dt,
           "max_abs_diff_V": _agree("pymdptoolbox", np.array(Vs), V_jax[:n])}
 
 
@@ -475,7 +475,8 @@ def report(res: dict) -> str:
            f"the slowest); values agree with jaxrl's to {AGREE:g} (asserted).", ""]
   lines.append(common.table(_garnet_rows(g), ["solver", "MDP-sweeps/s", "MDPs/s",
                                               "median s", "spread s", "compile+run s",
-                                              "jaxrl x (MDPs/s)", "max |dV|"]))
+                                              "cores busy", "jaxrl x (MDPs/s)",
+                                              "max |dV|"]))
   lines += _garnet_notes(g)
   lines += [
       f"\n### One dense MDP, S={d['S']}, A={d['A']} (P = {d['P_bytes'] / 2**20:.0f} MiB)",
@@ -537,6 +538,8 @@ def _row(label: str, r: dict) -> dict:
                 "compile+run s": r["first_s"] + r.get("compile_s", 0.0)})
   elif "seconds" in r:
     row["median s"] = r["seconds"]
+  if "cores" in r:  # CPU seconds per wall second while it ran
+    row["cores busy"] = f"{r['cores']:.2f}"
   return row
 
 
@@ -552,6 +555,9 @@ def _garnet_notes(g: dict) -> list:
                    "on one core).")
   else:
     lines.append(f"\nBaseline skipped: {b.get('skipped')}")
+  lines.append("cores busy: the process's CPU seconds per wall second over the timed "
+               "calls (one device may still run XLA's kernels on both cores; "
+               "pymdptoolbox's is its whole loop).")
   if "all_devices_over_one" in g:
     lines.append(f"devices='all' ({g['devices']} CPU devices) against one device: "
                  f"**{g['all_devices_over_one']:.2f}x** (target >= 1.8x).")
