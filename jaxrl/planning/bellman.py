@@ -113,6 +113,13 @@ def mdp_mesh(devices: Any, mdp: TabularMDP) -> Optional[Mesh]:
   return Mesh(np.array(devs), (MDPS,))
 
 
+def _divides(batch: tuple, mesh: Mesh) -> bool:
+  """Whether the leading batch axis splits evenly over the mesh's devices: such
+  batches are placed before the solve (`spread`) and their results stay split
+  (`map_mdps`); others are padded inside it and come back replicated."""
+  return batch[0] % mesh.devices.size == 0
+
+
 def spread(devices: Any, mdp: TabularMDP) -> tuple[TabularMDP, Optional[Mesh]]:
   """`mdp_mesh(devices, mdp)` and the MDP placed on it, for a solver's entry
   (eager, before its jitted solve).
@@ -127,9 +134,8 @@ def spread(devices: Any, mdp: TabularMDP) -> tuple[TabularMDP, Optional[Mesh]]:
   mesh = mdp_mesh(devices, mdp)
   if mesh is None or not checks.is_concrete(mdp):
     return mdp, mesh
-  d = mesh.devices.size
   batch = mdp.batch_shape
-  if batch[0] % d:
+  if not _divides(batch, mesh):
     return mdp, mesh
   along = NamedSharding(mesh, PartitionSpec(MDPS))
   on_cpu = all(dev.platform == "cpu" for dev in mesh.devices.flat)
@@ -189,6 +195,6 @@ def map_mdps(fn: Callable, mdp: TabularMDP, *per_mdp: Any, chunk_size: int,
     # Results stay split along the leading batch axis where it divides over the
     # devices (else replicated): a reshape of the split flat batch into (2, 4)
     # over 4 devices would carry a 2 x 2 tiling that no 1-D mesh spec names.
-    spec = PartitionSpec(MDPS) if batch[0] % mesh.devices.size == 0 else PartitionSpec()
+    spec = PartitionSpec(MDPS) if _divides(batch, mesh) else PartitionSpec()
     out = jax.lax.with_sharding_constraint(out, NamedSharding(mesh, spec))
   return out
