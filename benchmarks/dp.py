@@ -14,7 +14,11 @@ one large dense MDP, one large sparse MDP.
    Targets: >= 50x pymdptoolbox's MDP-sweeps per second, >= 10x the fastest JAX
    peer. Beside them: the sweep's arithmetic rate (2 S A S FLOP per dense
    MDP-sweep) against a float32 matmul measured here, and the same sweeps at a
-   fixed count with no stopping test (the loop's ceiling).
+   fixed count with no stopping test (the loop's ceiling), and the roofline of one
+   core: a dense sweep reads each float of P once for one multiply-add, so one
+   device (one core) can sweep at most (that core's read bandwidth over the
+   chunk's working set, measured by benchmarks/l2stream.c) / bytes(P) MDPs a
+   second.
 2. One dense MDP (S=2000, A=8): time per Bellman sweep against the memory-bandwidth
    bound, bytes(P) / (measured STREAM-copy bandwidth). Target: <= 1.25x the bound.
 3. One sparse MDP (S=10^6, A=4, K=8): time per sweep and memory.
@@ -89,6 +93,7 @@ def garnet_batch(num_mdps: int, num_baseline: int, reps: int, num_mdpax_single: 
                   "mdpax_per_mdp": _mdpax_per_mdp(dense, num_mdpax_single, V, iters)}
   out["fixed_sweeps"] = _fixed_sweeps(dense, int(iters.max()), reps)
   out["flops"] = _flops(out, S, A, K, reps)
+  out["roofline"] = roofline(S * A * S * 4, out["chunk_size"])
   out["devices"] = len(jax.local_devices())
   _ratios(out)
   return out
@@ -359,6 +364,57 @@ def _flops(out: dict, S: int, A: int, K: int, reps: int) -> dict:
   return res
 
 
+def roofline(p_bytes: int, chunk: int) -> dict:
+  """One core's ceiling for dense sweeps: `benchmarks/l2stream.c` (one FMA per float
+  loaded, like the sweep), compiled here with the system's C compiler and run pinned
+  to one core over the working set of one MDP (bytes(P)) and of a chunk (chunk x
+  bytes(P)), gives GB/s; the ceiling is the faster of the two / bytes(P) MDP-sweeps
+  per second (no chunking of the batch reads P from a smaller set). Skipped (with
+  the reason) where no C compiler is found or the program fails."""
+  import shutil  # pylint: disable=import-outside-toplevel
+  import subprocess  # pylint: disable=import-outside-toplevel
+  import tempfile  # pylint: disable=import-outside-toplevel
+  cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+  src = os.path.join(os.path.dirname(os.path.abspath(__file__)), "l2stream.c")
+  if cc is None:
+    return {"skipped": "no C compiler (cc, gcc or clang) on PATH"}
+  core = min(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+  pin = (lambda: os.sched_setaffinity(0, {core})) if core is not None else None
+  with tempfile.TemporaryDirectory() as tmp:
+    exe = os.path.join(tmp, "l2stream")
+    try:
+      subprocess.run([cc, "-O3", "-march=native", "-o", exe, src], check=True,
+                     capture_output=True, timeout=120)
+      rates = {}
+      for ws in sorted({p_bytes, chunk * p_bytes}):
+        out = subprocess.run([exe, str(ws)], check=True, capture_output=True, text=True,
+                             timeout=120, preexec_fn=pin).stdout.split()
+        rates[int(out[0])] = float(out[1])
+    except (OSError, subprocess.SubprocessError, IndexError, ValueError) as e:
+      return {"skipped": f"l2stream.c failed: {e}"}
+  best = max(rates, key=rates.get)
+  return {"read_GBps_by_working_set": rates, "working_set_bytes": best,
+          "read_GBps": rates[best], "p_bytes": p_bytes, "chunk": chunk,
+          "pinned_core": core, "l1d_bytes": _l1d_bytes(),
+          "sweeps_per_s": rates[best] * 1e9 / p_bytes}
+
+
+def _l1d_bytes() -> int | None:
+  """The first core's L1 data cache in bytes (Linux sysfs), None where unknown."""
+  base = "/sys/devices/system/cpu/cpu0/cache"
+  try:
+    for idx in sorted(os.listdir(base)):
+      d = os.path.join(base, idx)
+      with open(os.path.join(d, "level")) as f, open(os.path.join(d, "type")) as t:
+        if f.read().strip() == "1" and t.read().strip() == "Data":
+          with open(os.path.join(d, "size")) as z:
+            size = z.read().strip()
+          return int(size[:-1]) * 1024 if size.endswith("K") else int(size)
+  except (OSError, ValueError):
+    pass
+  return None
+
+
 def copy_bandwidth(nbytes: int, reps: int = 5) -> float:
   """STREAM-copy bandwidth in bytes/s (2 * bytes moved per copy), all cores.
 
@@ -578,6 +634,30 @@ def _garnet_notes(g: dict) -> list:
                  f"float32 2048^2 matmul measured here at "
                  f"{fl['matmul_flops_per_s'] / 1e9:.1f} GFLOP/s (dense: "
                  f"{100 * fl['jaxrl_dense_fraction_of_matmul']:.1f}% of it).")
+  rl = g.get("roofline")
+  if rl and "skipped" in rl:
+    lines.append(f"Roofline of one core: skipped, {rl['skipped']}.")
+  elif rl:
+    l1 = (f", more than the core's {rl['l1d_bytes'] // 1024} KiB L1d"
+          if rl.get("l1d_bytes") and rl["l1d_bytes"] < rl["p_bytes"] else "")
+    line = (f"Roofline of one device (one core): a dense sweep reads each float of P "
+            f"once for one multiply-add ({rl['p_bytes']:,} B per MDP{l1}); "
+            "benchmarks/l2stream.c, the same loads and FMAs pinned to one core, reads "
+            + ", ".join(f"{v:.1f} GB/s over {int(k) // 1024} KiB"
+                        for k, v in sorted(rl["read_GBps_by_working_set"].items(),
+                                           key=lambda kv: int(kv[0])))
+            + " (one MDP, a chunk), so one core sweeps at most "
+            f"**{rl['sweeps_per_s'] / 1e6:.2f}M MDP-sweeps/s**")
+    if b.get("sweeps_per_s"):
+      line += (f" = {rl['sweeps_per_s'] / b['sweeps_per_s']:.1f}x pymdptoolbox (50x "
+               f"needs {50 * b['sweeps_per_s'] / 1e6:.2f}M)")
+    dense, fixed = g["jaxrl_dense"], g.get("fixed_sweeps")
+    line += (f"; jaxrl dense runs at {100 * dense['sweeps_per_s'] / rl['sweeps_per_s']:.0f}"
+             "% of it")
+    if fixed:
+      line += (f", the fixed-count loop at "
+               f"{100 * fixed['sweeps_per_s'] / rl['sweeps_per_s']:.0f}%")
+    lines.append(line + ".")
   if "chunk_wait_fraction" in g:
     lines.append(f"Chunks of {g['chunk_size']} MDPs wait for their slowest: "
                  f"{100 * g['chunk_wait_fraction']:.1f}% sweeps beyond those needed "

@@ -135,3 +135,28 @@ def test_the_ppo_gradient_floor_bounds_the_ratio_by_purejaxrls_update_time():
   assert row["ratio_bound"] == pytest.approx(row["purejaxrl_ms_per_update"]
                                              / row["ms_per_update"])
   assert "| 1 |" in learners.floor_report(f)
+
+
+def test_the_dp_roofline_measures_one_core_and_says_why_when_it_cannot(monkeypatch):
+  import shutil
+
+  from benchmarks import dp
+  if shutil.which("cc") or shutil.which("gcc") or shutil.which("clang"):
+    r = dp.roofline(40_000, 4)
+    assert "skipped" not in r, r
+    # one MDP's P and a chunk of 4, each rounded up to whole 64-float rows
+    assert sorted(r["read_GBps_by_working_set"]) == [40_192, 160_000]
+    assert r["read_GBps"] == max(r["read_GBps_by_working_set"].values()) > 0
+    assert r["sweeps_per_s"] == pytest.approx(r["read_GBps"] * 1e9 / 40_000)
+    g = {"baseline": {"sweeps_per_s": r["sweeps_per_s"] / 40},
+         "jaxrl_dense": {"sweeps_per_s": r["sweeps_per_s"] / 2},
+         "fixed_sweeps": {"sweeps_per_s": r["sweeps_per_s"] * 0.9},
+         "roofline": json.loads(json.dumps(r))}   # as read back from dp.json
+    line = [x for x in dp._garnet_notes(g) if x.startswith("Roofline")][0]
+    assert "= 40.0x pymdptoolbox" in line and "runs at 50% of it" in line
+    assert "loop at 90%" in line
+  monkeypatch.setattr(shutil, "which", lambda name: None)
+  r = dp.roofline(40_000, 4)
+  assert r == {"skipped": "no C compiler (cc, gcc or clang) on PATH"}
+  notes = dp._garnet_notes({"baseline": {"skipped": "x"}, "roofline": r})
+  assert "Roofline of one core: skipped, no C compiler (cc, gcc or clang) on PATH." in notes
