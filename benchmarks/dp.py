@@ -16,8 +16,8 @@ one large dense MDP, one large sparse MDP.
    MDP-sweep) against a float32 matmul measured here, and the same sweeps at a
    fixed count with no stopping test (the loop's ceiling), and the roofline of one
    core: a dense sweep reads each float of P once for one multiply-add, so one
-   device (one core) can sweep at most (that core's read bandwidth over the
-   chunk's working set, measured by benchmarks/l2stream.c) / bytes(P) MDPs a
+   device (one core) can sweep at most (that core's read bandwidth over one MDP's
+   and one chunk's P, measured by benchmarks/l2stream.c) / bytes(P) MDPs a
    second.
 2. One dense MDP (S=2000, A=8): time per Bellman sweep against the memory-bandwidth
    bound, bytes(P) / (measured STREAM-copy bandwidth). Target: <= 1.25x the bound.
@@ -383,8 +383,12 @@ def roofline(p_bytes: int, chunk: int) -> dict:
   with tempfile.TemporaryDirectory() as tmp:
     exe = os.path.join(tmp, "l2stream")
     try:
-      subprocess.run([cc, "-O3", "-march=native", "-o", exe, src], check=True,
-                     capture_output=True, timeout=120)
+      for flags in (["-O3", "-march=native"], ["-O3"]):   # -march=native: gcc, clang
+        built = subprocess.run([cc, *flags, "-o", exe, src], capture_output=True,
+                               timeout=120)
+        if built.returncode == 0:
+          break
+      built.check_returncode()
       rates = {}
       for ws in sorted({p_bytes, chunk * p_bytes}):
         out = subprocess.run([exe, str(ws)], check=True, capture_output=True, text=True,
@@ -646,7 +650,8 @@ def _garnet_notes(g: dict) -> list:
             + ", ".join(f"{v:.1f} GB/s over {int(k) // 1024} KiB"
                         for k, v in sorted(rl["read_GBps_by_working_set"].items(),
                                            key=lambda kv: int(kv[0])))
-            + " (one MDP, a chunk), so one core sweeps at most "
+            + (" (one MDP, a chunk)" if len(rl["read_GBps_by_working_set"]) > 1
+               else " (one MDP)") + ", so one core sweeps at most "
             f"**{rl['sweeps_per_s'] / 1e6:.2f}M MDP-sweeps/s**")
     if b.get("sweeps_per_s"):
       line += (f" = {rl['sweeps_per_s'] / b['sweeps_per_s']:.1f}x pymdptoolbox (50x "

@@ -25,7 +25,7 @@ int main(int argc, char **argv) {
   const float w = 1.0001f;
   size_t reps = (size_t)(2e9 / (double)(n * 4)) + 10;
   double best = 0.0;
-  for (int trial = 0; trial < 5; trial++) {
+  for (int trial = 0; trial < 15; trial++) {  /* the best of 15: noise only lowers it */
     double t = now();
     for (size_t r = 0; r < reps; r++)
       for (size_t i = 0; i < n; i += LANES)
