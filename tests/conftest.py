@@ -3,3 +3,12 @@ import os
 # Tests run on the CPU; keep XLA from grabbing every core's worth of threads per
 # process beyond what this 2-core machine has.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+# Tests check behaviour, not speed, and most of their time is XLA compiling: LLVM's
+# -O2 instead of its default -O3 compiles jaxrl's programs 23-43% faster here and
+# runs them 0-14% slower (README, "Compile time on CPU"). Set before JAX starts; a
+# caller's own choice in XLA_FLAGS is kept. Scripts that tests run in a fresh Python
+# set their own flags.
+_flags = os.environ.get("XLA_FLAGS", "")
+if "xla_backend_optimization_level" not in _flags:
+  os.environ["XLA_FLAGS"] = (_flags + " --xla_backend_optimization_level=2").strip()

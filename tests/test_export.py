@@ -14,6 +14,7 @@ import envs
 import jaxrl
 from jaxrl import export
 from jaxrl.algorithms import ALGORITHMS, as_leaves, split_settings
+from _scripts import script_env
 
 # A fresh Python that loads jaxrl/export.py by path and acts with it: jaxrl, envs
 # and the learners' libraries must stay unimported (the file ships without them).
@@ -96,7 +97,7 @@ def test_fresh_process_gives_identical_actions(q_result, ppo_box_result, tmp_pat
     expected[name] = acts[kw["seed_index"]] if "seed_index" in kw else acts
   script = tmp_path / "load.py"
   script.write_text(LOADER_SCRIPT)
-  env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+  env = script_env()
   proc = subprocess.run([sys.executable, str(script), export.__file__, *cases],
                         cwd=tmp_path, capture_output=True, text=True, timeout=300,
                         env=env)

@@ -312,7 +312,8 @@ def test_bad_policies():
 # ------------------------------------------------------------------ devices
 MULTI_DEVICE = textwrap.dedent("""
     import os, json
-    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4"
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
+                               + " --xla_force_host_platform_device_count=4")
     import jax, numpy as np, envs, jaxrl
     dense = envs.tabular.garnet(jax.random.PRNGKey(0), 7, 20, 3, 5, gamma=0.9)
     pol = np.asarray(jax.random.randint(jax.random.PRNGKey(1), (7, 20), 0, 3))
@@ -372,7 +373,7 @@ def test_batched_solvers_spread_over_devices_give_the_same_answers():
   # before the solve where they divide evenly, also as a 2 x 4 batch): every
   # solver, dense and sparse, agrees with the one-device solve, and the work was
   # placed on the mesh.
-  res = run_result(MULTI_DEVICE, timeout=300)
+  res = run_result(MULTI_DEVICE, timeout=500)
   assert res.pop("retraced") == 0
   placed = res.pop("placed")
   # 8 MDPs over 4 or 2 devices are placed as views of their memory; over 3

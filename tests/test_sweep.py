@@ -15,7 +15,7 @@ import jaxrl
 from jaxrl.checkpoint import Checkpoints
 from jaxrl.sweeps import execute, expand, load_best, evaluate_run, make_plan, summary
 from jaxrl.sweeps.metrics import read_lines
-from _scripts import run_result
+from _scripts import run_result, script_env
 
 # Small, fast programs: tabular Q-learning compiles in about a second.
 QL = dict(total_steps=4_000, num_envs=4, num_evals=5, eval_episodes=8, progress=False,
@@ -270,7 +270,8 @@ def test_a_process_killed_mid_write_leaves_the_previous_checkpoint(tmp_path):
 # ----------------------------------------------------------------- devices
 MULTI_DEVICE = textwrap.dedent("""
     import os, json, sys
-    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4"
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
+                               + " --xla_force_host_platform_device_count=4")
     import jax, numpy as np, jaxrl
     assert len(jax.devices()) == 4
     out = {}
@@ -426,7 +427,7 @@ def test_two_processes_under_jax_distributed_share_one_sweep(tmp_path):
     s.bind(("localhost", 0))
     port = str(s.getsockname()[1])
   out = str(tmp_path / "run")
-  env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+  env = script_env()
   procs = [subprocess.Popen([sys.executable, "-c", TWO_PROCESSES, str(i), port, out],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env) for i in range(2)]
