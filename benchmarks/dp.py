@@ -371,10 +371,9 @@ def roofline(p_bytes: int, chunk: int) -> dict:
   bytes(P)), gives GB/s; the ceiling is the faster of the two / bytes(P) MDP-sweeps
   per second (no chunking of the batch reads P from a smaller set). Skipped (with
   the reason) where no C compiler is found or the program fails."""
-  import shutil  # pylint: disable=import-outside-toplevel
   import subprocess  # pylint: disable=import-outside-toplevel
   import tempfile  # pylint: disable=import-outside-toplevel
-  cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+  cc = c_compiler()
   src = os.path.join(os.path.dirname(os.path.abspath(__file__)), "l2stream.c")
   if cc is None:
     return {"skipped": "no C compiler (cc, gcc or clang) on PATH"}
@@ -401,6 +400,12 @@ def roofline(p_bytes: int, chunk: int) -> dict:
           "read_GBps": rates[best], "p_bytes": p_bytes, "chunk": chunk,
           "pinned_core": core, "l1d_bytes": _l1d_bytes(),
           "sweeps_per_s": rates[best] * 1e9 / p_bytes}
+
+
+def c_compiler():
+  """The system's C compiler (cc, gcc or clang on PATH), None where there is none."""
+  import shutil  # pylint: disable=import-outside-toplevel
+  return shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
 
 
 def _l1d_bytes() -> int | None:

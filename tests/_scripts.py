@@ -6,8 +6,9 @@ import subprocess
 import sys
 
 
-# LLVM's -O2 for the scripts too (tests/conftest.py says why); a script that sets
-# its own XLA_FLAGS (e.g. 4 CPU devices) appends to these.
+# LLVM's -O2, for the test processes (tests/conftest.py, which says why) and the
+# scripts they run; a script that sets its own XLA_FLAGS (e.g. 4 CPU devices)
+# appends to these.
 SCRIPT_XLA_FLAGS = "--xla_backend_optimization_level=2"
 
 

@@ -9,6 +9,8 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # runs them 0-14% slower (README, "Compile time on CPU"). Set before JAX starts; a
 # caller's own choice in XLA_FLAGS is kept. Scripts that tests run in a fresh Python
 # set their own flags.
+from _scripts import SCRIPT_XLA_FLAGS  # noqa: E402  (the one place the flag is written)
+
 _flags = os.environ.get("XLA_FLAGS", "")
 if "xla_backend_optimization_level" not in _flags:
-  os.environ["XLA_FLAGS"] = (_flags + " --xla_backend_optimization_level=2").strip()
+  os.environ["XLA_FLAGS"] = (_flags + " " + SCRIPT_XLA_FLAGS).strip()

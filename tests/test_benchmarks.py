@@ -141,7 +141,7 @@ def test_the_dp_roofline_measures_one_core_and_says_why_when_it_cannot(monkeypat
   import shutil
 
   from benchmarks import dp
-  if shutil.which("cc") or shutil.which("gcc") or shutil.which("clang"):
+  if dp.c_compiler():
     r = dp.roofline(40_000, 4)
     assert "skipped" not in r, r
     # one MDP's P and a chunk of 4, each rounded up to whole 64-float rows
