@@ -215,9 +215,14 @@ def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
   reaches over it here (`ratio_bound` in the report). Beside it, jaxrl's own
   rollout with its GAE (`rollout_ms_per_update`: the policy's forward pass, the
   draws, the env step with auto-reset and episode statistics, V(final obs)),
-  under fixed network parameters.
+  under fixed network parameters; and the least rollout any PPO runs
+  (`bare_rollout_ms_per_update`: the same network's forward pass and draw, then
+  gymnax's own step, which resets on its own, on raw gymnax envs: no episode
+  statistics, no GAE, nothing stored but sums), so that PureJaxRL's update over
+  the two together (`ratio_bound_with_rollout`) bounds the ratio more tightly.
   """
-  from jaxrl.deep import common as dcommon, ppo, rollout as ro
+  import gymnax
+  from jaxrl.deep import common as dcommon, policy as pol, ppo, rollout as ro
   # Both loops run inside a loop of one trip, as Program.train runs a one-chunk
   # program: at the top of a program XLA:CPU spreads small kernels over its threads.
   from jaxrl.program import one_trip
@@ -259,6 +264,33 @@ def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
           adv.sum() + target.sum())
     return one_trip(lambda s: jax.lax.scan(one, s, None, updates), state)[1]
 
+  genv, gparams = gymnax.make(env_name.split("/", 1)[1])
+  vstep = jax.vmap(genv.step, (0, 0, 0, None))
+
+  def bare_inputs(key):
+    k_net, k_reset, k = jax.random.split(key, 3)
+    obs, st = jax.vmap(genv.reset, (0, None))(
+        jax.random.split(k_reset, config.num_envs), gparams)
+    return ac.net.init(k_net, obs), (obs, st, k)
+
+  def bare_rollouts(inputs):
+    net_params, carry = inputs
+
+    def step(c, _):
+      obs, st, key = c
+      key, k_act, k_env = jax.random.split(key, 3)
+      pi, value = ac.net.apply(net_params, obs)
+      a, logp = pol.sample(ac.spec, k_act, pi)
+      obs2, st2, r, term, trunc, _ = vstep(jax.random.split(k_env, config.num_envs),
+                                           st, a, gparams)
+      return (obs2, st2, key), (obs.sum() + logp.sum() + value.sum() + r.sum()
+                                + term.sum() + trunc.sum())
+
+    def one(c, _):
+      c, sums = jax.lax.scan(step, c, None, config.num_steps)
+      return c, sums.sum()
+    return one_trip(lambda c: jax.lax.scan(one, c, None, updates), carry)[1]
+
   def timed(make_inputs, run, seeds):   # the inputs are made once, outside the clock
     inputs = jax.jit(jax.vmap(make_inputs))(jax.random.split(jax.random.PRNGKey(0), seeds))
     if seeds == 1:   # one seed unbatched, as jaxrl.train runs it
@@ -273,6 +305,8 @@ def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
     per_update = timed(sgd_inputs, sgd_steps, seeds) / updates
     row = {"seeds": seeds, "ms_per_update": 1e3 * per_update, "reps": reps,
            "rollout_ms_per_update": 1e3 * timed(rollout_inputs, rollouts, seeds) / updates,
+           "bare_rollout_ms_per_update": (1e3 * timed(bare_inputs, bare_rollouts, seeds)
+                                          / updates),
            "env_steps_per_s_if_nothing_else": (config.num_envs * config.num_steps
                                                * seeds / per_update)}
     pjr = same_day("repeated_call", seeds)
@@ -280,9 +314,13 @@ def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
       pjr_update = config.num_envs * config.num_steps * seeds / pjr["env_steps_per_s"]
       row["purejaxrl_ms_per_update"] = 1e3 * pjr_update
       row["ratio_bound"] = pjr_update / per_update
+      row["ratio_bound_with_rollout"] = pjr_update / (
+          per_update + 1e-3 * row["bare_rollout_ms_per_update"])
     print(f"  PPO gradient steps alone, {seeds} seed(s): {row['ms_per_update']:.2f} ms "
-          f"per update, jaxrl's rollout and GAE {row['rollout_ms_per_update']:.2f} ms"
-          + (f", bound {row['ratio_bound']:.2f}x PureJaxRL" if pjr else ""),
+          f"per update, jaxrl's rollout and GAE {row['rollout_ms_per_update']:.2f} ms, "
+          f"a bare rollout {row['bare_rollout_ms_per_update']:.2f} ms"
+          + (f", bound {row['ratio_bound']:.2f}x PureJaxRL ("
+             f"{row['ratio_bound_with_rollout']:.2f}x with the bare rollout)" if pjr else ""),
           flush=True)
     out[f"seeds_{seeds}"] = row
   return out
@@ -293,8 +331,11 @@ def floor_report(f: dict) -> str:
            f"{f['minibatch_steps_per_update']} SGD steps alone, ms/update": v["ms_per_update"],
            "as env steps/s": v["env_steps_per_s_if_nothing_else"],
            "jaxrl rollout + GAE alone, ms/update": v["rollout_ms_per_update"],
+           "bare rollout alone, ms/update": v.get("bare_rollout_ms_per_update", ""),
            "PureJaxRL same day, ms/update": v.get("purejaxrl_ms_per_update", "not run"),
-           "ratio bound": (f"{v['ratio_bound']:.2f}x" if "ratio_bound" in v else "")}
+           "ratio bound": (f"{v['ratio_bound']:.2f}x" if "ratio_bound" in v else ""),
+           "bound with the bare rollout": (f"{v['ratio_bound_with_rollout']:.2f}x"
+                                           if "ratio_bound_with_rollout" in v else "")}
           for k, v in sorted(f.items()) if k.startswith("seeds_")]
   return common.table(rows, list(rows[0]))
 
@@ -458,7 +499,8 @@ def report(res: dict) -> str:
               "(plain SGD on jaxrl's PPO loss and network, PureJaxRL's minibatch "
               "shapes; no rollout, GAE, shuffle, Adam or guard. PureJaxRL's whole "
               "update over this is the most any PPO with these networks gains on it "
-              "here)", floor_report(res["ppo_gradient_floor"])]
+              "here; over this plus a bare rollout of raw gymnax envs, the most any "
+              "PPO that also steps the envs gains)", floor_report(res["ppo_gradient_floor"])]
   b = [{"num_envs": r["num_envs"], "compile s": r["compile_s"],
         "env steps/s": r["env_steps_per_s"], "steps to 950": r["steps_to_950"],
         "seconds to 950": r["seconds_to_950"],

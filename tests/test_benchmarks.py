@@ -129,11 +129,16 @@ def test_the_ppo_gradient_floor_bounds_the_ratio_by_purejaxrls_update_time():
   row = f["seeds_1"]
   assert f["minibatch_steps_per_update"] == 16 and f["minibatch_size"] == 128
   assert row["ms_per_update"] > 0 and row["rollout_ms_per_update"] > 0
+  assert row["bare_rollout_ms_per_update"] > 0
   pjr = learners.same_day("repeated_call", 1)
   assert pjr is not None     # benchmarks/reference/purejaxrl_same_day.json is committed
   assert row["purejaxrl_ms_per_update"] == pytest.approx(1e3 * 512 / pjr["env_steps_per_s"])
   assert row["ratio_bound"] == pytest.approx(row["purejaxrl_ms_per_update"]
                                              / row["ms_per_update"])
+  assert row["ratio_bound_with_rollout"] == pytest.approx(
+      row["purejaxrl_ms_per_update"]
+      / (row["ms_per_update"] + row["bare_rollout_ms_per_update"]))
+  assert row["ratio_bound_with_rollout"] < row["ratio_bound"]
   assert "| 1 |" in learners.floor_report(f)
 
 
