@@ -25,7 +25,9 @@
    (`run_purejaxrl.py --algo dqn` writes
    benchmarks/reference/purejaxrl_dqn_same_day.json).
 5. PPO's minibatch gradient steps alone (`ppo_gradient_floor`): the bound that
-   the dots of those steps put on any PPO's throughput ratio over PureJaxRL here.
+   the dots of those steps put on any PPO's throughput ratio over PureJaxRL here,
+   and with a bare rollout beside them; DQN's gradient steps alone
+   (`dqn_gradient_floor`), the same kind of bound for DQN.
 """
 
 from __future__ import annotations
@@ -326,6 +328,78 @@ def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
   return out
 
 
+def dqn_gradient_floor(reps: int, seeds_list=(1, 16), steps: int = 400,
+                       env_name: str = "gymnax/CartPole-v1") -> dict:
+  """What DQN's gradient steps cost with nothing else.
+
+  Per seed count: `steps` SGD steps on jaxrl's DQN loss (its 120x84 Q network at
+  jaxrl's defaults, which are PureJaxRL's dqn.py settings; the target network's
+  and the online network's passes over the next observations included) on a fixed
+  random minibatch, plain SGD, vmapped over seeds; no acting, env step, replay,
+  Adam or guard. DQN takes one such step per vectorised step of `num_envs` envs,
+  so `num_envs` env steps per step time bound any DQN's throughput with these
+  networks here; over PureJaxRL's same-day rate (repeated call) that bounds the
+  ratio (`ratio_bound`).
+  """
+  from jaxrl.deep import dqn, networks as nets
+  from jaxrl.program import one_trip
+  env, params = envs.make(env_name)
+  config, hp = dqn.Config(), dqn.HParams()
+  net = nets.QNetwork(env.action_space(params).n, tuple(config.hidden), config.activation)
+  setup = dqn.Setup(config, net, None, params)
+  obs_shape = (config.batch_size,) + env.observation_space(params).shape
+  n_actions = env.action_space(params).n
+
+  def inputs(key):
+    k_net, k_obs, k_next, k_act, k_r = jax.random.split(key, 5)
+    obs = jax.random.normal(k_obs, obs_shape)
+    batch = dqn.Transition(obs, jax.random.randint(k_act, obs_shape[:1], 0, n_actions),
+                           jax.random.normal(k_r, obs_shape[:1]),
+                           jax.random.normal(k_next, obs_shape), obs[:, 0] > 1.5)
+    p = net.init(k_net, obs)
+    return p, p, batch
+
+  def sgd_steps(args):
+    p, target, batch = args
+
+    def sgd(q, _):
+      g = jax.grad(dqn.q_loss, argnums=1)(setup, q, target, batch, hp)
+      return jax.tree.map(lambda w, d: w - hp.lr * d, q, g), None
+    return one_trip(lambda q: (jax.lax.scan(sgd, q, None, steps)[0], None), p)[0]
+
+  out = {"what": dqn_gradient_floor.__doc__.split("\n\n")[0], "steps": steps,
+         "batch_size": config.batch_size, "num_envs": config.num_envs}
+  for seeds in seeds_list:
+    args = jax.jit(jax.vmap(inputs))(jax.random.split(jax.random.PRNGKey(0), seeds))
+    if seeds == 1:
+      args = jax.tree.map(lambda a: a[0], args)
+    fn = jax.jit(sgd_steps if seeds == 1 else jax.vmap(sgd_steps))
+    jax.block_until_ready(fn(args))
+    per_step = float(np.median([common.seconds(lambda: fn(args)) for _ in range(reps)])
+                     ) / steps
+    row = {"seeds": seeds, "reps": reps, "us_per_step": 1e6 * per_step,
+           "env_steps_per_s_if_nothing_else": config.num_envs * seeds / per_step}
+    pjr = same_day("repeated_call", seeds, "dqn")
+    if pjr:
+      row["purejaxrl_env_steps_per_s"] = pjr["env_steps_per_s"]
+      row["ratio_bound"] = row["env_steps_per_s_if_nothing_else"] / pjr["env_steps_per_s"]
+    print(f"  DQN gradient steps alone, {seeds} seed(s): {row['us_per_step']:.0f} us per "
+          f"step, at most {row['env_steps_per_s_if_nothing_else']:,.0f} env steps/s"
+          + (f", bound {row['ratio_bound']:.2f}x PureJaxRL" if pjr else ""), flush=True)
+    out[f"seeds_{seeds}"] = row
+  return out
+
+
+def dqn_floor_report(f: dict) -> str:
+  rows = [{"seeds": v["seeds"], f"SGD step alone (batch {f['batch_size']}), us":
+           v["us_per_step"], "as env steps/s": v["env_steps_per_s_if_nothing_else"],
+           "PureJaxRL same day, env steps/s": v.get("purejaxrl_env_steps_per_s",
+                                                   "not run"),
+           "ratio bound": (f"{v['ratio_bound']:.2f}x" if "ratio_bound" in v else "")}
+          for k, v in sorted(f.items()) if k.startswith("seeds_")]
+  return common.table(rows, list(rows[0]))
+
+
 def floor_report(f: dict) -> str:
   rows = [{"seeds": v["seeds"],
            f"{f['minibatch_steps_per_update']} SGD steps alone, ms/update": v["ms_per_update"],
@@ -461,6 +535,8 @@ def run(quick: bool = False, out: str = ".") -> dict:
   # row above has them), and this view's two variants x 4 calls would add ~20 min.
   res["dqn_cartpole_repeated"] = repeated_call(
       "dqn", {"total_steps": 500_000}, 2 if quick else 3, 50_000 if quick else None, (1,))
+  res["dqn_gradient_floor"] = dqn_gradient_floor(2 if quick else 3,
+                                                 steps=100 if quick else 400)
   res["offpolicy_pendulum"] = offpolicy_pendulum(2 if quick else 5)
   res["curves"] = curves(quick)
   res["plot"] = plot_curves(res["curves"], os.path.join(out, "learning_curves.png"))
@@ -518,6 +594,11 @@ def report(res: dict) -> str:
   if "dqn_cartpole_repeated" in res:
     lines += ["\n### DQN on gymnax/CartPole-v1, PureJaxRL's dqn.py settings (jaxrl's "
               "defaults): repeated user call", repeated_report(res["dqn_cartpole_repeated"])]
+  if "dqn_gradient_floor" in res:
+    lines += ["\n### DQN's gradient steps alone: a bound on the ratio (plain SGD on "
+              "jaxrl's DQN loss and network, PureJaxRL's batch; no acting, env step, "
+              "replay, Adam or guard; one step per vectorised step of the envs)",
+              dqn_floor_report(res["dqn_gradient_floor"])]
   if res.get("offpolicy_pendulum"):
     lines += ["", offpolicy_table(res["offpolicy_pendulum"])]
   lines += ["\n### PPO on brax/inverted_pendulum (generalized): wall time to eval return "

@@ -97,9 +97,10 @@ RACE_METHODS = METHODS[:5]
 # steps per member), so the Brax pendulum race narrows lr to [1e-4, 1e-3], where a
 # 16-lr grid at 64k steps per member has 1 to 3 members at the 1,000 maximum.
 RACES = {
-    "cartpole": {"env": ENV, "lr": (1e-4, 1e-2), "settings": {"eval_episodes": 8}},
+    "cartpole": {"env": ENV, "lr": (1e-4, 1e-2), "settings": {"eval_episodes": 8},
+                 "max_return": 500.0},
     "pendulum": {"env": "brax/inverted_pendulum", "lr": (1e-4, 1e-3),
-                 "settings": {"num_envs": 32, "eval_episodes": 4}},
+                 "settings": {"num_envs": 32, "eval_episodes": 4}, "max_return": 1000.0},
 }
 
 
@@ -249,6 +250,8 @@ def race_lines(race: dict) -> list:
                    f"{col}): PBT at half budget {p['median']:.4g} in {p[col]:.1f} s vs "
                    f"grid {g['median']:.4g} in {g[col]:.1f} s: "
                    f"{'met' if ok else 'NOT met'}.")
+  if "grid" in by:
+    lines += compile_floor_lines(spec, by["grid"], race.get("rows", []))
   if "grid" in by and "halving" in by:
     saved = 1 - by["halving"]["env_steps"] / by["grid"]["env_steps"]
     lines.append(f"Halving used {100 * saved:.0f}% fewer env steps than the grid "
@@ -256,6 +259,33 @@ def race_lines(race: dict) -> list:
                  f"{by['grid']['median']:.4g}; wall {by['halving']['wall_s']:.1f} s vs "
                  f"{by['grid']['wall_s']:.1f} s.")
   return lines
+
+
+def compile_floor_lines(spec: dict, grid: dict, rows: list) -> list:
+  """Whether PBT's compile alone rules out its wall-time goal. PBT's sweep takes
+  at least its compile; the goal wants it within half the wall time of a grid that
+  reaches PBT's return. Where this grid's best already reaches the env's maximum,
+  it reaches every return PBT can, so the cheapest such grid takes no longer than
+  it: a compile at or past half its wall time puts the goal out of reach on this
+  task and machine, at any PBT budget. `grid`: the grid's summary row; `rows`:
+  the race's rows, whose compile seconds give PBT's (the median per PBT method,
+  the smaller of pbt and pbt_half)."""
+  compiles = [float(np.median(c)) for c in (
+      [r["compile_s"] for r in rows if r["method"] == m and "compile_s" in r]
+      for m in ("pbt", "pbt_half")) if c]
+  if not compiles:
+    return []
+  c, half = min(compiles), grid["wall_s"] / 2
+  head = (f"Compile floor: PBT's sweep compiles for {c:.1f} s (median) before its "
+          f"first step; half the grid's wall time is {half:.1f} s")
+  if c < half:
+    return [head + ": compile alone does not rule the wall-time goal out here."]
+  if grid["median"] >= spec["max_return"]:
+    return [head + f". This grid's best reaches the maximum return "
+            f"{spec['max_return']:g}, so a grid reaching any return PBT reaches takes "
+            f"at most {grid['wall_s']:.1f} s: the wall-time goal is out of reach on "
+            "this task on this machine, at any PBT budget."]
+  return [head + ": PBT at any budget takes more than half of this grid's wall time."]
 
 
 def race_main(argv: list) -> None:

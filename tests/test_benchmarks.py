@@ -115,6 +115,23 @@ def test_the_schedulers_race_report_checks_its_goals_on_both_clocks(tmp_path):
   assert "half the grid's run_s): PBT at half budget 1000 in 14.0 s" in text
   assert text.count("NOT met") == 1 and "grid's wall_s" in text
   assert "Halving used 70% fewer env steps" in text
+  # no compile times recorded: no compile-floor line
+  assert "Compile floor" not in text
+  for r in rows:
+    r["compile_s"] = {"grid": 29.0, "pbt_half": 31.0, "halving": 30.0}[r["method"]]
+  floor = [s for s in sweeps.race_lines(part) if s.startswith("Compile floor")]
+  # 31 s of compile >= 60/2 s; the grid's median best (900) is below pendulum's 1000
+  assert floor == ["Compile floor: PBT's sweep compiles for 31.0 s (median) before its "
+                   "first step; half the grid's wall time is 30.0 s: PBT at any budget "
+                   "takes more than half of this grid's wall time."]
+  at_max = [{**r, "best_return": 1000.0} if r["method"] == "grid" else r for r in rows]
+  floor = [s for s in sweeps.race_lines({**part, "rows": at_max,
+                                         "summary": sweeps.summarise_race(at_max)})
+           if s.startswith("Compile floor")]
+  assert "reaches the maximum return 1000" in floor[0] and "out of reach" in floor[0]
+  fast = [{**r, "compile_s": 20.0} for r in at_max]
+  floor = [s for s in sweeps.race_lines({**part, "rows": fast}) if s.startswith("Compile floor")]
+  assert floor[0].endswith("compile alone does not rule the wall-time goal out here.")
   common_json = tmp_path / "race_pendulum_65536.json"
   common_json.write_text(__import__("json").dumps(part))
   (tmp_path / "race_other.json").write_text("{}")
@@ -140,6 +157,21 @@ def test_the_ppo_gradient_floor_bounds_the_ratio_by_purejaxrls_update_time():
       / (row["ms_per_update"] + row["bare_rollout_ms_per_update"]))
   assert row["ratio_bound_with_rollout"] < row["ratio_bound"]
   assert "| 1 |" in learners.floor_report(f)
+
+
+def test_the_dqn_gradient_floor_bounds_the_ratio_by_purejaxrls_rate():
+  from benchmarks import learners
+  f = learners.dqn_gradient_floor(1, (1,), steps=2)
+  row = f["seeds_1"]
+  assert f["batch_size"] == 128 and f["num_envs"] == 10
+  # one gradient step per vectorised step of 10 envs
+  assert row["env_steps_per_s_if_nothing_else"] == pytest.approx(
+      10 / (1e-6 * row["us_per_step"]))
+  pjr = learners.same_day("repeated_call", 1, "dqn")
+  assert pjr is not None     # benchmarks/reference/purejaxrl_dqn_same_day.json
+  assert row["ratio_bound"] == pytest.approx(row["env_steps_per_s_if_nothing_else"]
+                                             / pjr["env_steps_per_s"])
+  assert "| 1 |" in learners.dqn_floor_report(f)
 
 
 def test_the_dp_roofline_measures_one_core_and_says_why_when_it_cannot(monkeypatch):
