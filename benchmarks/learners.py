@@ -154,11 +154,17 @@ def ppo_cartpole_repeated(reps: int, total_steps=None, seeds_list=(1, 16)) -> di
 
 
 def repeated_call(algo: str, settings: dict, reps: int, total_steps=None,
-                  seeds_list=(1, 16), env_name: str = "gymnax/CartPole-v1") -> dict:
+                  seeds_list=(1, 16), env_name: str = "gymnax/CartPole-v1",
+                  variants=("evaluation_minimal", "as_called")) -> dict:
   """`jaxrl.train` as a user calls it, repeated: per seed count, the first call
   (trace, compile, run) and the median of `reps` calls with new seeds, with
-  training's evaluation minimal and as called. Evaluation is reported on its own:
-  the env steps it stepped and its seconds (the difference of the two medians)."""
+  training's evaluation minimal and as called (`variants`, either or both).
+  Evaluation is reported on its own where both ran: the env steps it stepped and
+  its seconds (the difference of the two medians)."""
+  unknown = set(variants) - {"evaluation_minimal", "as_called"}
+  if unknown or not variants:
+    raise ValueError(f"variants must be a non-empty subset of ('evaluation_minimal', "
+                     f"'as_called'), got {variants!r}")
   out = {"algo": algo, "settings": dict(settings),
          "persistent_cache_dir": jax.config.jax_compilation_cache_dir or None}
   env, params = envs.make(env_name)
@@ -166,6 +172,8 @@ def repeated_call(algo: str, settings: dict, reps: int, total_steps=None,
   for seeds in seeds_list:
     rows = {}
     for variant, extra in (("evaluation_minimal", MINIMAL_EVAL), ("as_called", {})):
+      if variant not in variants:
+        continue
       st = {**settings, **extra}
       if total_steps:
         st["total_steps"] = total_steps
@@ -195,10 +203,11 @@ def repeated_call(algo: str, settings: dict, reps: int, total_steps=None,
             f"{rows[variant]['train_env_steps_per_s']:,.0f} train steps/s, first call "
             f"{first_s:.1f} s, {rows[variant]['traces_repeated_calls']} traces after "
             "the first", flush=True)
-    m, a = rows["evaluation_minimal"], rows["as_called"]
-    rows["evaluation"] = {"env_steps_at_most": a["eval_env_steps_at_most"]
-                                               - m["eval_env_steps_at_most"],
-                          "seconds": a["median_s"] - m["median_s"]}
+    if len(rows) == 2:
+      m, a = rows["evaluation_minimal"], rows["as_called"]
+      rows["evaluation"] = {"env_steps_at_most": a["eval_env_steps_at_most"]
+                                                 - m["eval_env_steps_at_most"],
+                            "seconds": a["median_s"] - m["median_s"]}
     out[f"seeds_{seeds}"] = rows
   return out
 
@@ -618,9 +627,11 @@ def repeated_report(r: dict) -> str:
   rows = []
   for key in sorted(k for k in r if k.startswith("seeds_")):
     v = r[key]
-    m = v["evaluation_minimal"]
-    pjr = same_day("repeated_call", m["seeds"], r.get("algo", "ppo"))
+    seeds = next(x["seeds"] for x in v.values() if "seeds" in x)
+    pjr = same_day("repeated_call", seeds, r.get("algo", "ppo"))
     for variant in ("evaluation_minimal", "as_called"):
+      if variant not in v:
+        continue
       x = v[variant]
       rows.append({
           "seeds": x["seeds"], "call": (f"train, evaluation {x['eval_points']} x "
@@ -638,10 +649,11 @@ def repeated_report(r: dict) -> str:
           "ratio": f"{x['train_env_steps_per_s'] / pjr['env_steps_per_s']:.2f}x"
                    + (" (target >= 1.5x)" if r.get("algo", "ppo") == "ppo" else "")
                    if pjr and variant == "evaluation_minimal" else ""})
-    e = v["evaluation"]
-    rows.append({"seeds": m["seeds"], "call": "evaluation alone (as called - minimal)",
-                 "median call s": f"{e['seconds']:.3g}",
-                 "eval env steps (at most)": e["env_steps_at_most"]})
+    if "evaluation" in v:
+      e = v["evaluation"]
+      rows.append({"seeds": seeds, "call": "evaluation alone (as called - minimal)",
+                   "median call s": f"{e['seconds']:.3g}",
+                   "eval env steps (at most)": e["env_steps_at_most"]})
   return common.table(rows, list(rows[0]))
 
 

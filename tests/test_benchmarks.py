@@ -197,3 +197,21 @@ def test_the_dp_roofline_measures_one_core_and_says_why_when_it_cannot(monkeypat
   assert r == {"skipped": "no C compiler (cc, gcc or clang) on PATH"}
   notes = dp._garnet_notes({"baseline": {"skipped": "x"}, "roofline": r})
   assert "Roofline of one core: skipped, no C compiler (cc, gcc or clang) on PATH." in notes
+
+
+def test_the_interleaved_race_checks_its_arguments_and_reports_each_round(tmp_path):
+  from benchmarks import interleaved
+  for bad in (["--seeds", "0"], ["--rounds", "0"], ["--reps", "-1"]):
+    with pytest.raises(SystemExit):
+      interleaved.main(["snapshot", "--out", str(tmp_path / "x.json"), *bad])
+  assert not (tmp_path / "x.json").exists()
+  rounds = [{"purejaxrl": {"env_steps_per_s": 100.0},
+             "jaxrl": {"train_env_steps_per_s": 150.0, "traces_repeated_calls": 0},
+             "ratio": 1.5},
+            {"purejaxrl": {"env_steps_per_s": 200.0},
+             "jaxrl": {"train_env_steps_per_s": 100.0, "traces_repeated_calls": 0},
+             "ratio": 0.5}]
+  text = interleaved.report({"seeds": 16, "reps": 3, "rounds": rounds,
+                             "command": "c", "machine": {}})
+  assert "| 1 | 16 | 100 | 150 | 0 | 1.50x |" in text
+  assert "| 2 | 16 | 200 | 100 | 0 | 0.50x |" in text
