@@ -212,6 +212,18 @@ def repeated_call(algo: str, settings: dict, reps: int, total_steps=None,
   return out
 
 
+def _timed(make_inputs, run, seeds: int, reps: int) -> float:
+  """Median seconds of `reps` runs of jitted `run` over `seeds` seeds' inputs
+  (`make_inputs(key)`, made once, outside the clock), after a warm-up run; one seed
+  unbatched, as jaxrl.train runs it, more vmapped."""
+  inputs = jax.jit(jax.vmap(make_inputs))(jax.random.split(jax.random.PRNGKey(0), seeds))
+  if seeds == 1:
+    inputs = jax.tree.map(lambda a: a[0], inputs)
+  fn = jax.jit(run if seeds == 1 else jax.vmap(run))
+  jax.block_until_ready(fn(inputs))
+  return float(np.median([common.seconds(lambda: fn(inputs)) for _ in range(reps)]))
+
+
 def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
                        env_name: str = "gymnax/CartPole-v1") -> dict:
   """What the minibatch gradient steps of PPO updates cost with nothing else.
@@ -302,22 +314,15 @@ def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
       return c, sums.sum()
     return one_trip(lambda c: jax.lax.scan(one, c, None, updates), carry)[1]
 
-  def timed(make_inputs, run, seeds):   # the inputs are made once, outside the clock
-    inputs = jax.jit(jax.vmap(make_inputs))(jax.random.split(jax.random.PRNGKey(0), seeds))
-    if seeds == 1:   # one seed unbatched, as jaxrl.train runs it
-      inputs = jax.tree.map(lambda a: a[0], inputs)
-    fn = jax.jit(run if seeds == 1 else jax.vmap(run))
-    jax.block_until_ready(fn(inputs))
-    return float(np.median([common.seconds(lambda: fn(inputs)) for _ in range(reps)]))
-
   out = {"what": ppo_gradient_floor.__doc__.split("\n\n")[0], "updates": updates,
          "minibatch_steps_per_update": steps, "minibatch_size": mb}
   for seeds in seeds_list:
-    per_update = timed(sgd_inputs, sgd_steps, seeds) / updates
+    per_update = _timed(sgd_inputs, sgd_steps, seeds, reps) / updates
     row = {"seeds": seeds, "ms_per_update": 1e3 * per_update, "reps": reps,
-           "rollout_ms_per_update": 1e3 * timed(rollout_inputs, rollouts, seeds) / updates,
-           "bare_rollout_ms_per_update": (1e3 * timed(bare_inputs, bare_rollouts, seeds)
-                                          / updates),
+           "rollout_ms_per_update": (1e3 * _timed(rollout_inputs, rollouts, seeds, reps)
+                                     / updates),
+           "bare_rollout_ms_per_update": (
+               1e3 * _timed(bare_inputs, bare_rollouts, seeds, reps) / updates),
            "env_steps_per_s_if_nothing_else": (config.num_envs * config.num_steps
                                                * seeds / per_update)}
     pjr = same_day("repeated_call", seeds)
@@ -379,13 +384,7 @@ def dqn_gradient_floor(reps: int, seeds_list=(1, 16), steps: int = 400,
   out = {"what": dqn_gradient_floor.__doc__.split("\n\n")[0], "steps": steps,
          "batch_size": config.batch_size, "num_envs": config.num_envs}
   for seeds in seeds_list:
-    args = jax.jit(jax.vmap(inputs))(jax.random.split(jax.random.PRNGKey(0), seeds))
-    if seeds == 1:
-      args = jax.tree.map(lambda a: a[0], args)
-    fn = jax.jit(sgd_steps if seeds == 1 else jax.vmap(sgd_steps))
-    jax.block_until_ready(fn(args))
-    per_step = float(np.median([common.seconds(lambda: fn(args)) for _ in range(reps)])
-                     ) / steps
+    per_step = _timed(inputs, sgd_steps, seeds, reps) / steps
     row = {"seeds": seeds, "reps": reps, "us_per_step": 1e6 * per_step,
            "env_steps_per_s_if_nothing_else": config.num_envs * seeds / per_step}
     pjr = same_day("repeated_call", seeds, "dqn")
