@@ -21,6 +21,9 @@ robots_<env>.png (return against wall seconds) and robots_<env>.json, rewritten
 after every run so a ladder split across sessions keeps what finished;
 robots.json (and robots_report.md) gathers every rung file of the same mode found in
 --out, SAC's and PPO's; --report-only rebuilds them without running anything.
+Every rung also measures its zero-action baseline (the return of doing nothing,
+`zero_action_return`) before the trainers run; the report flags a threshold that
+this baseline already reaches. --baselines adds it to rung files written without it.
 --algo sac races jaxrl's SAC (`jaxrl.deep.sac.defaults`) against
 `brax.training.agents.sac.train` on SAC_RUNGS with BRAX_SAC; its files are
 robots_sac_<env>.json and it also reports gradient steps per second and each
@@ -48,9 +51,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import envs
 from benchmarks import common
 from envs import checks, registry
 from jaxrl import algorithms
+from jaxrl.evaluation import evaluate_policy
 
 
 class Rung(NamedTuple):
@@ -158,11 +163,17 @@ BRAX_PPO = {
 # (hopper: 64 gradient steps of batch 512 per 128-env step) make one curve point of
 # the published num_evals=20 take ~170k gradient steps, tens of minutes here, so
 # Brax evaluates more often (same training) and each run stops at a wall cap.
-# Thresholds: the PPO rungs'. hopper's 1000 is a hopper that stays up the whole
-# episode (2026-12-14: Brax's SAC reached it at 428 s and ended at 987 after its
-# 600 s cap; jaxrl's 3 seeds at 362-490 s, two of them hopping at ~1600 by 200k).
+# Thresholds: halfcheetah's is the PPO rung's. hopper's is 1500, not the PPO rung's
+# 1000: on positional the zero-action policy scores 1012 (8 episodes, 2026-12-19;
+# every rung now measures this baseline), so 1000 is reached by standing still and
+# its times measured when an evaluation happened to act near zero (2026-12-14: Brax
+# 428 s, jaxrl 362-490 s; several tuning seeds scored ~1080 right after the random
+# warm-up). 1500 asks for ~0.5 forward velocity over a whole 1000-step episode on top
+# of the alive bonus: a hopper that hops. Brax's SAC had not reached it when its
+# 600 s cap stopped it (987 at 643 s), so hopper's cap is 900 s: a Brax run that
+# still has not reached it bounds the ratio below jaxrl's time over 900 s.
 SAC_RUNGS = {
-    "hopper": Rung("positional", 1000.0, cap_s=600.0, brax_seeds=1, brax_evals=300),
+    "hopper": Rung("positional", 1500.0, cap_s=900.0, brax_seeds=1, brax_evals=300),
     "halfcheetah": Rung("spring", 2000.0, cap_s=600.0, brax_seeds=1, brax_evals=200),
 }
 _BRAX_SAC_HOPPER = dict(
@@ -339,6 +350,38 @@ def jaxrl_update_to_data(settings: dict) -> Optional[float]:
   return settings["updates_per_step"] / (settings["num_envs"] * settings["train_every"])
 
 
+BASELINE_EPISODES = 8
+
+
+def zero_action_return(env: str, backend: str, episodes: int = BASELINE_EPISODES,
+                       seed: int = 0) -> dict:
+  """The do-nothing baseline of a rung: the mean return of the policy that always
+  acts the middle of the action box (zero torque on every Brax robot), over
+  `episodes` episodes by jaxrl's evaluation. A threshold at or below it is reached
+  without learning anything (brax/hopper on positional stands still for the whole
+  episode: 1012 over 8 episodes, 2026-12-19)."""
+  t0 = time.perf_counter()
+  e, params = envs.make(f"brax/{env}", backend=backend)
+  space = e.action_space(params)
+  middle = (np.asarray(space.low, np.float32) + np.asarray(space.high, np.float32)) / 2
+  act = lambda obs: jnp.broadcast_to(jnp.asarray(middle), obs.shape[:-1] + middle.shape)
+  ret = jax.jit(lambda k: evaluate_policy(e, params, episodes, act, k))(
+      jax.random.PRNGKey(seed))
+  return {"zero_action_return": float(ret), "episodes": episodes,
+          "seconds": time.perf_counter() - t0}
+
+
+def threshold_warning(rec: dict) -> Optional[str]:
+  """A line for the report when the rung's threshold is no more than its
+  zero-action baseline (None when it is above it, or no baseline was measured)."""
+  base = (rec.get("baseline") or {}).get("zero_action_return")
+  if base is None or rec["threshold"] > base:
+    return None
+  return (f"{rec['env']}: the threshold {rec['threshold']:g} is at or below the return "
+          f"of the zero-action policy ({base:.0f}): reaching it shows no learning, and "
+          "the times to it measure when an evaluation happened to act near zero.")
+
+
 # ------------------------------------------------------------------ one rung
 def time_to(curve: dict, threshold: float) -> tuple[Optional[int], Optional[float]]:
   """(env steps, wall seconds) at the first curve point >= threshold, or Nones."""
@@ -377,7 +420,7 @@ def rung_path(out: str, env: str, tag: str, ext: str = "json") -> str:
 
 
 def _rung_record(env: str, rung: Rung, runs: dict, brax_source: str, complete: bool,
-                 cap_s, algo: str = "ppo") -> dict:
+                 cap_s, algo: str = "ppo", baseline: Optional[dict] = None) -> dict:
   s = {k: summarize(v, rung.threshold) for k, v in runs.items()}
   a = s["jaxrl"]["seconds_to_threshold"]
   braxes = [s[k]["seconds_to_threshold"] for k in ("brax", "brax_alt") if k in s]
@@ -393,6 +436,7 @@ def _rung_record(env: str, rung: Rung, runs: dict, brax_source: str, complete: b
           # jaxrl reached the threshold and Brax did not (median over seeds) by
           # the end of its runs: the ratio is below this.
           "ratio_jaxrl_over_brax_below": _ratio_below(a, b, s["brax"]),
+          "baseline": baseline, "machine": common.machine(),
           "date": datetime.datetime.now().isoformat(timespec="seconds"), "runs": runs}
 
 
@@ -415,6 +459,10 @@ def run_rung(env: str, rung: Rung, out: str, tag: str, cap_s=None,
   hyper = {**hyper, **(brax_overrides or {})}
   cap_s = cap_s or rung.cap_s
   brax_seeds = min(rung.seeds, rung.brax_seeds or rung.seeds)
+  # Measured before either trainer runs, so it times nothing of theirs.
+  baseline = zero_action_return(env, rung.backend)
+  print(f"  {env} zero-action return: {baseline['zero_action_return']:.1f} "
+        f"({baseline['episodes']} episodes)", flush=True)
   runs = {"jaxrl": [], "brax": []}
   trainers = ("jaxrl", "brax")
   if rung.brax_alt:
@@ -437,9 +485,9 @@ def run_rung(env: str, rung: Rung, out: str, tag: str, cap_s=None,
       print(f"  {env} {who} seed {seed}: final {r['curve']['eval_return'][-1]:.1f} at "
             f"{r['curve']['step'][-1]:,} steps, {r['total_s']:.0f} s; to "
             f"{rung.threshold:g}: {'-' if hit is None else f'{hit:.0f} s'}", flush=True)
-      common.write_json(rung_path(out, env, tag),
-                        _rung_record(env, rung, runs, source, False, cap_s, algo))
-  rec = _rung_record(env, rung, runs, source, True, cap_s, algo)
+      common.write_json(rung_path(out, env, tag), _rung_record(
+          env, rung, runs, source, False, cap_s, algo, baseline))
+  rec = _rung_record(env, rung, runs, source, True, cap_s, algo, baseline)
   rec["plot"] = plot_rung(rec, rung_path(out, env, tag, "png"))
   common.write_json(rung_path(out, env, tag), rec)
   return rec
@@ -513,6 +561,18 @@ def gather(out: str, tag: str, algo: str = "ppo") -> dict:
   return found
 
 
+def add_baselines(out: str, tag: str, algo: str = "ppo") -> list[str]:
+  """Measures the zero-action baseline of every rung file of this mode in `out`
+  written without one, and writes it in; returns the rungs it measured."""
+  done = []
+  for env, rec in gather(out, tag, algo).items():
+    if rec.get("baseline") is None:
+      rec["baseline"] = zero_action_return(env, rec["backend"])
+      common.write_json(rung_path(out, env, tag), rec)
+      done.append(env)
+  return done
+
+
 def _fmt_s(s: dict) -> str:
   t = s["seconds_to_threshold"]
   return f"{t:.0f} ({s['reached']}/{s['runs']})" if t is not None else (
@@ -523,7 +583,9 @@ def _rung_row(rec: dict) -> dict:
   a, b = rec["summary"]["jaxrl"], rec["summary"]["brax"]
   alt = rec["summary"].get("brax_alt")
   ratio, fastest = rec["ratio_jaxrl_over_brax"], rec.get("ratio_jaxrl_over_fastest_brax")
+  base = (rec.get("baseline") or {}).get("zero_action_return")
   return {"env": rec["env"], "backend": rec["backend"], "threshold": rec["threshold"],
+          "zero-action return": f"{base:.0f}" if base is not None else "not measured",
           "jaxrl s to thr (reached)": _fmt_s(a), "Brax s to thr (reached)": _fmt_s(b),
           "jaxrl / Brax": f"{ratio:.2f}x" if ratio else (
               f"< {rec['ratio_jaxrl_over_brax_below']:.2f}x (Brax not reached by "
@@ -617,7 +679,14 @@ def _notes(recs: list) -> list:
          "of its stochastic "
          "policy (deterministic_eval=False). Brax also evaluates once before training "
          "(its step-0 point)."]
+  out.append("Zero-action return: the mean return over "
+             f"{BASELINE_EPISODES} episodes of the policy acting the middle of the "
+             "action box (zero torque), measured in the rung's invocation before the "
+             "trainers run (`--baselines` adds it to rung files written without it).")
   for r in recs:
+    warning = threshold_warning(r)
+    if warning:
+      out.append("**" + warning + "**")
     js = r["runs"]["jaxrl"][0]["settings"] if r["runs"]["jaxrl"] else {}
     repeat = (js.get("env_kwargs") or {}).get("action_repeat", 1)
     if repeat > 1:
@@ -649,6 +718,9 @@ def _parse(argv):
   p.add_argument("--smoke", action="store_true", help="tiny budgets: plumbing only")
   p.add_argument("--report-only", action="store_true",
                  help="run nothing: gather the rung files in --out into the report")
+  p.add_argument("--baselines", action="store_true",
+                 help="run no trainer: measure the zero-action baseline of the rung "
+                      "files in --out that lack one, then report as --report-only")
   args = p.parse_args(argv)
   names = args.only_rung or args.rungs
   args.names = [n.strip() for n in names.split(",") if n.strip()] if names else None
@@ -657,12 +729,18 @@ def _parse(argv):
 
 def main(argv=None) -> None:
   args = _parse(argv)
-  if args.report_only:
+  if args.baselines:
+    for a in ALGOS:
+      add_baselines(args.out, _tag(args.quick, args.smoke, a), a)
+  if args.report_only or args.baselines:
     ran = {"smoke": args.smoke, "algo": args.algo, "ran": [], "rungs": gather(
         args.out, _tag(args.quick, args.smoke, args.algo), args.algo)}
   else:
     ran = run(args.quick, args.out, args.names, args.seeds, args.smoke, args.algo)
-  res = {"suite": "robots", "quick": args.quick, "machine": common.machine(), **ran,
+  # A report built from earlier rung files was not measured here: each rung file
+  # written since 2026-12-19 carries the machine it ran on.
+  where = "report_built_on" if args.report_only or args.baselines else "machine"
+  res = {"suite": "robots", "quick": args.quick, where: common.machine(), **ran,
          "also": {a: gather(args.out, _tag(args.quick, args.smoke, a), a)
                   for a in ALGOS if a != args.algo}}
   text = report(res)

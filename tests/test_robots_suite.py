@@ -25,6 +25,17 @@ def _fake(who, calls, returns, grad_steps_per_s=None):
   return run
 
 
+@pytest.fixture(autouse=True)
+def _fake_baseline(monkeypatch, request):
+  """The zero-action baseline compiles a Brax env: faked, except where a test asks
+  for the real one."""
+  if "real_baseline" not in request.keywords:
+    monkeypatch.setattr(robots, "zero_action_return",
+                        lambda env, backend, episodes=8, seed=0: {
+                            "zero_action_return": 7.0, "episodes": episodes,
+                            "seconds": 0.0})
+
+
 def test_rung_runs_brax_on_fewer_seeds_with_its_cap_and_evals(tmp_path, monkeypatch):
   calls = []
   returns = {"jaxrl": [0.0, 5.0, 12.0], "brax": [0.0, 3.0, 4.0, 11.0]}
@@ -231,3 +242,49 @@ def test_sac_rungs_race_brax_sac_with_its_sets_and_report_gradient_rates(tmp_pat
   assert row["Brax grad steps/s"] == 100.0 and row["Brax grad steps per env step"] == 0.5
   text = robots.report({"rungs": found})
   assert text.count("### SAC on Brax robots") == 1 and "Grad steps/s" in text
+
+
+def test_the_report_flags_a_threshold_that_doing_nothing_reaches(tmp_path, monkeypatch):
+  calls = []
+  returns = {"jaxrl": [0.0, 12.0], "brax": [0.0, 11.0]}
+  monkeypatch.setattr(robots, "jaxrl_run", _fake("jaxrl", calls, returns))
+  monkeypatch.setattr(robots, "brax_run", _fake("brax", calls, returns))
+  monkeypatch.setattr(robots, "plot_rung", lambda rec, path: path)
+  rec = robots.run_rung("hopper", robots.Rung("spring", 10.0, seeds=1), str(tmp_path), "")
+  assert rec["baseline"]["zero_action_return"] == 7.0   # the fixture's
+  assert robots.threshold_warning(rec) is None           # 10 > 7
+  assert robots._rung_row(rec)["zero-action return"] == "7"
+  low = dict(rec, threshold=7.0)                          # at the baseline: flagged
+  assert "zero-action policy (7)" in robots.threshold_warning(low)
+  assert "**hopper: the threshold 7" in robots.report({"rungs": {"hopper": low}})
+  assert "**hopper: the threshold" not in robots.report({"rungs": {"hopper": rec}})
+  old = dict(rec, baseline=None)                          # written before baselines
+  assert robots.threshold_warning(old) is None
+  assert robots._rung_row(old)["zero-action return"] == "not measured"
+
+
+def test_baselines_fill_only_the_rung_files_without_one(tmp_path, monkeypatch):
+  measured = []
+  monkeypatch.setattr(robots, "zero_action_return", lambda env, backend, **kw: (
+      measured.append((env, backend)) or {"zero_action_return": 3.0, "episodes": 8,
+                                          "seconds": 0.0}))
+  base = {"backend": "positional", "threshold": 1.0, "runs": {}}
+  robots.common.write_json(robots.rung_path(str(tmp_path), "hopper", ""),
+                           {**base, "env": "hopper", "baseline": None})
+  robots.common.write_json(robots.rung_path(str(tmp_path), "ant", ""),
+                           {**base, "env": "ant", "baseline": {"zero_action_return": 5.0}})
+  assert robots.add_baselines(str(tmp_path), "", "ppo") == ["hopper"]
+  assert measured == [("hopper", "positional")]
+  found = robots.gather(str(tmp_path), "", "ppo")
+  assert found["hopper"]["baseline"]["zero_action_return"] == 3.0
+  assert found["ant"]["baseline"]["zero_action_return"] == 5.0   # kept
+  assert robots.add_baselines(str(tmp_path), "", "ppo") == []     # nothing left
+
+
+@pytest.mark.real_baseline
+def test_zero_action_return_is_the_return_of_doing_nothing():
+  # inverted_pendulum with no torque falls over early: far below its threshold 950,
+  # and at least one step's reward (1 per step upright).
+  b = robots.zero_action_return("inverted_pendulum", "positional", episodes=2)
+  assert b["episodes"] == 2 and np.isfinite(b["zero_action_return"])
+  assert 1.0 <= b["zero_action_return"] < 200.0
