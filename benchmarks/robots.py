@@ -170,10 +170,12 @@ BRAX_PPO = {
 # 428 s, jaxrl 362-490 s; several tuning seeds scored ~1080 right after the random
 # warm-up). 1500 asks for ~0.5 forward velocity over a whole 1000-step episode on top
 # of the alive bonus: a hopper that hops. Brax's SAC had not reached it when its
-# 600 s cap stopped it (987 at 643 s), so hopper's cap is 900 s: a Brax run that
-# still has not reached it bounds the ratio below jaxrl's time over 900 s.
+# 600 s cap stopped it (987 at 643 s, 2026-12-14), nor at its 900 s cap on
+# 2026-12-19 (513 at 956 s, 140k steps, on a host that ran it at half 12-14's
+# rate), so hopper's cap is 1800 s: a Brax run that still has not reached 1500 then
+# shows the half-time target for any jaxrl median up to 900 s.
 SAC_RUNGS = {
-    "hopper": Rung("positional", 1500.0, cap_s=900.0, brax_seeds=1, brax_evals=300),
+    "hopper": Rung("positional", 1500.0, cap_s=1800.0, brax_seeds=1, brax_evals=300),
     "halfcheetah": Rung("spring", 2000.0, cap_s=600.0, brax_seeds=1, brax_evals=200),
 }
 _BRAX_SAC_HOPPER = dict(

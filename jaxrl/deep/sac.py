@@ -117,8 +117,13 @@ _BRAX_ENV = {
 # observation normalisation both lrs stayed at 270-1090. On the robots suite's SAC
 # rung (3 seeds, 2026-12-14) this set ended at 1090, 1579 and 1605 after 200k steps.
 # _4.toml and _5.toml: 128x128 (lr 1e-3 and 2e-3) ended lower (735-1563 and
-# 800-1130), so hopper keeps 256x256.
-_BRAX_ENV["hopper"] = dict(_BRAX_ENV["halfcheetah"])
+# 800-1130), so hopper keeps 256x256. _7.toml (batch 128, whose gradient step costs
+# half of batch 256's) and _8.toml (batch 128 with Brax's gamma 0.997): one seed of
+# three past 1500 within 200k steps in each, against two of three at batch 256 on
+# the rung, so hopper keeps batch 256 and gamma 0.99. It evaluates every 10k steps
+# (20 points, as halfcheetah): a 1000-step hopper episode swings by +-500 between
+# points, and the rung's time to 1500 is read at them.
+_BRAX_ENV["hopper"] = dict(_BRAX_ENV["halfcheetah"], num_evals=20)
 # benchmarks/tuning/sac_brax_halfcheetah_2.toml (2 seeds, 200k steps): 128x128, whose
 # gradient step costs 2.5x less here, at lr 2e-3 passed 2000 on both seeds (110k and
 # 70k steps); at lr 1e-3 one seed stayed near 1450.
