@@ -80,8 +80,9 @@ class Rung(NamedTuple):
 
 # Thresholds: inverted_pendulum's 950 is the learners suite's; inverted_double
 # pendulum's 9000 is ~96% of its ~9340 maximum; the locomotion ones are first
-# guesses. reacher: -60, not the notebook's plot's -5, which neither trainer nears on
-# two cores: Brax's own run (notebook set, spring, one seed, 2026-12-13,
+# guesses, each above its zero-action return (which every rung now measures).
+# reacher: -60, not the notebook's plot's -5, which neither trainer nears on two
+# cores: Brax's own run (notebook set, spring, one seed, 2026-12-13,
 # results/example/robots-ladder/brax_reacher_probe.json) climbed -705 -> -57 at
 # 879 s and -50.5 at 930 s; jaxrl's (ppo_brax_reacher_5.toml) plateaued at -25..-50. Spring is chosen
 # for speed where Brax accepts it (envs.registry.brax_backends: every rung takes all
@@ -108,7 +109,10 @@ RUNGS = {
                               brax_alt=("num_envs=256", {"num_envs": 256})),
     "inverted_double_pendulum": Rung("spring", 9000.0, cap_s=720.0, brax_seeds=1),
     "reacher": Rung("spring", -60.0, cap_s=900.0, brax_seeds=1, brax_evals=100),
-    "hopper": Rung("positional", 1000.0, cap_s=600.0, brax_seeds=1, brax_evals=120),
+    # hopper: 1500, not the 1000 of its 2026-12-13 rung, which is below the
+    # zero-action return (1012): read from that rung's curves, 1500 took jaxrl 325 s
+    # (2 of 3 seeds) while Brax never reached it by 631 s.
+    "hopper": Rung("positional", 1500.0, cap_s=600.0, brax_seeds=1, brax_evals=120),
     "halfcheetah": Rung("spring", 2000.0, cap_s=600.0, brax_seeds=1, brax_evals=100),
     "ant": Rung("spring", 2000.0, cap_s=600.0, brax_seeds=1, brax_evals=100),
 }
