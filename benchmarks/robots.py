@@ -426,7 +426,9 @@ def rung_path(out: str, env: str, tag: str, ext: str = "json") -> str:
 
 
 def _rung_record(env: str, rung: Rung, runs: dict, brax_source: str, complete: bool,
-                 cap_s, algo: str = "ppo", baseline: Optional[dict] = None) -> dict:
+                 cap_s, algo: str = "ppo", measured: Optional[dict] = None) -> dict:
+  """The rung's JSON record; `measured`: what run_rung measured once per rung (its
+  zero-action baseline and the machine), stored as given."""
   s = {k: summarize(v, rung.threshold) for k, v in runs.items()}
   a = s["jaxrl"]["seconds_to_threshold"]
   braxes = [s[k]["seconds_to_threshold"] for k in ("brax", "brax_alt") if k in s]
@@ -442,7 +444,7 @@ def _rung_record(env: str, rung: Rung, runs: dict, brax_source: str, complete: b
           # jaxrl reached the threshold and Brax did not (median over seeds) by
           # the end of its runs: the ratio is below this.
           "ratio_jaxrl_over_brax_below": _ratio_below(a, b, s["brax"]),
-          "baseline": baseline, "machine": common.machine(),
+          "baseline": None, "machine": None, **(measured or {}),
           "date": datetime.datetime.now().isoformat(timespec="seconds"), "runs": runs}
 
 
@@ -465,8 +467,9 @@ def run_rung(env: str, rung: Rung, out: str, tag: str, cap_s=None,
   hyper = {**hyper, **(brax_overrides or {})}
   cap_s = cap_s or rung.cap_s
   brax_seeds = min(rung.seeds, rung.brax_seeds or rung.seeds)
-  # Measured before either trainer runs, so it times nothing of theirs.
+  # Measured once, before either trainer runs, so it times nothing of theirs.
   baseline = zero_action_return(env, rung.backend)
+  measured = {"baseline": baseline, "machine": common.machine()}
   print(f"  {env} zero-action return: {baseline['zero_action_return']:.1f} "
         f"({baseline['episodes']} episodes)", flush=True)
   runs = {"jaxrl": [], "brax": []}
@@ -492,8 +495,8 @@ def run_rung(env: str, rung: Rung, out: str, tag: str, cap_s=None,
             f"{r['curve']['step'][-1]:,} steps, {r['total_s']:.0f} s; to "
             f"{rung.threshold:g}: {'-' if hit is None else f'{hit:.0f} s'}", flush=True)
       common.write_json(rung_path(out, env, tag), _rung_record(
-          env, rung, runs, source, False, cap_s, algo, baseline))
-  rec = _rung_record(env, rung, runs, source, True, cap_s, algo, baseline)
+          env, rung, runs, source, False, cap_s, algo, measured))
+  rec = _rung_record(env, rung, runs, source, True, cap_s, algo, measured)
   rec["plot"] = plot_rung(rec, rung_path(out, env, tag, "png"))
   common.write_json(rung_path(out, env, tag), rec)
   return rec
