@@ -99,7 +99,7 @@ def test_the_temperature_moves_towards_the_target_entropy(per_dim, direction):
   config, _, agent, learner = _sac()
   hp = sac.HParams(target_entropy_per_dim=per_dim, lr=1e-2)
   new, loss, stats = agent.update(learner, _batch(jax.random.PRNGKey(4)),
-                                  jax.random.PRNGKey(5), hp)
+                                  jax.random.PRNGKey(5), hp, 0)
   assert np.sign(float(new.log_alpha - learner.log_alpha)) == direction
   assert np.isfinite(float(loss)) and float(stats["alpha"]) == pytest.approx(0.5)
   # the targets move by tau towards the stepped critic
@@ -109,7 +109,7 @@ def test_the_temperature_moves_towards_the_target_entropy(per_dim, direction):
   # autotune off: alpha stays where it started
   config_fixed, _, agent_fixed, learner_fixed = _sac(autotune=False)
   fixed, _, _ = agent_fixed.update(learner_fixed, _batch(jax.random.PRNGKey(4)),
-                                   jax.random.PRNGKey(5), hp)
+                                   jax.random.PRNGKey(5), hp, 0)
   assert float(fixed.log_alpha) == float(learner_fixed.log_alpha)
 
 
@@ -136,8 +136,8 @@ def test_td3_target_smoothing_is_clipped_and_terminations_masked():
 def test_td3_steps_the_actor_and_targets_every_policy_delay_steps():
   config, hp, agent, learner = _td3()
   batch = _batch(jax.random.PRNGKey(2))
-  first, _, _ = agent.update(learner, batch, jax.random.PRNGKey(3), hp)      # step 0
-  second, _, _ = agent.update(first, batch, jax.random.PRNGKey(4), hp)       # step 1
+  first, _, s1 = agent.update(learner, batch, jax.random.PRNGKey(3), hp, 0)   # step 0
+  second, _, s2 = agent.update(first, batch, jax.random.PRNGKey(4), hp, 1)   # step 1
   differs = lambda a, b: any(not np.allclose(x, y) for x, y in
                              zip(jax.tree.leaves(a), jax.tree.leaves(b)))
   assert differs(first.actor, learner.actor) and differs(first.target_actor,
@@ -145,7 +145,108 @@ def test_td3_steps_the_actor_and_targets_every_policy_delay_steps():
   assert not differs(second.actor, first.actor)           # delayed: no actor step
   assert not differs(second.target_critic, first.target_critic)
   assert differs(second.critic, first.critic)              # the critic steps every time
-  assert int(second.step) == 2
+  # the actor's loss is policy_delay x its value on its steps, 0 on the others
+  mu = nets.DeterministicActor(2, (8,)).apply(learner.actor, batch.obs)
+  q1 = nets.TwinQ((8,)).apply(first.critic, batch.obs, mu)[..., 0]
+  np.testing.assert_allclose(s1["actor_loss"], -2 * np.mean(q1), rtol=1e-5)
+  assert float(s2["actor_loss"]) == 0.0
+  # the step index decides, not a counter in the learner
+  third, _, _ = agent.update(second, batch, jax.random.PRNGKey(5), hp, 4)
+  assert differs(third.actor, second.actor)
+
+
+def test_sac_actor_every_steps_the_actor_and_temperature_on_its_steps_only():
+  config, hp, agent, learner = _sac(actor_every=3)
+  _, _, every, _ = _sac()
+  batch = _batch(jax.random.PRNGKey(2))
+  key = jax.random.PRNGKey(3)
+  on, _, s_on = agent.update(learner, batch, key, hp, 6)
+  off, _, s_off = agent.update(learner, batch, key, hp, 7)
+  ref, _, s_ref = every.update(learner, batch, key, hp, 7)
+  same = lambda a, b: all(np.allclose(x, y) for x, y in
+                          zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+  # on a multiple of 3: the same step as actor_every=1, its actor stats x 3
+  assert same(on, ref)
+  np.testing.assert_allclose(s_on["actor_loss"], 3 * s_ref["actor_loss"], rtol=1e-5)
+  np.testing.assert_allclose(s_on["entropy"], 3 * s_ref["entropy"], rtol=1e-5)
+  # off it: the critic and its target step as before, the actor and alpha do not
+  assert same(off.critic, ref.critic) and same(off.target_critic, ref.target_critic)
+  assert same(off.actor, learner.actor) and same(off.actor_opt, learner.actor_opt)
+  assert float(off.log_alpha) == float(learner.log_alpha)
+  assert not same(ref.actor, learner.actor)
+  assert float(s_off["actor_loss"]) == 0.0 and float(s_off["entropy"]) == 0.0
+  with pytest.raises(ValueError, match="actor_every"):
+    jaxrl.train("sac", "gymnax/Pendulum-v1", actor_every=0, **TINY)
+
+
+@pytest.mark.parametrize("starts,n,every,ups", [(0, 1, 1, 1), (200, 1, 1, 2),
+                                                (200, 16, 1, 8), (5000, 16, 3, 4),
+                                                (7, 2, 2, 1), (30, 4, 5, 3)])
+def test_updates_before_counts_the_loops_gradient_steps(starts, n, every, ups):
+  config = td3.Config(learning_starts=starts, num_envs=n, train_every=every,
+                      updates_per_step=ups)
+  done = 0
+  for i in range(400):
+    assert int(offpolicy.updates_before(config, i)) == done, i
+    assert int(offpolicy.updates_before(config, jnp.int32(i))) == done, i
+    # the loop's own rule for a round of updates at step i
+    if (i + 1) * n >= starts and i % every == 0:
+      done += ups
+
+
+def test_updates_before_matches_the_runs_counter():
+  env, params = envs.make("gymnax/Pendulum-v1")
+  config = sac.Config(**{**TINY, "hidden": (8,), "num_envs": 2, "train_every": 3,
+                         "updates_per_step": 2, "actor_every": 2})
+  program = sac.make_program(config, env, params)
+  state, metrics = jax.jit(program.train)(jax.random.PRNGKey(0),
+                                          jaxrl.algorithms.as_leaves(sac.HParams()))
+  iters = offpolicy.ceil_div(config.total_steps, config.num_envs * config.num_evals)
+  for c, updates in enumerate(np.asarray(metrics["updates"])):
+    assert updates == int(offpolicy.updates_before(config, (c + 1) * iters)) > 0
+
+
+def _conds(jaxpr) -> list[bool]:
+  """For every `cond` in jaxpr (nested), whether a branch holds a matrix product."""
+  def has_dot(j):
+    return any(e.primitive.name == "dot_general" or
+               any(has_dot(sub) for sub in jax.core.jaxprs_in_params(e.params))
+               for e in j.eqns)
+  found = []
+  for eqn in jaxpr.eqns:
+    if eqn.primitive.name == "cond":
+      found.append(any(has_dot(b.jaxpr) for b in eqn.params["branches"]))
+    for sub in jax.core.jaxprs_in_params(eqn.params):
+      found += _conds(sub)
+  return found
+
+
+def _vmapped_chunk_conds(module, config, env_name):
+  env, params = envs.make(env_name)
+  program = module.make_program(config, env, params)
+  hp = jaxrl.algorithms.as_leaves(module.HParams())
+  hps = jax.tree.map(lambda x: jnp.stack([x, x]), hp)
+  states = jax.vmap(program.init)(jax.random.split(jax.random.PRNGKey(0), 2), hps)
+  chunk = jax.vmap(program.chunk, in_axes=(0, 0, None))     # as the sweep runs it
+  return _conds(jax.make_jaxpr(chunk)(states, hps, jnp.int32(0)).jaxpr)
+
+
+def test_gradient_steps_and_delays_stay_branches_under_vmap():
+  # The sweep vmaps a chunk over batched states. A cond whose predicate reads the
+  # state (a step counter) becomes a select there, which runs both branches: the
+  # warm-up's gradient steps and the delayed actor's, every time. On the loop index
+  # it stays a cond. Counted: the conds whose branches hold a matrix product.
+  from jaxrl.deep import dqn
+  small = {**TINY, "hidden": (8,)}
+  sac1 = _vmapped_chunk_conds(sac, sac.Config(**small), "gymnax/Pendulum-v1")
+  sac2 = _vmapped_chunk_conds(sac, sac.Config(**small, actor_every=2), "gymnax/Pendulum-v1")
+  delayed = _vmapped_chunk_conds(td3, td3.Config(**small), "gymnax/Pendulum-v1")
+  assert sum(sac1) == 1            # learn or skip (the warm-up)
+  assert sum(sac2) == 2 and sum(delayed) == 2     # and the actor's step
+  config = dqn.Config(total_steps=400, learning_starts=100, batch_size=8, hidden=(8,),
+                      num_evals=2, eval_episodes=1, buffer_size=400)
+  q = _vmapped_chunk_conds(dqn, config, "gymnax/CartPole-v1")
+  assert sum(q) == 1 and len(q) >= 2      # learn or skip, and the target's sync
 
 
 # ------------------------------------------------------------------ the loop

@@ -174,7 +174,12 @@ def step(setup: Setup, hp: HParams, state: TrainState, i: chex.Array):
   key, k_act, k_env, k_learn = jax.random.split(state.key, 4)
   state, info = act_and_store(setup, state._replace(key=key),
                               _epsilon(config, hp)(state.t), k_act, k_env)
-  do_learn = (state.t >= config.learning_starts) & (i % config.train_every == 0)
+  # From the loop index i (the same in every run of a sweep), not from state.t: the
+  # sweep vmaps the chunk over batched states, and a cond whose predicate reads the
+  # state becomes a select that runs the gradient step on every iteration (warm-up
+  # and train_every included) and then discards it. state.t is (i + 1) num_envs here.
+  do_learn = (((i + 1) * config.num_envs >= config.learning_starts)
+              & (i % config.train_every == 0))
   p_new, opt_new, loss, grad_norm = jax.lax.cond(
       do_learn, lambda s: learn(setup, s, hp, k_learn),
       lambda s: (s.params, s.opt_state, jnp.float32(0.0), jnp.float32(0.0)), state)
@@ -183,8 +188,8 @@ def step(setup: Setup, hp: HParams, state: TrainState, i: chex.Array):
   (p, opt_state), diverged_at = guard_update(
       loss, (p_new, opt_new), (state.params, state.opt_state), state.t, state.diverged_at,
       grad_norm)
-  # A cond, not a select over the target's leaves every step: every seed shares the
-  # step count, so under vmap over seeds the target moves only on its steps.
+  # A cond, not a select over the target's leaves every step: its predicate reads
+  # only the loop index, so under vmap over seeds the target moves only on its steps.
   sync = (i % config.target_every == 0) & do_learn
   target = jax.lax.cond(
       sync, lambda: jax.tree.map(lambda tg, q: hp.tau * q + (1 - hp.tau) * tg,

@@ -68,10 +68,14 @@ class Agent(NamedTuple):
 
   init(key, x, action_dim, hp) -> learner
   explore(learner, x, key, hp) -> actions [B, D] for acting
-  update(learner, batch, key, hp) -> (learner, loss, stats): one gradient step on a
-    Transition minibatch whose observations are normalised; `loss` (a scalar that
-    sums the agent's losses) feeds the divergence guard; `stats` is a dict of
-    scalars averaged over a chunk's steps.
+  update(learner, batch, key, hp, g) -> (learner, loss, stats): one gradient step on
+    a Transition minibatch whose observations are normalised; `g` (int32) is the
+    index of this gradient step in the run, computed from the loop index so that it
+    is the same unbatched value in every run of a sweep: a `lax.cond` on it (TD3's
+    delayed actor, SAC's `actor_every`) stays a branch under `jax.vmap`, where one
+    on a counter in the learner would become a select that runs both sides. `loss`
+    (a scalar that sums the agent's losses) feeds the divergence guard; `stats` is a
+    dict of scalars averaged over a chunk's steps.
   act(learner, x) -> the deterministic action [B, D]
   info: the names of the `stats` that `update` returns
   """
@@ -123,6 +127,22 @@ def capacity(config: Any) -> int:
   return int(min(config.buffer_size, max(steps, config.batch_size)))
 
 
+def first_learning_step(config: Any) -> int:
+  """The loop index of the first round of gradient steps: the first vectorised step
+  whose (i + 1) num_envs env steps reach learning_starts."""
+  return max(ceil_div(config.learning_starts, config.num_envs) - 1, 0)
+
+
+def updates_before(config: Any, i: Any) -> Any:
+  """Gradient steps the loop has taken before vectorised step i (int or traced):
+  updates_per_step for each i' < i at or past `first_learning_step` with
+  i' % train_every == 0. It equals the state's `updates` counter, but it depends on
+  i alone."""
+  te, i0 = config.train_every, first_learning_step(config)
+  rounds = (i + te - 1) // te - (i0 + te - 1) // te
+  return jnp.maximum(rounds, 0) * config.updates_per_step
+
+
 def _normalized(config: Any, stats: envs.RunningStats, obs: chex.Array) -> chex.Array:
   return envs.normalize(obs, stats) if config.normalize_obs else obs.astype(jnp.float32)
 
@@ -147,25 +167,26 @@ def _make_program(config: Any, env: envs.Environment, params: Any, spec: BoxSpec
     return TrainState(learner, replay.init(example, cap), env_state, obs, stats, key,
                       jnp.int32(0), jnp.int32(0), jnp.int32(-1))
 
-  def learn(state: TrainState, hp, key):
+  def learn(state: TrainState, hp, key, i):
     """updates_per_step guarded gradient steps: (learner, updates, diverged_at, stats)."""
-    def one(carry, k):
-      learner, updates, diverged_at = carry
+    def one(carry, kg):
+      (learner, updates, diverged_at), (k, g) = carry, kg
       k_batch, k_update = jax.random.split(k)
       batch = replay.sample(state.buffer, k_batch, config.batch_size)
       batch = batch._replace(obs=_normalized(config, state.obs_stats, batch.obs),
                              next_obs=_normalized(config, state.obs_stats, batch.next_obs))
-      new, loss, stats = agent.update(learner, batch, k_update, hp)
+      new, loss, stats = agent.update(learner, batch, k_update, hp, g)
       (learner,), diverged_at = guard_update(loss, (new,), (learner,), state.t,
                                              diverged_at)
       return (learner, updates + 1, diverged_at), stats
     (learner, updates, diverged_at), stats = jax.lax.scan(
         one, (state.learner, state.updates, state.diverged_at),
-        jax.random.split(key, config.updates_per_step))
+        (jax.random.split(key, config.updates_per_step),
+         updates_before(config, i) + jnp.arange(config.updates_per_step, dtype=jnp.int32)))
     return learner, updates, diverged_at, jax.tree.map(jnp.mean, stats)
 
-  def skip(state: TrainState, hp, key):
-    del hp, key
+  def skip(state: TrainState, hp, key, i):
+    del hp, key, i
     zeros = {k: jnp.float32(0.0) for k in agent.info}
     return state.learner, state.updates, state.diverged_at, zeros
 
@@ -184,7 +205,7 @@ def _make_program(config: Any, env: envs.Environment, params: Any, spec: BoxSpec
                            obs=out.obs, obs_stats=stats, key=key, t=state.t + n)
     do_learn = ((i + 1) * n >= config.learning_starts) & (i % config.train_every == 0)
     learner, updates, diverged_at, info = jax.lax.cond(do_learn, learn, skip, state, hp,
-                                                        k_learn)
+                                                        k_learn, i)
     state = state._replace(learner=learner, updates=updates, diverged_at=diverged_at)
     return state, (info, do_learn, out.info["episode_return"].sum(),
                    out.info["episode_done"].sum())

@@ -12,7 +12,10 @@ minibatch:
     actor:  alpha log pi(u~|x) - min_i Q_i(x, u~),  u~ ~ pi(.|x) (reparameterised)
     alpha:  -log alpha (log pi(u~|x) + target_entropy)
 
-(the critic steps first; the actor reads the stepped critic, as SB3). The loop
+(the critic steps first; the actor reads the stepped critic, as SB3). With
+actor_every = k > 1 the actor and temperature step only on every k-th gradient step
+(TD3's delayed policy updates; the critic and its Polyak target step every time),
+which cuts a gradient step's cost by up to half. The loop
 (random warm-up, N envs per step, updates_per_step gradient steps every
 train_every steps, replay, observation normalisation, divergence guard) is
 `jaxrl.deep.offpolicy`.
@@ -46,6 +49,7 @@ class Config:
   learning_starts: int = 5_000      # env steps of uniform random actions first
   train_every: int = 1              # vectorised steps between rounds of updates
   updates_per_step: int = 1         # gradient steps per round
+  actor_every: int = 1              # critic steps per actor and temperature step
   hidden: tuple = (256, 256)
   activation: str = "relu"
   normalize_obs: bool = False
@@ -132,8 +136,8 @@ _BRAX_ENV["halfcheetah"].update(hidden=(128, 128), lr=2e-3, num_evals=20)
 
 def validate(config: Config, hp: HParams, env, params) -> None:
   common.validate(config, hp, ("total_steps", "num_envs", "buffer_size", "batch_size",
-                               "train_every", "updates_per_step", "num_evals",
-                               "eval_episodes"))
+                               "train_every", "updates_per_step", "actor_every",
+                               "num_evals", "eval_episodes"))
   checks.float_in_range(hp.init_alpha, "init_alpha", 0.0, float("inf"), low_open=True,
                         high_open=True)
   checks.float_in_range(hp.target_entropy_per_dim, "target_entropy_per_dim", -100.0,
@@ -162,8 +166,12 @@ def critic_target(critic: nets.TwinQ, actor: nets.SquashedGaussianActor,
 
 def update(critic: nets.TwinQ, actor: nets.SquashedGaussianActor, config: Config,
            target_entropy: chex.Array, learner: Learner, batch: offpolicy.Transition,
-           key: chex.PRNGKey, hp: HParams):
-  """One gradient step of critic, actor and temperature, then the Polyak target."""
+           key: chex.PRNGKey, hp: HParams, g: chex.Array = 0):
+  """One gradient step of the critic and its Polyak target, and of the actor and
+  temperature when g (the run's gradient step index, the same in every run of a
+  sweep) is a multiple of config.actor_every. The actor's stats (actor_loss, alpha
+  loss in `loss`, entropy) are actor_every x their value on its steps and 0 on the
+  others, so a chunk's mean over every step is their mean over the actor's steps."""
   k_target, k_actor = jax.random.split(key)
   y = critic_target(critic, actor, learner, batch, k_target, hp)
   critic_p, critic_opt, c_loss, q = offpolicy.critic_step(
@@ -175,19 +183,34 @@ def update(critic: nets.TwinQ, actor: nets.SquashedGaussianActor, config: Config
     q_pi = jnp.min(critic.apply(critic_p, batch.obs, u), axis=-1)
     return jnp.mean(alpha * logp - q_pi), logp
 
-  (a_loss, logp), grads = jax.value_and_grad(actor_loss, has_aux=True)(learner.actor)
-  actor_p, actor_opt = offpolicy.adam_step(hp, grads, learner.actor_opt, learner.actor)
-  log_alpha, alpha_opt = learner.log_alpha, learner.alpha_opt
-  gap = jax.lax.stop_gradient(jnp.mean(logp) + target_entropy)
-  al_loss = -learner.log_alpha * gap
-  if config.autotune:   # d al_loss / d log_alpha = -gap
-    log_alpha, alpha_opt = offpolicy.adam_step(hp, -gap, learner.alpha_opt,
-                                               learner.log_alpha)
+  def policy_step(_):
+    (a_loss, logp), grads = jax.value_and_grad(actor_loss, has_aux=True)(learner.actor)
+    actor_p, actor_opt = offpolicy.adam_step(hp, grads, learner.actor_opt, learner.actor)
+    log_alpha, alpha_opt = learner.log_alpha, learner.alpha_opt
+    gap = jax.lax.stop_gradient(jnp.mean(logp) + target_entropy)
+    al_loss = -learner.log_alpha * gap
+    if config.autotune:   # d al_loss / d log_alpha = -gap
+      log_alpha, alpha_opt = offpolicy.adam_step(hp, -gap, learner.alpha_opt,
+                                                 learner.log_alpha)
+    k = config.actor_every
+    return actor_p, actor_opt, log_alpha, alpha_opt, k * a_loss, k * al_loss, \
+        -k * jnp.mean(logp)
+
+  def wait(_):
+    zero = jnp.zeros((), jnp.float32)
+    return (learner.actor, learner.actor_opt, learner.log_alpha, learner.alpha_opt,
+            zero, zero, zero)
+
+  if config.actor_every == 1:
+    out = policy_step(None)
+  else:
+    out = jax.lax.cond(g % config.actor_every == 0, policy_step, wait, None)
+  actor_p, actor_opt, log_alpha, alpha_opt, a_loss, al_loss, entropy = out
   new = Learner(actor_p, critic_p, offpolicy.polyak(learner.target_critic, critic_p, hp.tau),
                 log_alpha, actor_opt, critic_opt, alpha_opt)
   loss = c_loss + a_loss + al_loss
   return new, loss, {"loss": loss, "critic_loss": c_loss, "actor_loss": a_loss,
-                     "alpha": alpha, "entropy": -jnp.mean(logp), "q": jnp.mean(q)}
+                     "alpha": alpha, "entropy": entropy, "q": jnp.mean(q)}
 
 
 def networks(config: Config, action_dim: int):
@@ -211,9 +234,9 @@ def make_agent(config: Config, spec: offpolicy.BoxSpec) -> offpolicy.Agent:
     del hp
     return sample_action(actor, learner.actor, x, key)[0]
 
-  def learn(learner, batch, key, hp):
+  def learn(learner, batch, key, hp, g):
     return update(critic, actor, config, hp.target_entropy_per_dim * target_entropy_dims,
-                  learner, batch, key, hp)
+                  learner, batch, key, hp, g)
 
   def act(learner, x):
     return jnp.tanh(actor.apply(learner.actor, x)[0])

@@ -66,7 +66,6 @@ class Learner(NamedTuple):
   target_critic: Any
   actor_opt: Any
   critic_opt: Any
-  step: chex.Array          # gradient steps done (for the delay)
 
 
 INFO = ("loss", "critic_loss", "actor_loss", "q")
@@ -119,8 +118,10 @@ def critic_target(critic: nets.TwinQ, actor: nets.DeterministicActor, learner: L
 
 def update(critic: nets.TwinQ, actor: nets.DeterministicActor, config: Config,
            learner: Learner, batch: offpolicy.Transition, key: chex.PRNGKey,
-           hp: HParams):
-  """One critic step; every policy_delay-th, an actor step and the Polyak targets."""
+           hp: HParams, g: chex.Array):
+  """One critic step; on every policy_delay-th (g, the run's gradient step index,
+  the same in every run of a sweep, so the cond skips the actor under vmap too), an
+  actor step and the Polyak targets."""
   y = critic_target(critic, actor, learner, batch, key, hp)
   critic_p, critic_opt, c_loss, q = offpolicy.critic_step(
       critic, hp, learner.critic, learner.critic_opt, batch, y)
@@ -128,20 +129,20 @@ def update(critic: nets.TwinQ, actor: nets.DeterministicActor, config: Config,
   def actor_loss(ap):
     return -jnp.mean(critic.apply(critic_p, batch.obs, actor.apply(ap, batch.obs))[..., 0])
 
-  def delayed(_):
+  def delayed(_):   # actor_loss is policy_delay x its value (see sac.update)
     a_loss, grads = jax.value_and_grad(actor_loss)(learner.actor)
     actor_p, actor_opt = offpolicy.adam_step(hp, grads, learner.actor_opt, learner.actor)
     return (actor_p, actor_opt, offpolicy.polyak(learner.target_actor, actor_p, hp.tau),
-            offpolicy.polyak(learner.target_critic, critic_p, hp.tau), a_loss)
+            offpolicy.polyak(learner.target_critic, critic_p, hp.tau),
+            config.policy_delay * a_loss)
 
   def wait(_):
     return (learner.actor, learner.actor_opt, learner.target_actor,
             learner.target_critic, jnp.float32(0.0))
 
   actor_p, actor_opt, target_actor, target_critic, a_loss = jax.lax.cond(
-      learner.step % config.policy_delay == 0, delayed, wait, None)
-  new = Learner(actor_p, critic_p, target_actor, target_critic, actor_opt, critic_opt,
-                learner.step + 1)
+      g % config.policy_delay == 0, delayed, wait, None)
+  new = Learner(actor_p, critic_p, target_actor, target_critic, actor_opt, critic_opt)
   loss = c_loss + a_loss
   return new, loss, {"loss": loss, "critic_loss": c_loss, "actor_loss": a_loss,
                      "q": jnp.mean(q)}
@@ -156,15 +157,15 @@ def make_agent(config: Config, spec: offpolicy.BoxSpec) -> offpolicy.Agent:
     a = actor.init(k_actor, x)
     c = critic.init(k_critic, x, jnp.zeros(x.shape[:-1] + (action_dim,), jnp.float32))
     opt = offpolicy.optimizer(hp)
-    return Learner(a, c, a, c, opt.init(a), opt.init(c), jnp.int32(0))
+    return Learner(a, c, a, c, opt.init(a), opt.init(c))
 
   def explore(learner, x, key, hp):
     mu = actor.apply(learner.actor, x)
     return jnp.clip(mu + hp.exploration_noise * jax.random.normal(key, mu.shape), -1.0,
                     1.0)
 
-  def learn(learner, batch, key, hp):
-    return update(critic, actor, config, learner, batch, key, hp)
+  def learn(learner, batch, key, hp, g):
+    return update(critic, actor, config, learner, batch, key, hp, g)
 
   def act(learner, x):
     return actor.apply(learner.actor, x)
