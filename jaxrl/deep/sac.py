@@ -15,7 +15,8 @@ minibatch:
 (the critic steps first; the actor reads the stepped critic, as SB3). With
 actor_every = k > 1 the actor and temperature step only on every k-th gradient step
 (TD3's delayed policy updates; the critic and its Polyak target step every time),
-which cuts a gradient step's cost by up to half. The loop
+which cuts a gradient step's cost (measured 2026-12-20: 0.73x at k = 2 for
+256x256 networks and minibatches of 256, two runs vmapped). The loop
 (random warm-up, N envs per step, updates_per_step gradient steps every
 train_every steps, replay, observation normalisation, divergence guard) is
 `jaxrl.deep.offpolicy`.
