@@ -125,9 +125,11 @@ _BRAX_ENV = {
 # 800-1130), so hopper keeps 256x256. _7.toml (batch 128, whose gradient step costs
 # half of batch 256's) and _8.toml (batch 128 with Brax's gamma 0.997): one seed of
 # three past 1500 within 200k steps in each, against two of three at batch 256 on
-# the rung, so hopper keeps batch 256 and gamma 0.99. It evaluates every 10k steps
-# (20 points, as halfcheetah): a 1000-step hopper episode swings by +-500 between
-# points, and the rung's time to 1500 is read at them.
+# the rung, so hopper keeps batch 256 and gamma 0.99. _9.toml (actor_every 2): one
+# seed of three past 1500, at 200k, so hopper steps its actor every gradient step.
+# It evaluates every 10k steps (20 points, as halfcheetah): a 1000-step hopper
+# episode swings by +-500 between points, and the rung's time to 1500 is read at
+# them.
 _BRAX_ENV["hopper"] = dict(_BRAX_ENV["halfcheetah"], num_evals=20)
 # benchmarks/tuning/sac_brax_halfcheetah_2.toml (2 seeds, 200k steps): 128x128, whose
 # gradient step costs 2.5x less here, at lr 2e-3 passed 2000 on both seeds (110k and
