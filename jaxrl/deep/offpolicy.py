@@ -203,7 +203,7 @@ def _make_program(config: Any, env: envs.Environment, params: Any, spec: BoxSpec
              else state.obs_stats)
     state = state._replace(buffer=replay.add(state.buffer, tr), env_state=out.state,
                            obs=out.obs, obs_stats=stats, key=key, t=state.t + n)
-    do_learn = ((i + 1) * n >= config.learning_starts) & (i % config.train_every == 0)
+    do_learn = (i >= first_learning_step(config)) & (i % config.train_every == 0)
     learner, updates, diverged_at, info = jax.lax.cond(do_learn, learn, skip, state, hp,
                                                         k_learn, i)
     state = state._replace(learner=learner, updates=updates, diverged_at=diverged_at)
