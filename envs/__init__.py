@@ -8,16 +8,37 @@ This top-level package is named ``envs`` as the project's layout asks; it is not
 unrelated PyPI distribution of the same name, which must not be installed beside it.
 """
 
-from envs import tabular
-from envs.core import Environment, Step, check_action
-from envs.mdp import MDPMeta, TabularMDP, stack
-from envs.registry import from_brax, from_gymnax, from_mdp, make, names
-from envs.spaces import Box, Discrete
-from envs.wrappers import (ActionRepeat, AutoReset, ClipAction, EpisodeStats, NormalizeObservation,
-                           NormalizeReward,
-                           RescaleAction, RunningStats, TimeLimit, VecEnv, Wrapper,
-                           cheap_reset, episode_limit, init_stats, normalize, reset_mode,
-                           update_stats)
+import typing as _typing
+
+from envs import lazy as _lazy
+
+# Where each public name lives. They are imported on first use (PEP 562), so that
+# what needs no JAX (envs.catalog, the `jaxrl` command's --help) loads none.
+_EXPORTS = {
+    "envs.core": ("Environment", "Step", "check_action"),
+    "envs.mdp": ("MDPMeta", "TabularMDP", "stack"),
+    "envs.registry": ("from_brax", "from_gymnax", "from_mdp", "make", "names"),
+    "envs.spaces": ("Box", "Discrete"),
+    "envs.wrappers": ("ActionRepeat", "AutoReset", "ClipAction", "EpisodeStats",
+                      "NormalizeObservation", "NormalizeReward", "RescaleAction",
+                      "RunningStats", "TimeLimit", "VecEnv", "Wrapper", "cheap_reset",
+                      "episode_limit", "init_stats", "normalize", "reset_mode",
+                      "update_stats"),
+}
+_WHERE = {name: module for module, names_ in _EXPORTS.items() for name in names_}
+
+if _typing.TYPE_CHECKING:  # the same names, for type checkers and the API docs (griffe)
+  from envs import tabular
+  from envs.core import Environment, Step, check_action
+  from envs.mdp import MDPMeta, TabularMDP, stack
+  from envs.registry import from_brax, from_gymnax, from_mdp, make, names
+  from envs.spaces import Box, Discrete
+  from envs.wrappers import (ActionRepeat, AutoReset, ClipAction, EpisodeStats,
+                             NormalizeObservation, NormalizeReward, RescaleAction,
+                             RunningStats, TimeLimit, VecEnv, Wrapper, cheap_reset,
+                             episode_limit, init_stats, normalize, reset_mode,
+                             update_stats)
+
 
 
 
@@ -38,3 +59,5 @@ __all__ = [
     "stack", "tabular",
     "to_gymnasium", "update_stats",
 ]
+
+__getattr__, __dir__ = _lazy.attach(__name__, _EXPORTS, __all__)

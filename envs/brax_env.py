@@ -2,15 +2,54 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import contextlib
+import io
+import re
+import sys
+import warnings
+from typing import Iterator, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
+from envs.catalog import BACKENDS
 from envs.core import Environment, Step
 from envs.spaces import Box
 
-BACKENDS = ("generalized", "positional", "spring", "mjx")
+# What Brax says on every import and environment that tells a jaxrl user nothing:
+# MJX's optional Warp backend, absent unless installed, is announced on stdout by
+# mujoco/mjx/warp/__init__.py (mujoco 3.17); brax.io.mjcf.load_model warns that Brax
+# is not actively maintained (brax 0.14.2; jaxrl runs Brax's pipelines on purpose).
+_WARP_ABSENT = re.compile(r"Failed to import (warp|mujoco_warp): No module named 'warp'")
+_UNMAINTAINED = (r"Brax System, piplines and environments are not actively being "
+                 r"maintained")
+
+
+@contextlib.contextmanager
+def quiet_brax() -> Iterator[None]:
+  """A block that imports Brax or builds its environments without those two known
+  messages; anything else it prints or warns passes through."""
+  if "mujoco.mjx.warp" not in sys.modules:
+    _import_mjx_quietly()
+  with warnings.catch_warnings():
+    warnings.filterwarnings("ignore", message=_UNMAINTAINED, category=UserWarning,
+                            module=r"brax\.io\.mjcf")
+    yield
+
+
+def _import_mjx_quietly() -> None:
+  """Imports mujoco.mjx (which Brax imports) with the Warp lines taken out of what
+  it prints; an import error is left to the Brax import that follows."""
+  printed = io.StringIO()
+  try:
+    with contextlib.redirect_stdout(printed):
+      import mujoco.mjx  # noqa: F401  pylint: disable=import-outside-toplevel
+  except ImportError:
+    pass
+  finally:
+    kept = [l for l in printed.getvalue().splitlines(keepends=True)
+            if not _WARP_ABSENT.fullmatch(l.rstrip("\n"))]
+    sys.stdout.write("".join(kept))
 
 
 class NoParams(NamedTuple):

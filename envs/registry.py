@@ -13,7 +13,8 @@ from typing import Any, Optional
 import jax
 
 from envs import checks, tabular
-from envs.brax_env import BACKENDS, BraxEnv
+from envs.brax_env import BACKENDS, BraxEnv, quiet_brax
+from envs.catalog import BRAX_BACKENDS, brax_backends
 from envs.core import Environment
 from envs.gymnax_env import GymnaxEnv
 from envs.mdp import TabularMDP
@@ -24,17 +25,13 @@ from envs.wrappers import ActionRepeat, TimeLimit
 # map), Brax training's 1000 steps.
 DEFAULT_TABULAR_STEPS = tabular.FROZEN_LAKE_TIME_LIMITS["4x4"]
 BRAX_EPISODE_LENGTH = 1000
-# Brax environments that refuse some backends (brax 0.14.2); the rest take all four.
-BRAX_BACKENDS = {"swimmer": ("generalized",)}
-
-
-def brax_backends(name: str) -> tuple[str, ...]:
-  """The backends Brax accepts for environment `name`."""
-  return BRAX_BACKENDS.get(name, BACKENDS)
+# The backends each Brax environment takes (`brax_backends`, BRAX_BACKENDS) live in
+# envs.catalog, which `jaxrl envs` reads without importing JAX.
 
 
 def _brax_names() -> list[str]:
-  from brax import envs as brax_envs  # pylint: disable=import-outside-toplevel
+  with quiet_brax():
+    from brax import envs as brax_envs  # pylint: disable=import-outside-toplevel
   return sorted(brax_envs._envs)  # pylint: disable=protected-access
 
 
@@ -109,15 +106,17 @@ def _make_tabular(name: str, kw: dict):
 
 
 def _make_brax(name: str, kw: dict):
-  from brax import envs as brax_envs  # pylint: disable=import-outside-toplevel
+  with quiet_brax():
+    from brax import envs as brax_envs  # pylint: disable=import-outside-toplevel
   backend = checks.one_of(kw.pop("backend", "generalized"), "brax backend", BACKENDS)
   episode_length = kw.pop("episode_length", BRAX_EPISODE_LENGTH)
   repeat = kw.pop("action_repeat", 1)
-  if backend not in BRAX_BACKENDS.get(name, BACKENDS):
+  if backend not in brax_backends(name):
     raise ValueError(f"brax/{name} does not support backend {backend!r} (Brax itself "
                      f"refuses it); supported: {', '.join(BRAX_BACKENDS[name])}")
   try:
-    env = brax_envs.get_environment(name, backend=backend, **kw)
+    with quiet_brax():
+      env = brax_envs.get_environment(name, backend=backend, **kw)
   except TypeError as e:
     raise ValueError(f"brax/{name} rejected its arguments {sorted(kw)}: {e}") from None
   return from_brax(env, episode_length=episode_length, name=f"{name}",

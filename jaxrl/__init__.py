@@ -8,6 +8,9 @@ the environment layer `envs`.
 
 import os as _os
 import sys as _sys
+import typing as _typing
+
+from envs import lazy as _lazy
 
 if _os.path.basename(_sys.argv[0] if _sys.argv else "") == "jaxrl":
   # The `jaxrl` command only: XLA:CPU logs an error-level line for every program
@@ -16,30 +19,58 @@ if _os.path.basename(_sys.argv[0] if _sys.argv else "") == "jaxrl":
   # XLA reads this before JAX loads, so it is set here, not in jaxrl.cli.
   _os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
-from jaxrl.planning import (DPResult, finite_horizon, gauss_seidel_value_iteration,
-                            greedy, lp_solve, modified_policy_iteration,
-                            policy_evaluation, policy_iteration, q_value_iteration,
-                            relative_value_iteration, value_iteration)
-from jaxrl.schedules import Schedule
-from jaxrl.actions import epsilon_greedy, epsilon_greedy_probs
-from jaxrl.tabular.q_learning import (Transitions, q_learning_from_samples,
-                                      q_learning_update, sample_transitions)
-from jaxrl.algorithms import ALGORITHMS
-from jaxrl.training import DivergenceWarning, TrainResult, train
-from jaxrl.sweeps import Choice, LogUniform, SweepResult, Uniform, sweep
-from jaxrl.sweeps.schedulers import PBT, Halving
-from jaxrl.export import export_policy, load_policy
-from jaxrl import compiled, video  # compiled.clear(), .set_size(n), .info()
+# Where each public name lives. They are imported on first use (PEP 562): `import
+# jaxrl` loads no JAX, so the `jaxrl` command's --help answers at once and a name
+# costs only what it imports.
+_EXPORTS = {
+    "jaxrl.planning": ("DPResult", "finite_horizon", "gauss_seidel_value_iteration",
+                       "greedy", "lp_solve", "make_train", "modified_policy_iteration",
+                       "policy_evaluation", "policy_iteration", "q_value_iteration",
+                       "relative_value_iteration", "value_iteration"),
+    "jaxrl.schedules": ("Schedule",),
+    "jaxrl.actions": ("epsilon_greedy", "epsilon_greedy_probs"),
+    "jaxrl.tabular.q_learning": ("Transitions", "q_learning_from_samples",
+                                 "q_learning_update", "sample_transitions"),
+    "jaxrl.algorithms": ("ALGORITHMS",),
+    "jaxrl.training": ("DivergenceWarning", "TrainResult", "train"),
+    "jaxrl.functional": ("TrainFunctions", "make_train"),
+    "jaxrl.saving": ("load",),
+    "jaxrl.sweeps": ("Choice", "LogUniform", "SweepResult", "Uniform", "sweep"),
+    "jaxrl.sweeps.schedulers": ("PBT", "Halving"),
+    "jaxrl.export": ("export_policy", "load_policy"),
+}
+_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
+
+if _typing.TYPE_CHECKING:  # the same names, for type checkers and the API docs
+  from jaxrl.planning import (DPResult, finite_horizon, gauss_seidel_value_iteration,
+                              greedy, lp_solve, modified_policy_iteration,
+                              policy_evaluation, policy_iteration, q_value_iteration,
+                              relative_value_iteration, value_iteration)
+  from jaxrl.schedules import Schedule
+  from jaxrl.actions import epsilon_greedy, epsilon_greedy_probs
+  from jaxrl.tabular.q_learning import (Transitions, q_learning_from_samples,
+                                        q_learning_update, sample_transitions)
+  from jaxrl.algorithms import ALGORITHMS
+  from jaxrl.training import DivergenceWarning, TrainResult, train
+  from jaxrl.functional import TrainFunctions, make_train
+  from jaxrl.saving import load
+  from jaxrl.sweeps import Choice, LogUniform, SweepResult, Uniform, sweep
+  from jaxrl.sweeps.schedulers import PBT, Halving
+  from jaxrl.export import export_policy, load_policy
+  from jaxrl import compiled, video  # compiled.clear(), .set_size(n), .info()
+
 
 __version__ = "0.1.0"
 
 __all__ = [
     "ALGORITHMS", "Choice", "DPResult", "DivergenceWarning", "Halving", "LogUniform",
-    "PBT", "Schedule", "SweepResult", "TrainResult", "Transitions", "Uniform",
+    "PBT", "Schedule", "SweepResult", "TrainFunctions", "TrainResult", "Transitions", "Uniform",
     "compiled", "epsilon_greedy", "epsilon_greedy_probs", "export_policy",
-    "finite_horizon", "gauss_seidel_value_iteration", "greedy", "load_policy",
-    "lp_solve", "modified_policy_iteration", "policy_evaluation", "policy_iteration",
+    "finite_horizon", "gauss_seidel_value_iteration", "greedy", "load", "load_policy",
+    "lp_solve", "make_train", "modified_policy_iteration", "policy_evaluation", "policy_iteration",
     "q_learning_from_samples", "q_learning_update", "q_value_iteration",
     "relative_value_iteration", "sample_transitions", "sweep", "train",
     "value_iteration", "video",
 ]
+
+__getattr__, __dir__ = _lazy.attach(__name__, _EXPORTS, __all__)

@@ -38,6 +38,10 @@ class AlgoSpec:
   # envs.make arguments per registry name (e.g. brax/reacher's action_repeat), under
   # the user's env_kwargs: part of how the tuned settings train that env
   env_defaults: Callable = lambda env_name: {}
+  # (config, env, params) -> policy(train_state, hparams, raw_obs, key): an action
+  # drawn from the policy the learner acts with (`TrainResult.policy(obs,
+  # deterministic=False, key=...)`); None: the learner has none
+  make_sample_policy: Optional[Callable] = None
 
   def make_train(self, config, env, params) -> Callable:
     """train(key, hparams) -> (final state, metrics [num_evals]), one pure function."""
@@ -50,8 +54,9 @@ def from_module(name: str, module: ModuleType, **overrides: Any) -> AlgoSpec:
             "validate": module.validate, "make_program": module.make_program,
             "make_policy": module.make_policy, "learned": module.learned,
             "defaults": module.defaults}
-  if hasattr(module, "env_defaults"):
-    fields["env_defaults"] = module.env_defaults
+  for field in ("env_defaults", "make_sample_policy"):
+    if hasattr(module, field):
+      fields[field] = getattr(module, field)
   return AlgoSpec(name, **{**fields, **overrides})
 
 
@@ -66,6 +71,11 @@ ALGORITHMS: dict[str, AlgoSpec] = {
     "sac": from_module("sac", sac),
     "td3": from_module("td3", td3),
 }
+
+
+# Static settings that hold code, not data (a custom network's factory): runs that
+# record their settings as JSON (sweeps, `TrainResult.save`) leave them out.
+CODE_SETTINGS = ("network",)
 
 
 def field_names(cls) -> list[str]:

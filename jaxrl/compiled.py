@@ -106,7 +106,8 @@ def info() -> dict:
 
 
 def traces(kind: str) -> int:
-  """Python traces of the kept `kind` functions ("train", "policy", "evaluate")."""
+  """Python traces of the kept `kind` functions ("train", "train_on", "policy",
+  "sample_policy", "evaluate")."""
   return _traces[kind]
 
 

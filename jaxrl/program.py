@@ -8,10 +8,12 @@ Every learner in jaxrl splits its training loop at evaluation points:
       state, metrics = program.chunk(state, hparams, c)
 
 `program.train(key, hparams)` runs exactly that loop under one `lax.scan`, so a
-whole run is one jitted function. The sweep driver (`jaxrl.sweep`) instead runs a
-few chunks per call, vmapped and sharded, streaming `metrics` out after each chunk
-and checkpointing `state` between calls; since both paths apply the same `chunk`
-to the same state, a resumed run continues bit for bit.
+whole run is one jitted function; `program.run(state, hparams, start)` runs its
+points from `start` on (a run trained on from a saved state, `jaxrl.train(init=)`).
+The sweep driver (`jaxrl.sweep`) instead runs a few chunks per call, vmapped and
+sharded, streaming `metrics` out after each chunk and checkpointing `state`
+between calls; since all paths apply the same `chunk` to the same state, a
+resumed run continues bit for bit.
 """
 
 from __future__ import annotations
@@ -33,12 +35,16 @@ class Program(NamedTuple):
 
   def train(self, key, hp):
     """The whole run: (final state, metrics stacked over [num_evals])."""
-    state = self.init(key, hp)
-    if self.num_evals == 1:
-      state, metrics = one_trip(lambda s: self.chunk(s, hp, jnp.int32(0)), state)
+    return self.run(self.init(key, hp), hp)
+
+  def run(self, state, hp, start: int = 0):
+    """Chunks start, ..., num_evals - 1 from `state` (the state after point start - 1):
+    (final state, metrics stacked over [num_evals - start]). `start` is a Python int."""
+    if self.num_evals - start == 1:
+      state, metrics = one_trip(lambda s: self.chunk(s, hp, jnp.int32(start)), state)
       return state, jax.tree.map(lambda x: x[None], metrics)
     return jax.lax.scan(lambda s, c: self.chunk(s, hp, c), state,
-                        jnp.arange(self.num_evals, dtype=jnp.int32))
+                        jnp.arange(start, self.num_evals, dtype=jnp.int32))
 
 
 def one_trip(chunk, state):

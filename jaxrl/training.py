@@ -2,6 +2,9 @@
 
     result = jaxrl.train("q_learning", "tabular/frozen_lake", seed=0, total_steps=2e5)
     result.q, result.metrics, result.policy(obs), result.evaluate(100)
+    result.save("lake"); more = jaxrl.train("q_learning", "tabular/frozen_lake",
+                                            init=jaxrl.load("lake"), total_steps=1e5)
+    fns = jaxrl.make_train("ppo", "gymnax/CartPole-v1")   # pure functions to jit yourself
 
 `train` looks the algorithm up in `jaxrl.algorithms.ALGORITHMS`, validates every
 setting eagerly, vmaps the learner's pure `train(key, hparams)` over seeds and
@@ -25,7 +28,8 @@ import envs
 from envs import checks
 from jaxrl.algorithms import (ALGORITHMS, AlgoSpec, as_leaves, env_arguments, resolve_env,
                               split_settings)
-from jaxrl import compiled
+from jaxrl import compiled, continuation
+from jaxrl.runner import env_identity, run, run_on
 from jaxrl.evaluation import evaluate_policy
 
 _MAX_SEED = 2**31 - 1
@@ -46,6 +50,11 @@ class TrainResult:
     num_seeds: 1, or the size of the leading seed axis.
     env_key: how compiled programs key the env (`jaxrl.compiled`); None: the env
       object's fingerprint.
+    env_kwargs: the `envs.make` arguments of a registry env (None: none, or an
+      (env, params) pair).
+
+  `save(path)` writes it whole (`jaxrl.load(path)` reads it back) and
+  `jaxrl.train(algo, env, init=result, total_steps=M)` trains on from its state.
   """
   algo: str
   env_name: str
@@ -58,10 +67,13 @@ class TrainResult:
   env_params: Any = dataclasses.field(repr=False, default=None)
   spec: AlgoSpec = dataclasses.field(repr=False, default=None)
   env_key: Any = dataclasses.field(repr=False, default=None)
+  env_kwargs: Optional[dict] = dataclasses.field(repr=False, default=None)
   # Built on first use; not constructor arguments, so `dataclasses.replace` starts
   # them afresh (a replaced config, env or params must not reuse them).
   _key: Any = dataclasses.field(init=False, repr=False, compare=False, default=None)
   _policy_fn: Any = dataclasses.field(init=False, repr=False, compare=False,
+                                      default=None)
+  _sample_fn: Any = dataclasses.field(init=False, repr=False, compare=False,
                                       default=None)
   _obs_space: Any = dataclasses.field(init=False, repr=False, compare=False,
                                       default=None)
@@ -97,8 +109,19 @@ class TrainResult:
       raise AttributeError(f"{self.algo} learns no Q table")
     return np.asarray(self.state.q)
 
-  def policy(self, obs: Any) -> np.ndarray:
-    """Deterministic (greedy) actions for raw observations as the env emits them.
+  def policy(self, obs: Any, deterministic: bool = True,
+             key: Optional[Any] = None) -> np.ndarray:
+    """Actions for raw observations as the env emits them.
+
+    deterministic=True (the default): the greedy action of a Q table or Q-network,
+    the argmax or mean action of an actor-critic. deterministic=False: an action
+    drawn with `key` (a PRNG key, required) from the policy the learner acts with:
+    a categorical or Gaussian draw (PPO, A2C, REINFORCE; Box draws clipped onto the
+    bounds as in the rollout), epsilon-greedy at the schedule's epsilon where the
+    run ended (DQN, q_learning, sarsa), the squashed Gaussian (SAC) or the mean
+    plus exploration noise (TD3). Observation normalisers are applied as in
+    training. One key draws independent actions for every observation of a batch
+    (and every seed: it is split over seeds); the same key gives the same actions.
 
     numpy in, numpy out; any leading batch axes. With num_seeds > 1 the result
     gains a leading seed axis: every seed's policy acts on the same observations.
@@ -106,6 +129,22 @@ class TrainResult:
     static setting (`jaxrl.compiled`): a call is one dispatch, traced again only
     for a new observation shape.
     """
+    if not isinstance(deterministic, (bool, np.bool_)):
+      raise TypeError(f"deterministic must be True or False, got {deterministic!r}")
+    if not deterministic:
+      key = _check_key(key)
+      return self._sample(self._checked_obs(obs), key)
+    if key is not None:
+      raise ValueError("key is for policy(obs, deterministic=False): the deterministic "
+                       "policy draws nothing")
+    obs = self._checked_obs(obs)
+    if self._policy_fn is None:
+      self._policy_fn = compiled.Bound("policy", self._static_key(), self._build_policy,
+                                       self.env_params)
+    return np.asarray(self._policy_fn(self.state, obs))
+
+  def _checked_obs(self, obs: Any) -> np.ndarray:
+    """Raw observations of this result's env (a clear error for others)."""
     obs = np.asarray(obs)
     space = self._observation_space()
     if isinstance(space, envs.Discrete):
@@ -115,10 +154,27 @@ class TrainResult:
     elif obs.shape[-len(space.shape):] != space.shape:
       raise ValueError(f"observations of {self.env_name} have shape {space.shape}, got "
                        f"{obs.shape}")
-    if self._policy_fn is None:
-      self._policy_fn = compiled.Bound("policy", self._static_key(), self._build_policy,
-                                       self.env_params)
-    return np.asarray(self._policy_fn(self.state, obs))
+    return obs
+
+  def _sample(self, obs: np.ndarray, key: Any) -> np.ndarray:
+    """Actions drawn from the learner's acting policy, jitted once per static setting."""
+    spec, config, env, num_seeds = self.spec, self.config, self.env, self.num_seeds
+    if spec.make_sample_policy is None:
+      raise ValueError(f"{self.algo} defines no stochastic policy; use "
+                       "policy(obs) (deterministic)")
+
+    def build(env_params):
+      fn = spec.make_sample_policy(config, env, env_params)
+      if num_seeds == 1:
+        return fn
+      return lambda state, hp, obs, key: jax.vmap(fn, in_axes=(0, None, None, 0))(
+          state, hp, obs, jax.random.split(key, num_seeds))
+
+    if self._sample_fn is None:
+      self._sample_fn = (compiled.Bound("sample_policy", self._static_key(), build,
+                                        self.env_params), as_leaves(self.hparams))
+    fn, hp = self._sample_fn
+    return np.asarray(fn(self.state, hp, obs, key))
 
   def _observation_space(self):
     if self._obs_space is None:
@@ -137,6 +193,14 @@ class TrainResult:
   def _build_policy(self, env_params):
     fn = self.spec.make_policy(self.config, self.env, env_params)
     return jax.vmap(fn, in_axes=(0, None)) if self.num_seeds > 1 else fn
+
+  def save(self, path: str) -> str:
+    """Writes the whole result to the folder `path` (orbax; see `jaxrl.saving`): the
+    train state with optimiser, normaliser, replay buffer, PRNG keys and counters,
+    the learning curve and the settings. `jaxrl.load(path)` reads it back, and
+    `jaxrl.train(algo, env, init=jaxrl.load(path), total_steps=M)` trains on."""
+    from jaxrl.saving import save
+    return save(self, path)
 
   def export(self, path: str, seed_index: int = 0) -> str:
     """The deterministic policy (normaliser included) as a StableHLO file that
@@ -170,6 +234,25 @@ class TrainResult:
     return np.asarray(fn(self.state, np.int32(seed)))
 
 
+def _check_key(key: Any) -> Any:
+  """One PRNG key: a raw uint32 key (`jax.random.PRNGKey`) or a typed one
+  (`jax.random.key`)."""
+  if key is None:
+    raise ValueError("policy(obs, deterministic=False) draws actions at random: pass "
+                     "key=, e.g. key=jax.random.PRNGKey(0)")
+  if isinstance(key, jax.Array) and jax.dtypes.issubdtype(key.dtype,
+                                                          jax.dtypes.prng_key):
+    if key.shape != ():
+      raise ValueError(f"key must be one PRNG key, got a typed key array of shape "
+                       f"{key.shape}")
+    return key
+  k = key if isinstance(key, jax.Array) else np.asarray(key)
+  if k.dtype != np.uint32 or k.ndim != 1:
+    raise TypeError(f"key must be one PRNG key (jax.random.PRNGKey(seed) or "
+                    f"jax.random.key(seed)), got a {k.dtype} array of shape {k.shape}")
+  return k
+
+
 def _check_seed(seed: Any, num_seeds: int) -> int:
   """seed, seed + 1, ..., seed + num_seeds - 1 must be int32 PRNG seeds."""
   seed = checks.int_at_least(seed, "seed", 0)
@@ -179,21 +262,33 @@ def _check_seed(seed: Any, num_seeds: int) -> int:
   return seed
 
 
-def train(algo: str, env: Union[str, tuple], *, seed: int = 0, num_seeds: int = 1,
-          total_steps: Optional[int] = None, env_kwargs: Optional[dict] = None,
+def train(algo: str, env: Union[str, tuple], *, seed: Optional[int] = None,
+          num_seeds: Optional[int] = None, total_steps: Optional[int] = None,
+          env_kwargs: Optional[dict] = None, init: Optional[TrainResult] = None,
           **settings: Any) -> TrainResult:
   """Trains `algo` on `env` and returns a `TrainResult`.
 
   Args:
     algo: one of `jaxrl.ALGORITHMS` ("q_learning", "sarsa", ...).
     env: a registry name (e.g. "tabular/frozen_lake") or an (env, params) pair.
-    seed: PRNG seed; seeds seed, seed+1, ... with num_seeds > 1 (vmapped).
-    num_seeds: independent runs in one vmapped program.
-    total_steps: env steps per seed (all envs together).
+    seed: PRNG seed (default 0); seeds seed, seed+1, ... with num_seeds > 1 (vmapped).
+    num_seeds: independent runs in one vmapped program (default 1).
+    total_steps: env steps per seed (all envs together); with `init`, the env steps
+      to train on beyond init's (required).
     env_kwargs: arguments for `envs.make`, over the algorithm's own for that env
       (`AlgoSpec.env_defaults`: PPO on brax/reacher uses action_repeat=4).
+    init: a `TrainResult` (of `train` or `jaxrl.load`) of `algo` on this env to
+      train on from its full state: parameters, optimiser, env and normaliser
+      states, PRNG keys, counters and replay buffer. Settings default to init's
+      (any given here override them; those that fix the state's shapes must
+      agree), seeds are init's (seed cannot be given), and the learning curve keeps
+      init's spacing (num_evals cannot be given). The result holds the whole run:
+      its metrics are init's points followed by the new ones, its config the longer
+      run's. Bit for bit the one longer run where that run's schedule does not
+      depend on its length (not with an annealed lr: see `jaxrl.continuation`).
     **settings: the algorithm's static config and traced hyperparameters by name
-      (e.g. num_envs, alpha, epsilon, epsilon_schedule, gamma).
+      (e.g. num_envs, alpha, epsilon, epsilon_schedule, gamma; `network`, a factory
+      of your own flax module, for PPO, A2C, REINFORCE and DQN).
 
   The first call of a static setting (algorithm, env, static config, num_seeds,
   env params' structure) traces and compiles; later calls that differ only in
@@ -202,55 +297,62 @@ def train(algo: str, env: Union[str, tuple], *, seed: int = 0, num_seeds: int = 
   """
   checks.one_of(algo, "algorithm", ALGORITHMS)
   spec = ALGORITHMS[algo]
-  num_seeds = checks.int_at_least(num_seeds, "num_seeds", 1)
-  seed = _check_seed(seed, num_seeds)
-  env_kwargs = env_arguments(spec, env, env_kwargs)
-  env_name, env_obj, params = resolve_env(env, env_kwargs)
-  env_key = env_identity(env, env_kwargs, env_obj)
-  defaults = spec.defaults(env_name)
-  if total_steps is not None:
-    settings["total_steps"] = total_steps
-  config, hparams = split_settings(spec, {**defaults, **settings})
-  spec.validate(config, hparams, env_obj, params)
+  if init is not None:
+    return _train_on(spec, env, init, seed, num_seeds, total_steps, env_kwargs, settings)
+  num_seeds = checks.int_at_least(1 if num_seeds is None else num_seeds, "num_seeds", 1)
+  seed = _check_seed(0 if seed is None else seed, num_seeds)
+  env_name, env_obj, params, env_key, env_kwargs = _environment(spec, env, env_kwargs)
+  config, hparams = _settings(spec, env_name, total_steps, settings, env_obj, params)
   state, metrics = run(spec, config, as_leaves(hparams), env_obj, params, seed, num_seeds,
                        env_key)
-  result = TrainResult(algo, env_name, config, hparams, state, metrics, num_seeds,
-                       env_obj, params, spec, env_key)
+  return _checked(TrainResult(algo, env_name, config, hparams, state, metrics, num_seeds,
+                              env_obj, params, spec, env_key, env_kwargs))
+
+
+def _environment(spec: AlgoSpec, env: Union[str, tuple], env_kwargs: Optional[dict]):
+  """(name, env, params, key for compiled programs, envs.make arguments)."""
+  env_kwargs = env_arguments(spec, env, env_kwargs)
+  env_name, env_obj, params = resolve_env(env, env_kwargs)
+  return env_name, env_obj, params, env_identity(env, env_kwargs, env_obj), env_kwargs
+
+
+def _settings(spec: AlgoSpec, env_name: str, total_steps: Any, settings: dict, env,
+              params) -> tuple[Any, Any]:
+  """(Config, HParams): the algorithm's defaults for the env updated by `settings`,
+  validated."""
+  settings = {**spec.defaults(env_name), **settings}
+  if total_steps is not None:
+    settings["total_steps"] = total_steps
+  config, hparams = split_settings(spec, settings)
+  spec.validate(config, hparams, env, params)
+  return config, hparams
+
+
+def _train_on(spec: AlgoSpec, env, init, seed, num_seeds, total_steps, env_kwargs,
+              settings) -> TrainResult:
+  """`train(..., init=init)`: init's run planned longer (see `jaxrl.continuation`)."""
+  if not isinstance(init, TrainResult):
+    raise TypeError(f"init must be a TrainResult (what jaxrl.train and jaxrl.load "
+                    f"return), got {type(init).__name__}")
+  continuation.check_init(init, spec.name, seed, num_seeds)
+  env_name, env_obj, params, env_key, env_kwargs = _environment(spec, env, env_kwargs)
+  continuation.check_env(init, env_name, env_key, env_kwargs, env_obj, params)
+  config, hparams, start = continuation.plan(spec, init, total_steps, settings, env_obj,
+                                             params)
+  state = continuation.fit_state(spec, config, hparams, env_obj, params, init.state,
+                                 init.num_seeds, init.config)
+  state, metrics = run_on(spec, config, as_leaves(hparams), env_obj, params, state, start,
+                          init.num_seeds, env_key)
+  return _checked(TrainResult(spec.name, env_name, config, hparams, state,
+                              continuation.joined(init.metrics, metrics), init.num_seeds, env_obj,
+                              params, spec, env_key, env_kwargs), stacklevel=4)
+
+
+def _checked(result: TrainResult, stacklevel: int = 3) -> TrainResult:
+  """The result, with a DivergenceWarning (at the caller of `train`) if it diverged."""
   if result.diverged_at is not None:
     warnings.warn(DivergenceWarning(
-        f"{algo} on {env_name}: the loss or parameters became non-finite at env step "
-        f"{result.diverged_at}; updates stopped there and the result holds the last "
-        "finite parameters and the metrics so far"), stacklevel=2)
+        f"{result.algo} on {result.env_name}: the loss or parameters became non-finite "
+        f"at env step {result.diverged_at}; updates stopped there and the result holds "
+        "the last finite parameters and the metrics so far"), stacklevel=stacklevel)
   return result
-
-
-def env_identity(env: Union[str, tuple], env_kwargs: Optional[dict], env_obj) -> Any:
-  """The key of the env a program closes over: a registry name with its arguments
-  (`envs.make` builds equal envs from equal arguments), else the env object's
-  `compiled.fingerprint`."""
-  if isinstance(env, str):
-    return ("registry", env, compiled.fingerprint(dict(env_kwargs or {})))
-  return compiled.fingerprint(env_obj)
-
-
-def run(spec, config, hparams, env, params, seed: int, num_seeds: int,
-        env_key: Any = None):
-  """Runs the (seed-vmapped) program, jitted once per static setting and kept in
-  `jaxrl.compiled`; metrics come back as numpy."""
-  env_key = compiled.fingerprint(env) if env_key is None else env_key
-  key = (spec.name, compiled.Identity(spec), env_key, compiled.fingerprint(config),
-         num_seeds)
-
-  def build(env_params):
-    fn = spec.make_train(config, env, env_params)
-
-    def train_seeds(seeds, hp):   # seeds: int32 [num_seeds]
-      keys = jax.vmap(jax.random.PRNGKey)(seeds)
-      if num_seeds == 1:
-        return fn(keys[0], hp)
-      return jax.vmap(fn, in_axes=(0, None))(keys, hp)
-    return train_seeds
-
-  seeds = np.arange(seed, seed + num_seeds, dtype=np.int32)
-  state, metrics = compiled.Bound("train", key, build, params)(seeds, hparams)
-  return state, jax.tree.map(np.asarray, metrics)

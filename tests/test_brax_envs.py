@@ -62,3 +62,33 @@ def test_brax_env_steps(name, backend):
     assert np.isfinite(np.asarray(out.obs)).all()
     assert np.isfinite(np.asarray(out.reward)).all()
     assert out.terminated.dtype == jnp.bool_ and not np.asarray(out.truncated).any()
+
+
+def test_brax_import_noise_is_silenced_and_nothing_else():
+  # MJX announces its absent Warp backend on stdout and Brax warns on every env
+  # that it is unmaintained; envs takes out exactly those two messages.
+  import subprocess
+  import sys
+  from _scripts import script_env
+  quiet = """if True:
+    import warnings
+    import envs
+    envs.make("brax/inverted_pendulum")
+    warnings.warn("an unrelated warning")
+    print("an unrelated line")
+  """
+  raw = """if True:
+    from brax import envs
+    envs.get_environment("inverted_pendulum")
+  """
+  runs = [subprocess.run([sys.executable, "-c", s], capture_output=True, text=True,
+                         env=script_env(), timeout=300) for s in (quiet, raw)]
+  for proc in runs:
+    assert proc.returncode == 0, proc.stderr[-3000:]
+  said = [proc.stdout + proc.stderr for proc in runs]
+  for message in ("Failed to import warp", "Failed to import mujoco_warp",
+                  "not actively being maintained"):
+    assert message in said[1], message   # still what this Brax and MuJoCo say
+    assert message not in said[0], message
+  assert "UserWarning: an unrelated warning" in runs[0].stderr
+  assert "an unrelated line" in runs[0].stdout

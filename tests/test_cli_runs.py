@@ -142,3 +142,89 @@ def test_envs_lists_names_and_backends(capsys):
 def test_eval_of_a_folder_that_is_no_run(tmp_path, capsys):
   assert main(["eval", str(tmp_path)]) == 2
   assert "not a jaxrl run directory" in capsys.readouterr().err
+
+
+def test_an_existing_run_names_the_flag_here_and_the_argument_in_the_library(tmp_path,
+                                                                            capsys):
+  path = _write(tmp_path, "s.toml", SMALL_TOML)
+  out = str(tmp_path / "run")
+  argv = ["sweep", "--config", path, "--out", out, "--no-progress", "--no-compile-cache"]
+  assert main(argv) == 0
+  capsys.readouterr()
+  assert main(argv) == 2   # the same folder again, without --resume
+  err = capsys.readouterr().err
+  assert "already holds a run; add --resume to continue it" in err, err
+  assert "resume=True" not in err
+  import jaxrl
+  with pytest.raises(ValueError, match="already holds a run; pass resume=True to "
+                     "continue it"):
+    jaxrl.sweep(**cfg.parse(cfg.load(path), "s.toml"), out=out, progress=False,
+                compile_cache=None)
+
+
+def test_ctrl_c_mid_sweep_says_where_and_how_to_resume(tmp_path, capsys, monkeypatch):
+  import shlex
+  import jaxrl
+  import jaxrl.sweeps.execute as execute
+  jaxrl.compiled.clear()   # a kept program would not go through build
+  build = execute.build
+  calls = []
+
+  def build_then_stop(*a, **k):
+    exe = build(*a, **k)
+    step = exe.step
+
+    def step_or_ctrl_c(*args):
+      calls.append(1)
+      if len(calls) == 3:   # two of the four points done and checkpointed
+        raise KeyboardInterrupt
+      return step(*args)
+    exe.step = step_or_ctrl_c
+    return exe
+  monkeypatch.setattr(execute, "build", build_then_stop)
+  path = _write(tmp_path, "s.toml", SMALL_TOML)
+  out = str(tmp_path / "run")
+  assert main(["sweep", "--config", path, "--out", out, "--no-progress",
+               "--no-compile-cache"]) == 130
+  err = capsys.readouterr().err.strip()
+  assert "\n" not in err and "Traceback" not in err, err
+  # 2 configs x 2 seeds in one program: 2 points of 4 each, 8 of 16 lines
+  assert err.startswith("jaxrl sweep: interrupted; 8 of 16 learning-curve points are in "
+                        f"{out}; resume with: jaxrl sweep --config "), err
+  command = err.split("resume with: ", 1)[1]
+  assert command.endswith(" --resume")
+  # the run directory is intact: its record, its lines, its checkpoints, and its
+  # lock released (another flock on it succeeds)
+  assert os.path.exists(os.path.join(out, "config.json"))
+  assert len(open(os.path.join(out, "metrics.jsonl")).readlines()) == 8
+  assert os.listdir(os.path.join(out, "checkpoints"))
+  import fcntl
+  fd = os.open(os.path.join(out, ".jaxrl.lock"), os.O_RDWR)
+  try:
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+  finally:
+    os.close(fd)
+  monkeypatch.undo()
+  # The printed command resumes it; where it goes on is said under --no-progress
+  # too (it is not progress).
+  words = shlex.split(command)
+  assert words[0] == "jaxrl" and "--no-progress" in words
+  assert main(words[1:]) == 0
+  captured = capsys.readouterr()
+  assert "resumed at learning-curve point 2/4" in captured.err, captured.err
+  assert "| rank | config | alpha |" in captured.out
+  assert len(open(os.path.join(out, "metrics.jsonl")).readlines()) == 16
+
+
+def test_ctrl_c_before_a_run_starts_leaves_no_default_folder(tmp_path, capsys,
+                                                             monkeypatch):
+  import jaxrl.sweeps
+  monkeypatch.chdir(tmp_path)
+
+  def ctrl_c(*a, **k):
+    raise KeyboardInterrupt
+  monkeypatch.setattr(jaxrl.sweeps, "make_plan", ctrl_c)
+  assert main(["train", "--algo", "q_learning", "--env", "tabular/frozen_lake"]) == 130
+  err = capsys.readouterr().err.strip()
+  assert err.startswith("jaxrl train: interrupted before the run started"), err
+  assert os.listdir("runs") == []

@@ -47,7 +47,9 @@ def test_every_page_is_built_and_in_the_nav(site):
 
 @pytest.mark.parametrize("page, objects", [
     ("api/jaxrl", ["jaxrl.training.train", "jaxrl.training.TrainResult.export",
-                   "jaxrl.algorithms.ALGORITHMS", "jaxrl.compiled.clear"]),
+                   "jaxrl.training.TrainResult.save", "jaxrl.functional.make_train",
+                   "jaxrl.saving.load", "jaxrl.algorithms.ALGORITHMS",
+                   "jaxrl.compiled.clear"]),
     ("api/planning", ["jaxrl.planning.value_iteration.value_iteration",
                       "jaxrl.planning.finite_horizon.finite_horizon",
                       "jaxrl.planning.linear_program.lp_solve"]),

@@ -42,6 +42,12 @@ def test_own_learner_runs_and_is_graded_by_dp(tmp_path):
   assert "optimal 0.5420" in out   # V*(start) of the 4x4 slippery lake, gamma 0.99
 
 
+def test_make_train_by_hand_is_train_with_num_seeds(tmp_path):
+  out = _run("make_train_by_hand.py", tmp_path)
+  assert "hand-vmapped train == jaxrl.train(num_seeds=4): True" in out
+  assert "lr sweep, final eval_return (mean of 4 seeds): lr 0.0001:" in out
+
+
 def test_exported_policy_plays_in_gymnasium(tmp_path):
   pytest.importorskip("gymnasium")
   out = _run("export_to_gymnasium.py", tmp_path, "--out", str(tmp_path / "o"))

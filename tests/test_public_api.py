@@ -1,5 +1,7 @@
 """The public surface exists and is exported once."""
 
+import pytest
+
 import envs
 import envs.tabular
 import jaxrl
@@ -35,3 +37,50 @@ def test_sweep_surface():
   assert any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
   for algo, spec in jaxrl.ALGORITHMS.items():
     assert callable(spec.make_program) and callable(spec.make_train), algo
+
+
+def _type_checking_imports(module) -> dict:
+  """name -> module of the `if TYPE_CHECKING:` imports in `module`'s __init__.py."""
+  import ast
+  tree = ast.parse(open(module.__file__).read())
+  block = next(n for n in tree.body if isinstance(n, ast.If)
+               and "TYPE_CHECKING" in ast.unparse(n.test))
+  found = {}
+  for node in block.body:
+    for alias in node.names:
+      found[alias.name] = node.module if node.module != module.__name__ else \
+          f"{module.__name__}.{alias.name}"
+  return found
+
+
+def test_the_lazy_exports_are_the_declared_ones():
+  # Names load on first use (PEP 562); the table that finds them, the
+  # TYPE_CHECKING imports (type checkers, the API docs) and __all__ must agree.
+  for module in (jaxrl, envs):
+    declared = _type_checking_imports(module)
+    lazy = dict(module._WHERE)
+    for name, where in declared.items():
+      assert lazy.get(name, f"{module.__name__}.{name}") == where, name
+    own = {n for n in module.__all__ if n not in declared}
+    assert own <= {"to_gymnasium"}, own   # defined in envs/__init__.py itself
+    assert set(declared) | own == set(module.__all__)
+    assert set(module.__all__) <= set(dir(module))
+    for name in module.__all__:
+      assert getattr(module, name) is not None
+  assert jaxrl.compiled.__name__ == "jaxrl.compiled"
+  assert jaxrl.sweeps.expand is not None   # any submodule, as when all were imported
+  with pytest.raises(AttributeError, match="has no attribute 'nope'"):
+    jaxrl.nope
+
+
+def test_save_load_train_on_and_make_train_surface():
+  import inspect
+  from jaxrl import functional, saving
+  assert inspect.signature(jaxrl.train).parameters["init"].kind is \
+      inspect.Parameter.KEYWORD_ONLY
+  assert list(inspect.signature(jaxrl.TrainResult.policy).parameters) == [
+      "self", "obs", "deterministic", "key"]
+  assert callable(jaxrl.TrainResult.save) and callable(saving.load)
+  assert functional.make_train("q_learning", "tabular/chain").num_evals >= 1
+  for algo, spec in jaxrl.ALGORITHMS.items():
+    assert callable(spec.make_sample_policy), algo

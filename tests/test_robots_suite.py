@@ -382,7 +382,8 @@ def test_ppo_brax_defaults_are_per_env_over_the_family_set():
   assert base["num_steps"] == 8 and base["lr"] == ppo._BRAX["lr"]
   assert ppo.defaults("brax/humanoid") == ppo._BRAX   # no entry: the family set
   idp = ppo.defaults("brax/inverted_double_pendulum")
-  assert idp["lr"] == 3e-3 and idp["normalize_advantages"] is False
+  assert (idp["lr"], idp["gamma"], idp["clip_eps"]) == (2e-3, 0.995, 0.05)
+  assert idp["normalize_advantages"] is False
   assert idp["gae_lambda"] == ppo._BRAX["gae_lambda"]  # inherited from the family set
   cheetah = ppo.defaults("brax/halfcheetah")
   assert cheetah["num_envs"] >= 2048

@@ -10,8 +10,10 @@ from __future__ import annotations
 import datetime
 import os
 import secrets
+import shlex
 
-from jaxrl.cli import solve
+from envs import catalog
+from jaxrl.cli import choices, solve
 
 DEFAULT_OUT = "runs"
 
@@ -20,10 +22,12 @@ def add_parsers(sub) -> None:
   t = sub.add_parser("train", help="train one config over seeds (a one-config sweep)",
                      description="Train ALGO on ENV for --seeds seeds in one vmapped "
                      "program; settings go as --set key=value.")
-  t.add_argument("--algo", required=True)
-  t.add_argument("--env", required=True)
+  t.add_argument("--algo", required=True, help=choices.algorithms_help())
+  t.add_argument("--env", required=True, help=choices.envs_help())
   t.add_argument("--seeds", type=int, default=1, help="number of seeds (0..N-1)")
-  t.add_argument("--total-steps", type=float, default=None)
+  t.add_argument("--total-steps", type=float, default=None,
+                 help="environment steps per run, e.g. 1e6 (default: the "
+                 "algorithm's setting for the env)")
   t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                  help="a static or traced setting, e.g. --set lr=1e-3 --set "
                  "hidden=[64,64]; env arguments as --set env.backend=spring")
@@ -39,19 +43,30 @@ def add_parsers(sub) -> None:
   _run_options(s)
   s.set_defaults(run=run_sweep)
 
-  e = sub.add_parser("eval", help="evaluate a saved run (the best config of a sweep)")
-  e.add_argument("dir")
-  e.add_argument("--episodes", type=int, default=100)
-  e.add_argument("--seed", type=int, default=0)
+  e = sub.add_parser("eval", help="evaluate a saved run (the best config of a sweep)",
+                     description="Evaluate the best config of a finished run: the mean "
+                     "return of each seed's final deterministic policy over fresh "
+                     "episodes. --video also films it.")
+  e.add_argument("dir", help="the run directory (the --out of jaxrl train or sweep)")
+  e.add_argument("--episodes", type=int, default=100,
+                 help="evaluation episodes per seed (default 100)")
+  e.add_argument("--seed", type=int, default=0,
+                 help="PRNG seed of the evaluation episodes and the video (default 0)")
   e.add_argument("--video", metavar="FILE", default=None,
                  help="also write episodes of the best config's policy (first seed) "
-                 "as FILE.mp4 or .gif (.html for Brax envs)")
-  e.add_argument("--video-episodes", type=int, default=1)
+                 "as FILE.mp4 or FILE.gif (any env), or FILE.html (Brax envs only: "
+                 "Brax's 3-D viewer)")
+  e.add_argument("--video-episodes", type=int, default=1,
+                 help="episodes in the video, one after another (default 1)")
   e.set_defaults(run=run_eval)
 
-  n = sub.add_parser("envs", help="list environment names and Brax backends")
-  n.add_argument("--prefix", default="", help="e.g. brax/ or gymnax/")
-  n.set_defaults(run=run_envs)
+  n = sub.add_parser("envs", help="list environment names and Brax backends",
+                     description="List the registry's environment names (for --env "
+                     "and sweep files), each Brax env with the backends it takes "
+                     "(--set env.backend=NAME).")
+  n.add_argument("--prefix", default="", help="only names that start with this, e.g. "
+                 "brax/ or gymnax/")
+  n.set_defaults(run=run_envs, uses_jax=False)
 
 
 def _run_options(p) -> None:
@@ -71,11 +86,18 @@ def _run_options(p) -> None:
                  "(needs the wandb extra; WANDB_MODE=offline logs without network)")
   p.add_argument("--wandb-project", default=None, metavar="NAME",
                  help="W&B project (implies --wandb; default $WANDB_PROJECT or jaxrl)")
-  p.add_argument("--metrics-via", choices=("return", "callback"), default=None)
-  p.add_argument("--no-progress", action="store_true")
+  p.add_argument("--metrics-via", choices=("return", "callback"), default=None,
+                 help="how metrics leave the device: 'return' (default) from each "
+                 "program call, the programs kept in the compilation cache; "
+                 "'callback' through a host callback, one program per checkpoint "
+                 "interval, not cached on disk (one process only)")
+  p.add_argument("--no-progress", action="store_true",
+                 help="no progress bar or progress lines (results and errors still "
+                 "print)")
   p.add_argument("--compile-cache", default=None, help="persistent compilation cache "
                  "folder (default: $JAXRL_CACHE_DIR or ~/.cache/jaxrl/xla)")
-  p.add_argument("--no-compile-cache", action="store_true")
+  p.add_argument("--no-compile-cache", action="store_true",
+                 help="leave JAX's persistent compilation cache off")
 
 
 def _devices(text):
@@ -96,6 +118,8 @@ def _options(args, doc: dict) -> dict:
   for name in ("max_parallel", "checkpoint_every", "metrics_via"):
     v = getattr(args, name)
     if v is not None:
+      if name != "metrics_via" and v < 1:
+        raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {v}")
       opts[name] = v
   if args.tensorboard:
     opts["tensorboard"] = True
@@ -163,22 +187,19 @@ def _unmake(out) -> None:
       pass
 
 
-def _launch(kwargs: dict, source: str = "") -> int:
+class Interrupted(Exception):
+  """Ctrl-C during a run; the message says where it stopped and how to resume."""
+
+
+def _launch(kwargs: dict, args, source: str = "") -> int:
   """Validates everything eagerly, runs the sweep, prints the summary."""
-  import jaxrl
-  from jaxrl.sweeps import make_plan
-  plan_kwargs = {k: v for k, v in kwargs.items() if k not in _RUN_KEYS}
+  out = kwargs.get("out")
+  plan = None
   try:
-    # every config checked before anything is written
-    plan = plan_kwargs.pop("plan", None) or make_plan(**plan_kwargs)
-  except (ValueError, TypeError) as e:
-    _unmake(kwargs.get("out"))
-    raise type(e)(f"{source}: {e}" if source else str(e)) from None
-  try:
-    result = jaxrl.sweep(plan, **{k: v for k, v in kwargs.items() if k in _RUN_KEYS})
-  except (ValueError, TypeError):
-    _unmake(kwargs.get("out"))   # a refusal before the run wrote anything
-    raise
+    plan = _plan(kwargs, source)
+    result = _sweep(plan, kwargs)
+  except KeyboardInterrupt:
+    raise Interrupted(_stopped(out, plan, kwargs, args)) from None
   out = result.out
   print(result.table())
   best = result.ranking[0]
@@ -189,6 +210,59 @@ def _launch(kwargs: dict, source: str = "") -> int:
   print(f"run directory: {out}\n  summary: {os.path.join(out, 'summary.md')}\n  plots: "
         + ", ".join(os.path.join(out, p) for p in result.plots))
   return 0
+
+
+def _plan(kwargs: dict, source: str):
+  """The sweep's plan: every config checked before anything is written."""
+  from jaxrl.sweeps import make_plan
+  plan_kwargs = {k: v for k, v in kwargs.items() if k not in _RUN_KEYS}
+  try:
+    return plan_kwargs.pop("plan", None) or make_plan(**plan_kwargs)
+  except (ValueError, TypeError) as e:
+    _unmake(kwargs.get("out"))
+    raise type(e)(f"{source}: {e}" if source else str(e)) from None
+
+
+def _sweep(plan, kwargs: dict):
+  import jaxrl
+  from jaxrl.sweeps import rundir
+  try:
+    return jaxrl.sweep(plan, **{k: v for k, v in kwargs.items() if k in _RUN_KEYS})
+  except rundir.RunExists as e:   # the library names its argument, resume=True
+    raise ValueError(f"{e.out} already holds a run; add --resume to continue it, or "
+                     "give another --out") from None
+  except (ValueError, TypeError):
+    _unmake(kwargs.get("out"))   # a refusal before the run wrote anything
+    raise
+
+
+def _stopped(out: str, plan, kwargs: dict, args) -> str:
+  """One line for a Ctrl-C: how far the run in `out` got, the command resuming it."""
+  from jaxrl.sweeps import metrics, rundir
+  if plan is None or not os.path.exists(os.path.join(out, rundir.CONFIG_FILE)):
+    _unmake(out)
+    return f"interrupted before the run started; nothing to resume in {out}"
+  try:
+    done = f"{len(metrics.read_lines(out))}"
+  except ValueError:   # a damaged metrics.jsonl: the resume will say where
+    done = "some"
+  if kwargs.get("scheduler") is None:   # a halving scheduler stops runs early
+    total = len(plan.seeds) * sum(plan.statics[c].num_evals
+                                  for c in range(len(plan.configs)))
+    done += f" of {total}"
+  return (f"interrupted; {done} learning-curve points are in {out}; resume with: "
+          f"{resume_command(args, out)}")
+
+
+def resume_command(args, out: str) -> str:
+  """The command line as given (`args.argv`), with --out OUT and --resume added
+  where it lacks them: the same run, continued from its checkpoints."""
+  words = ["jaxrl", *args.argv]
+  if args.out is None:
+    words += ["--out", out]
+  if not args.resume:
+    words.append("--resume")
+  return shlex.join(words)
 
 
 _RUN_KEYS = ("out", "resume", "devices", "max_parallel", "checkpoint_every",
@@ -224,7 +298,7 @@ def run_sweep(args, extra) -> int:
     if k in kwargs and k in run_opts:
       kwargs.pop(k)  # the command line wins over the file
   kwargs.update(run_opts)
-  return _launch(kwargs, os.path.basename(path))
+  return _launch(kwargs, args, os.path.basename(path))
 
 
 def _resume_run(args) -> int:
@@ -240,7 +314,7 @@ def _resume_run(args) -> int:
   for k in ("max_parallel", "metrics_via", "checkpoint_every", "scheduler"):
     if rec.get(k) is not None:
       opts.setdefault(k, rec[k])
-  return _launch({**opts, "plan": plan}, source)
+  return _launch({**opts, "plan": plan}, args, source)
 
 
 def run_train(args, extra) -> int:
@@ -272,7 +346,7 @@ def run_train(args, extra) -> int:
       raise ValueError(f"--total-steps must be a whole number, got {args.total_steps}")
     kwargs["total_steps"] = int(args.total_steps)
   kwargs.update(_options(args, doc))
-  return _launch(kwargs)
+  return _launch(kwargs, args)
 
 
 def run_eval(args, extra) -> int:
@@ -298,14 +372,13 @@ def run_eval(args, extra) -> int:
 
 def run_envs(args, extra) -> int:
   _no_extra(args, extra)
-  import envs
-  names = [n for n in envs.names() if n.startswith(args.prefix)]
+  # the pinned Brax's and gymnax's names, read without importing JAX (envs.catalog)
+  names = [n for n in catalog.names() if n.startswith(args.prefix)]
   if not names:
     raise ValueError(f"no env name starts with {args.prefix!r}")
-  from envs.registry import brax_backends
   for n in names:
     if n.startswith("brax/"):
-      print(f"{n:32s} backend={'|'.join(brax_backends(n[5:]))}")
+      print(f"{n:32s} backend={'|'.join(catalog.brax_backends(n[5:]))}")
     else:
       print(n)
   return 0

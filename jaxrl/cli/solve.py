@@ -6,13 +6,10 @@ import argparse
 import ast
 import inspect
 import os
+from typing import Optional
 
-import jax
-
-import envs
-from envs import checks
-import jaxrl
-from jaxrl import render
+import envs  # its names load on first use: no JAX for --help
+from envs import catalog
 
 METHODS = {"vi": "value iteration", "qvi": "Q-value iteration",
            "pi": "policy iteration", "fh": "finite-horizon backward induction"}
@@ -25,17 +22,21 @@ def add_parser(sub) -> None:
       "--NAME VALUE or --param NAME=VALUE (e.g. --map_name 8x8 --slippery false). "
       "With no arguments: the lecture's inventory problem over horizon N = 3.")
   p.add_argument("--env", default="inventory",
-                 help=f"one of {', '.join(sorted(envs.tabular.GENERATORS))} "
+                 help=f"one of {', '.join(catalog.TABULAR)} "
                  "(a 'tabular/' prefix is accepted)")
   p.add_argument("--method", default=None, choices=sorted(METHODS),
                  help="default: fh for inventory, vi otherwise")
   p.add_argument("--gamma", type=float, default=None, help="override the discount")
   p.add_argument("--horizon", type=int, default=3, help="N for --method fh")
-  p.add_argument("--tol", type=float, default=1e-6)
-  p.add_argument("--max-iters", type=int, default=10_000)
-  p.add_argument("--seed", type=int, default=envs.tabular.GARNET_SEED,
-                 help="PRNG seed (garnet)")
-  p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
+  p.add_argument("--tol", type=float, default=1e-6,
+                 help="vi, qvi: stop once the Bellman residual is below this")
+  p.add_argument("--max-iters", type=int, default=10_000,
+                 help="vi, qvi, pi: the most iterations")
+  p.add_argument("--seed", type=int, default=None,
+                 help="PRNG seed of a garnet draw (default: the one envs.make uses)")
+  p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                 help="a generator parameter, e.g. --param map_name=8x8 (the same as "
+                 "--map_name 8x8)")
   p.add_argument("--out", default=os.path.join("jaxrl_out", "solve"),
                  help="folder for the PNG")
   p.set_defaults(run=run)
@@ -76,7 +77,11 @@ def parse_params(extra: list[str], pairs: list[str]) -> dict:
   return params
 
 
-def build_mdp(name: str, params: dict, seed: int) -> envs.TabularMDP:
+def build_mdp(name: str, params: dict, seed: Optional[int]) -> envs.TabularMDP:
+  """The MDP of generator `name` (garnet: drawn from PRNGKey(seed), None for
+  envs.tabular.GARNET_SEED)."""
+  import jax
+  from envs import checks
   name = name.removeprefix("tabular/")
   checks.one_of(name, "env", envs.tabular.GENERATORS)
   fn = envs.tabular.GENERATORS[name]
@@ -94,11 +99,14 @@ def build_mdp(name: str, params: dict, seed: int) -> envs.TabularMDP:
   if name == "garnet":
     if kwargs.get("num_mdps") is not None:
       raise ValueError("jaxrl solve shows one MDP; leave num_mdps unset")
+    seed = envs.tabular.GARNET_SEED if seed is None else seed
     return fn(jax.random.PRNGKey(seed), **kwargs)
   return fn(**kwargs)
 
 
 def run(args: argparse.Namespace, extra: list[str]) -> int:
+  import jaxrl
+  from jaxrl import render
   mdp = build_mdp(args.env, parse_params(extra, args.param), args.seed)
   if args.gamma is not None:
     mdp = mdp.with_gamma(args.gamma)

@@ -30,6 +30,7 @@ from jaxrl.program import Program
 # Read by jaxrl.algorithms.from_module: the shared policy-gradient versions.
 learned = common.learned
 make_policy = common.make_policy
+make_sample_policy = common.make_sample_policy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,6 +48,10 @@ class Config:
   anneal_lr: bool = False
   num_evals: int = 10
   eval_episodes: int = 8
+  # Your own flax module, as Brax's network_factory: network(action_dim, discrete)
+  # -> a module mapping observations [B, ...] to the actor-critic's output
+  # (`jaxrl.deep.policy.check_network`); None: the MLPs of hidden and activation.
+  network: Any = None
 
 
 @struct.dataclass
@@ -81,7 +86,7 @@ def validate(config: Config, hp: HParams, env, params) -> None:
   common.validate(config, hp, ("total_steps", "num_envs", "num_steps", "num_evals",
                                "eval_episodes"))
   common.validate_rollout_budget(config)
-  pol.policy_spec(env, params)
+  pol.check_network(pol.policy_spec(env, params), config, env, params)
 
 
 def policy_gradient_loss(logp: chex.Array, adv: chex.Array) -> chex.Array:

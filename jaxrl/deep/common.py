@@ -138,11 +138,12 @@ class TrainState(NamedTuple):
 def init_actor_critic(ac: ro.ActorCritic, opt: optax.GradientTransformation,
                       key: chex.PRNGKey, hp: Any) -> TrainState:
   """Networks, optimiser and a first batch of episodes. A Gaussian policy's
-  log-std starts at hp.log_std_init."""
+  log-std parameter (top-level `log_std`, as `nets.ActorCritic`'s) starts at
+  hp.log_std_init; a custom network without one keeps its own."""
   key, k_net, k_env = jax.random.split(key, 3)
   obs, env_state = ac.venv.reset(k_env, ac.params)
   p = ac.net.init(k_net, obs)
-  if not ac.spec.discrete:
+  if not ac.spec.discrete and "log_std" in p.get("params", {}):
     inner = dict(p["params"])
     inner["log_std"] = jnp.full_like(inner["log_std"], hp.log_std_init)
     p = {**p, "params": inner}
@@ -249,6 +250,22 @@ def make_policy(config: Any, env: envs.Environment, params: Any) -> Callable:
   def policy(state: TrainState, obs):
     return act(spec, net, state.params, ro.observation_stats(state.env_state,
                                                              config.normalize_obs), obs)
+  return policy
+
+
+def make_sample_policy(config: Any, env: envs.Environment, params: Any) -> Callable:
+  """policy(train_state, hparams, raw_obs, key) -> an action drawn from the policy the
+  learner acts with (a categorical draw, or a Gaussian one mapped onto the Box's
+  bounds as the rollout does; normalisation included)."""
+  spec = pol.policy_spec(env, params)
+  net = pol.make_network(spec, config)
+
+  def policy(state: TrainState, hp, obs, key):
+    del hp
+    stats = ro.observation_stats(state.env_state, config.normalize_obs)
+    x = obs.astype(jnp.float32) if stats is None else envs.normalize(obs, stats)
+    a, _ = pol.sample(spec, key, net.apply(state.params, x)[0])
+    return pol.env_action(spec, a)
   return policy
 
 

@@ -17,6 +17,7 @@ import dataclasses
 from typing import Any, NamedTuple
 
 import chex
+import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import optax
@@ -56,6 +57,9 @@ class Config:
   epsilon_schedule: str = "linear"
   num_evals: int = 10
   eval_episodes: int = 8
+  # Your own flax module: network(num_actions) -> a module mapping observations
+  # [B, ...] to Q values [B, num_actions]; None: the MLP of hidden and activation.
+  network: Any = None
 
 
 @struct.dataclass
@@ -109,6 +113,24 @@ def validate(config: Config, hp: HParams, env, params) -> None:
   if not isinstance(space, envs.Discrete):
     raise ValueError(f"DQN needs a discrete action space; {env.name} has {space} "
                      "(use ppo, a2c or reinforce for continuous actions)")
+  if config.network is not None:
+    net = nets.custom(config.network, (space.n,), "network(num_actions)")
+    obs = jax.eval_shape(env.reset, jax.random.PRNGKey(0), params)[0]
+    x = jnp.zeros((2,) + tuple(obs.shape), jnp.float32)
+    shape = jax.tree.map(lambda s: tuple(s.shape), nets.output_shapes(net, x))
+    if shape != (2, space.n):
+      raise ValueError(f"network: {type(net).__name__} maps observations of shape "
+                       f"{x.shape} to shapes {shape}; DQN needs Q values [B, "
+                       f"num_actions], here {(2, space.n)}")
+
+
+def q_network(config: Config, env, params) -> nn.Module:
+  """Q_theta: the module `config.network(num_actions)` builds, else the MLP of hidden
+  and activation."""
+  n = env.action_space(params).n
+  if config.network is not None:
+    return config.network(n)
+  return nets.QNetwork(n, tuple(config.hidden), config.activation)
 
 
 def _epsilon(config, hp):
@@ -211,7 +233,7 @@ def chunk_metrics(state: TrainState, stats, epsilon: chex.Array,
 
 def make_program(config: Config, env, params) -> Program:
   """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
-  net = nets.QNetwork(env.action_space(params).n, tuple(config.hidden), config.activation)
+  net = q_network(config, env, params)
   venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, config.num_envs),
                                           envs.reset_mode(env)))
   setup = Setup(config, net, venv, params)
@@ -246,5 +268,17 @@ def make_evaluate(env, params, config, net):
 
 
 def make_policy(config: Config, env, params):
-  net = nets.QNetwork(env.action_space(params).n, tuple(config.hidden), config.activation)
+  """policy(train_state, raw_obs) -> the greedy action."""
+  net = q_network(config, env, params)
   return lambda state, obs: greedy(net.apply(state.params, obs.astype(jnp.float32)))
+
+
+def make_sample_policy(config: Config, env, params):
+  """policy(train_state, hparams, raw_obs, key) -> an epsilon-greedy action, epsilon
+  the schedule's value at the state's env step (as the learner explores)."""
+  net = q_network(config, env, params)
+
+  def policy(state: TrainState, hp: HParams, obs, key):
+    q = net.apply(state.params, obs.astype(jnp.float32))
+    return epsilon_greedy(key, q, _epsilon(config, hp)(state.t))
+  return policy

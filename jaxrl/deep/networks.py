@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 import chex
 import flax.linen as nn
@@ -65,6 +65,38 @@ class QNetwork(nn.Module):
   @nn.compact
   def __call__(self, obs):
     return MLP(self.hidden, self.num_actions, self.activation, 1.0)(obs)
+
+
+# ------------------------------------------------------------- custom networks
+def custom(factory: Callable, args: tuple, signature: str) -> nn.Module:
+  """The flax module a user's `network` factory builds from `args` (a clear error when
+  it is not a callable or builds something else). signature: how the learner calls
+  it, for the messages (e.g. "network(action_dim, discrete)")."""
+  if not callable(factory):
+    raise TypeError(f"network must be a factory {signature} -> flax.linen.Module, got "
+                    f"{factory!r}")
+  try:
+    module = factory(*args)
+  except TypeError as e:   # most often a factory of other arguments
+    raise TypeError(f"{signature} failed for {signature.split('(')[0]}{args}: {e}") from e
+  if not isinstance(module, nn.Module):
+    raise TypeError(f"{signature} must return a flax.linen.Module; "
+                    f"{getattr(factory, '__qualname__', factory)!r}{args} returned "
+                    f"{type(module).__name__}")
+  return module
+
+
+def output_shapes(module: nn.Module, *inputs: Any) -> Any:
+  """The output of `module.init_with_output` on `inputs` as ShapeDtypeStructs (traced
+  abstractly: nothing is computed); a failing module is reported with the inputs'
+  shapes."""
+  try:
+    return jax.eval_shape(lambda k: module.init_with_output(k, *inputs)[0],
+                          jax.random.PRNGKey(0))
+  except Exception as e:  # the user's module: any error it raises
+    shapes = ", ".join(str(tuple(x.shape)) for x in inputs)
+    raise ValueError(f"network: {type(module).__name__} failed on inputs of shape "
+                     f"{shapes}: {type(e).__name__}: {e}") from e
 
 
 # ------------------------------------------------------------- distributions

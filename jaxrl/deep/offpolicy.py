@@ -234,15 +234,25 @@ def act(config: Any, spec: BoxSpec, agent: Agent, state: TrainState,
   return to_bounds(spec, u[0] if single else u)
 
 
+def sample_act(config: Any, spec: BoxSpec, agent: Agent, state: TrainState, hp: Any,
+               obs: chex.Array, key: chex.PRNGKey) -> chex.Array:
+  """An action of the policy the learner explores with (`agent.explore`), in the env's
+  bounds, for raw observations [..., obs]."""
+  x = _normalized(config, state.obs_stats, obs)
+  single = x.ndim == 1
+  u = agent.explore(state.learner, x[None] if single else x, key, hp)
+  return to_bounds(spec, u[0] if single else u)
+
+
 def make_evaluate(env, params, config, spec: BoxSpec, agent: Agent) -> Callable:
   """evaluate(key, state) -> mean return of the deterministic policy."""
   return lambda key, state: evaluate_policy(
       env, params, config.eval_episodes, lambda o: act(config, spec, agent, state, o), key)
 
 
-def entry_points(algo: str, make_agent: Callable) -> tuple[Callable, Callable]:
-  """(make_program, make_policy) of the learner whose `Agent` `make_agent(config,
-  spec)` builds, as `jaxrl.algorithms.from_module` reads them."""
+def entry_points(algo: str, make_agent: Callable) -> tuple[Callable, Callable, Callable]:
+  """(make_program, make_policy, make_sample_policy) of the learner whose `Agent`
+  `make_agent(config, spec)` builds, as `jaxrl.algorithms.from_module` reads them."""
   def make_program(config: Any, env, params) -> Program:
     """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
     spec = box_spec(env, params, algo)
@@ -253,7 +263,14 @@ def entry_points(algo: str, make_agent: Callable) -> tuple[Callable, Callable]:
     spec = box_spec(env, params, algo)
     agent = make_agent(config, spec)
     return lambda state, obs: act(config, spec, agent, state, obs)
-  return make_program, make_policy
+
+  def make_sample_policy(config: Any, env, params) -> Callable:
+    """policy(train_state, hparams, raw_obs, key) -> an exploring action."""
+    spec = box_spec(env, params, algo)
+    agent = make_agent(config, spec)
+    return lambda state, hp, obs, key: sample_act(config, spec, agent, state, hp, obs,
+                                                  key)
+  return make_program, make_policy, make_sample_policy
 
 
 def optimizer(hp: Any):

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 import chex
+import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
@@ -30,10 +31,38 @@ def policy_spec(env, params) -> PolicySpec:
   return PolicySpec(False, space.shape[0], space.low, space.high)
 
 
-def make_network(spec: PolicySpec, config: Any) -> nets.ActorCritic:
-  """The actor-critic of a policy-gradient Config (hidden, value_hidden, activation)."""
+def make_network(spec: PolicySpec, config: Any) -> nn.Module:
+  """The actor-critic of a policy-gradient Config: the module its `network` factory
+  builds, `network(action_dim, discrete)`, else `nets.ActorCritic` of hidden,
+  value_hidden and activation."""
+  if config.network is not None:
+    return config.network(spec.action_dim, spec.discrete)
   return nets.ActorCritic(spec.action_dim, spec.discrete, tuple(config.hidden),
                           config.activation, tuple(config.value_hidden))
+
+
+def check_network(spec: PolicySpec, config: Any, env: envs.Environment,
+                  params: Any) -> None:
+  """A custom `network` factory builds a flax module whose output on observations
+  [B, ...] is the actor-critic's: (logits [B, A], value [B]) for Discrete actions,
+  ((mean [B, D], log_std [B, D]), value [B]) for a Box (checked abstractly, before
+  anything compiles)."""
+  if config.network is None:
+    return
+  net = nets.custom(config.network, (spec.action_dim, spec.discrete),
+                    "network(action_dim, discrete)")
+  obs = jax.eval_shape(env.reset, jax.random.PRNGKey(0), params)[0]
+  x = jnp.zeros((2,) + tuple(obs.shape), jnp.float32)
+  out = nets.output_shapes(net, x)
+  shapes = jax.tree.map(lambda s: tuple(s.shape), out)
+  d = spec.action_dim
+  want = ((2, d), (2,)) if spec.discrete else (((2, d), (2, d)), (2,))
+  if shapes != want:
+    what = ("(logits [B, A], value [B])" if spec.discrete else
+            "((mean [B, D], log_std [B, D]), value [B])")
+    raise ValueError(f"network: {type(net).__name__} maps observations of shape "
+                     f"{x.shape} to shapes {shapes}; a policy-gradient learner needs "
+                     f"{what}, here {want}")
 
 
 def sample(spec: PolicySpec, key: chex.PRNGKey, pi: Any) -> tuple[chex.Array, chex.Array]:

@@ -31,6 +31,7 @@ from jaxrl.program import Program
 # Read by jaxrl.algorithms.from_module: the shared policy-gradient versions.
 learned = common.learned
 make_policy = common.make_policy
+make_sample_policy = common.make_sample_policy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,6 +52,10 @@ class Config:
   normalize_advantages: bool = True
   num_evals: int = 10           # points on the learning curve
   eval_episodes: int = 8
+  # Your own flax module, as Brax's network_factory: network(action_dim, discrete)
+  # -> a module mapping observations [B, ...] to the actor-critic's output
+  # (`jaxrl.deep.policy.check_network`); None: the MLPs of hidden and activation.
+  network: Any = None
 
 
 @struct.dataclass
@@ -89,16 +94,19 @@ _BRAX_ENV = {
     # (64 envs: one seed stalled to 450k). 43k steps/s here against 30k for the
     # family's 64 x 32, so the whole run takes ~36 s with its compile.
     "inverted_pendulum": {"num_envs": 128, "num_steps": 8, "total_steps": 500_000},
-    # Five stages (ppo_brax_double_pendulum*.toml, spring, 2-3 seeds): the pendulum
-    # set ended at 1137; gamma 0.97 (Brax's notebook) and lr 2e-3-3e-3 reach the
-    # ~9340 maximum; with normalised advantages every such run fell back once
-    # balanced (near-equal advantages scaled up to noise), raw advantages with
-    # reward normalisation and clip 0.1 reached 9336+ on 3 of 3 seeds by 1.0M steps
-    # (stage 4), two of them holding it to the end.
+    # Nine stages (ppo_brax_double_pendulum*.toml, spring). Stages 1-5 (seeds 0-2):
+    # the pendulum set ended at 1137; raw advantages with reward normalisation
+    # reached the ~9340 maximum (with normalised advantages balanced runs fell back:
+    # near-equal advantages scaled up to noise). That set (lr 3e-3, gamma 0.97,
+    # clip 0.1) ended at 1969 on race seed 1000, so stages 6-9 ran on fresh tuning
+    # seeds 3-8: smaller steps helped (lr 2e-3, clip 0.05: 4 of 6 seeds holding
+    # 9000 at 2M), an entropy bonus hurt (0 of 6), and a longer discount fixed the
+    # slow fall a 33-step horizon cannot see: with gamma 0.995 at lr 2e-3 every
+    # seed held 9000 from its crossing (0.41-0.61M steps) to 2M (stage 9).
     "inverted_double_pendulum": {
         "total_steps": 2_000_000, "num_envs": 128, "num_steps": 32,
         "normalize_reward": True,
-        "normalize_advantages": False, "gamma": 0.97, "clip_eps": 0.1, "lr": 3e-3,
+        "normalize_advantages": False, "gamma": 0.995, "clip_eps": 0.05, "lr": 2e-3,
         "num_evals": 20},
     "halfcheetah": _LOCOMOTION,
     # On positional (on spring every config of ppo_brax_hopper.toml stalled near
@@ -149,7 +157,7 @@ def validate(config: Config, hp: HParams, env, params) -> None:
     raise ValueError(f"num_minibatches={config.num_minibatches} must divide "
                      f"num_envs * num_steps = {batch}")
   common.validate_rollout_budget(config)
-  pol.policy_spec(env, params)
+  pol.check_network(pol.policy_spec(env, params), config, env, params)
 
 
 # ------------------------------------------------------------------ pure losses

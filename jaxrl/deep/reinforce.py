@@ -46,6 +46,7 @@ BASELINES = ("none", "mean", "value")
 # Read by jaxrl.algorithms.from_module: the shared policy-gradient versions.
 learned = common.learned
 make_policy = common.make_policy
+make_sample_policy = common.make_sample_policy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,6 +66,10 @@ class Config:
   anneal_lr: bool = False
   num_evals: int = 10
   eval_episodes: int = 8
+  # Your own flax module, as Brax's network_factory: network(action_dim, discrete)
+  # -> a module mapping observations [B, ...] to the actor-critic's output
+  # (`jaxrl.deep.policy.check_network`); None: the MLPs of hidden and activation.
+  network: Any = None
 
 
 @struct.dataclass
@@ -97,7 +102,7 @@ def validate(config: Config, hp: HParams, env, params) -> None:
                                "eval_episodes"))
   checks.one_of(config.baseline, "baseline", BASELINES)
   common.validate_rollout_budget(config)
-  pol.policy_spec(env, params)
+  pol.check_network(pol.policy_spec(env, params), config, env, params)
 
 
 # ------------------------------------------------------------------ pure ops

@@ -61,3 +61,28 @@ def add(buf: Buffer, batch: Any) -> Buffer:
 def sample(buf: Buffer, key: chex.PRNGKey, batch_size: int) -> Any:
   """`batch_size` transitions drawn uniformly, with replacement, from the filled slots."""
   return _items(capacity(buf), int(batch_size)).sample(buf, key).experience
+
+
+def grow(buf: Buffer, new_capacity: int) -> Buffer:
+  """The same transitions in a buffer of `new_capacity` >= capacity(buf) slots, oldest
+  first from slot 0, so later writes overwrite them in the order `add` would have.
+
+  A run trained on from a saved state (`jaxrl.train(init=)`) may hold more slots
+  than the saved one (SAC and TD3 size the buffer by the run's steps). A buffer that
+  never wrapped keeps every slot where it was: the one a longer run had at that point.
+  """
+  old = capacity(buf)
+  if new_capacity < old:
+    raise ValueError(f"a buffer of {old} slots cannot grow to {new_capacity}")
+  head = jnp.where(buf.is_full, buf.current_index, 0)       # the oldest slot
+  order = (head + jnp.arange(old)) % old
+  filled = size(buf)
+
+  def move(x):   # [1, old, ...] -> [1, new_capacity, ...]
+    x = jnp.take(x, order, axis=1)
+    pad = [(0, 0)] * x.ndim
+    pad[1] = (0, new_capacity - old)
+    return jnp.pad(x, pad)
+  return buf.replace(experience=jax.tree.map(move, buf.experience),
+                     current_index=(filled % new_capacity).astype(buf.current_index.dtype),
+                     is_full=filled >= new_capacity)

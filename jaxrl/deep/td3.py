@@ -174,4 +174,5 @@ def make_agent(config: Config, spec: offpolicy.BoxSpec) -> offpolicy.Agent:
   return offpolicy.Agent(init, explore, learn, act, INFO)
 
 
-make_program, make_policy = offpolicy.entry_points("td3", make_agent)
+make_program, make_policy, make_sample_policy = offpolicy.entry_points("td3",
+                                                                     make_agent)

@@ -58,4 +58,5 @@ def train_result(plan, config: int, state: Any, metrics: dict) -> training.Train
   return training.TrainResult(
       algo=plan.algo, env_name=plan.env_name, config=plan.statics[config],
       hparams=plan.hparams[config], state=state, metrics=metrics, num_seeds=S,
-      env=plan.env, env_params=plan.env_params, spec=plan.spec)
+      env=plan.env, env_params=plan.env_params, spec=plan.spec, env_key=plan.env_key,
+      env_kwargs=plan.env_kwargs or None)

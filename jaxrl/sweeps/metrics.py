@@ -200,8 +200,13 @@ class Progress:
       self.bar.refresh()
 
   def message(self, text: str) -> None:
-    if not self.enabled:
-      return
+    """A line about progress (compiling, batches): none when progress is off."""
+    if self.enabled:
+      self.notice(text)
+
+  def notice(self, text: str) -> None:
+    """A line that is no progress (where a resumed run goes on): printed also when
+    progress is off, above the bar if there is one."""
     if self.bar is not None:
       self.bar.write(text)
     else:

@@ -12,7 +12,7 @@ import json
 from typing import Any, Optional, Sequence, Union
 
 from envs import checks
-from jaxrl import algorithms, training
+from jaxrl import algorithms, runner
 from jaxrl.sweeps import space as space_mod, summary as summ
 from jaxrl.sweeps.rundir import jsonable
 
@@ -90,7 +90,7 @@ def make_plan(algo: str, env: Union[str, tuple], space: Optional[dict] = None, *
               num_samples=num_samples, sample_seed=sample_seed, total_steps=total_steps,
               fixed=dict(fixed), configs=configs, settings=settings, statics=statics,
               hparams=hps, groups=list(groups.items()),
-              env_key=training.env_identity(env, env_kwargs, env_obj))
+              env_key=runner.env_identity(env, env_kwargs, env_obj))
 
 
 def _check_names(spec, algo: str, space: dict, fixed: dict) -> None:
@@ -105,6 +105,10 @@ def _check_names(spec, algo: str, space: dict, fixed: dict) -> None:
     raise ValueError(f"{both} given both in the space and as fixed settings")
   if "total_steps" in space:
     raise ValueError("total_steps cannot be swept (it fixes the learning-curve x axis)")
+  for name in algorithms.CODE_SETTINGS:
+    if name in space or fixed.get(name) is not None:
+      raise ValueError(f"{name}= (your own flax module) is not for sweeps, which record "
+                       "every setting as JSON; use jaxrl.train or jaxrl.make_train")
 
 
 def _resolve(spec, configs: list, base: dict, env, params) -> tuple[list, list, list]:
@@ -118,7 +122,8 @@ def _resolve(spec, configs: list, base: dict, env, params) -> tuple[list, list, 
       label = ", ".join(f"{k}={v!r}" for k, v in c.items())
       raise type(e)(f"config {i} ({label}): {e}" if c else str(e)) from None
     settings.append({**{f.name: getattr(config, f.name)
-                        for f in dataclasses.fields(config)},
+                        for f in dataclasses.fields(config)
+                        if f.name not in algorithms.CODE_SETTINGS},
                      **{f.name: getattr(hp, f.name) for f in dataclasses.fields(hp)}})
     statics.append(config)
     hps.append(hp)

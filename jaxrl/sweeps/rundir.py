@@ -189,10 +189,19 @@ def _remove_stale_temporaries(out: str) -> None:
           pass
 
 
+class RunExists(ValueError):
+  """`out` already holds a run and resume was not asked for (`.out`: the folder).
+  The message names the library's argument; the CLI says its --resume flag."""
+
+  def __init__(self, out: str):
+    super().__init__(f"{out} already holds a run; pass resume=True to continue it, "
+                     "or choose a new directory")
+    self.out = out
+
+
 def _check_resumable(out: str, old: dict, record: dict, resume: bool) -> None:
   if not resume:
-    raise ValueError(f"{out} already holds a run; pass resume=True (--resume) "
-                     "to continue it, or choose a new directory")
+    raise RunExists(out)
   diff = [k for k in record if jsonable(old.get(k)) != jsonable(
       json.loads(json.dumps(record[k])))]
   if diff:

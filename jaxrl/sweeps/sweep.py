@@ -412,8 +412,8 @@ def _train_batch(setup: _Setup, exe, num_evals: int, tag: int, batch: list,
   keys, hps = _inputs(setup, batch, exe.batch_size)
   if start:
     states, _ = ck.restore(start, exe.state_shapes)
-    report.progress.message(f"[jaxrl] batch {tag}: resumed at learning-curve point "
-                            f"{start}/{num_evals}")
+    _notice(report, f"[jaxrl] batch {tag}: resumed at learning-curve point "
+            f"{start}/{num_evals}")
   else:
     states = exe.init(keys, hps)
   report.progress.start(report.curves.steps_done())
@@ -430,6 +430,12 @@ def _train_batch(setup: _Setup, exe, num_evals: int, tag: int, batch: list,
       ck.save(done, states, {"batch": tag, "next_eval": done,
                              "runs": [list(r) for r in batch]})
   return states, time.perf_counter() - t0
+
+
+def _notice(report: Report, text: str) -> None:
+  """A line that is no progress (shown with progress=False too), on process 0."""
+  if jax.process_index() == 0:
+    report.progress.notice(text)
 
 
 def _inputs(setup: _Setup, batch: list, size: int):
@@ -494,8 +500,8 @@ def _train_scheduled(setup: _Setup, group: layout.Group, program, exe, report: R
       population, _ = ck.restore(start, like)
       states = cut(population, nb)
       hp_host = _hparams_with(_host_hparams(plan, live, nb * b), meta["hparams"])
-      report.progress.message(f"[jaxrl] resumed at learning-curve point "
-                              f"{start}/{num_evals} ({len(live)} runs)")
+      _notice(report, f"[jaxrl] resumed at learning-curve point "
+              f"{start}/{num_evals} ({len(live)} runs)")
     else:
       hp_host = _host_hparams(plan, live, ceil_div(len(live), b) * b)
     hps = hp_blocks(hp_host)

@@ -196,3 +196,14 @@ def make_policy(config: Config, env, params):
   """policy(train_state, raw_obs) -> greedy actions (lowest index on ties)."""
   del config, env, params
   return lambda state, obs: greedy(state.q[_index(jnp.asarray(obs))])
+
+
+def make_sample_policy(config: Config, env, params):
+  """policy(train_state, hparams, raw_obs, key) -> epsilon-greedy actions, epsilon the
+  schedule's value at the state's env step (as the learner explores)."""
+  del env, params
+
+  def policy(state: State, hp: HParams, obs, key):
+    eps = _schedules(config, hp)[1](state.t)
+    return epsilon_greedy(key, state.q[_index(jnp.asarray(obs))], eps)
+  return policy

@@ -1,0 +1,47 @@
+"""The registry's names and Brax backends as plain data, importable without JAX.
+
+`envs.names()` asks Brax and gymnax for their environments, which imports JAX,
+Brax and gymnax (about 7 s on a 2-core CPU). What only lists names, `jaxrl --help`
+and `jaxrl envs`, reads them here instead. tests/test_cli_help.py checks that
+these equal the live registry of the pinned versions (brax 0.14.2, gymnax 1.0.1).
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+# sorted(envs.tabular.GENERATORS)
+TABULAR = ("chain", "frozen_lake", "garnet", "gridworld", "inventory")
+# sorted(brax.envs._envs)
+BRAX = ("ant", "fast", "halfcheetah", "hopper", "humanoid", "humanoidstandup",
+        "inverted_double_pendulum", "inverted_pendulum", "pusher", "reacher",
+        "swimmer", "walker2d")
+# gymnax.registered_envs, in its order
+GYMNAX = ("CartPole-v1", "Pendulum-v1", "Acrobot-v1", "MountainCar-v0",
+          "MountainCarContinuous-v0", "Asterix-MinAtar", "Breakout-MinAtar",
+          "Freeway-MinAtar", "Seaquest-MinAtar", "SpaceInvaders-MinAtar",
+          "Catch-bsuite", "DeepSea-bsuite", "MemoryChain-bsuite", "UmbrellaChain-bsuite",
+          "DiscountingChain-bsuite", "MNISTBandit-bsuite", "SimpleBandit-bsuite",
+          "FourRooms-misc", "MetaMaze-misc", "PointRobot-misc", "BernoulliBandit-misc",
+          "GaussianBandit-misc", "Reacher-misc", "Swimmer-misc", "Pong-misc",
+          "FrozenLake-misc")
+FAMILIES = {"tabular": TABULAR, "brax": BRAX, "gymnax": GYMNAX}
+
+# Brax's physics pipelines, and the environments that refuse some of them (brax
+# 0.14.2); the rest take all four.
+BACKENDS = ("generalized", "positional", "spring", "mjx")
+BRAX_BACKENDS = {"swimmer": ("generalized",)}
+
+
+def names(family: Optional[str] = None) -> list[str]:
+  """`envs.names(family)` of the pinned Brax and gymnax, without importing them."""
+  if family is not None and family not in FAMILIES:
+    raise ValueError(f"unknown env family {family!r}; expected one of "
+                     f"{', '.join(FAMILIES)}")
+  chosen = [family] if family else list(FAMILIES)
+  return [f"{f}/{n}" for f in chosen for n in FAMILIES[f]]
+
+
+def brax_backends(name: str) -> tuple[str, ...]:
+  """The backends Brax accepts for environment `name` (no "brax/" prefix)."""
+  return BRAX_BACKENDS.get(name, BACKENDS)
