@@ -47,6 +47,7 @@ nav:
       - Several hosts: multihost.md
   - Examples: examples.md
   - API reference:
+      - Settings: reference/settings.md
       - jaxrl: api/jaxrl.md
       - jaxrl.planning: api/planning.md
       - jaxrl.sweeps: api/sweeps.md

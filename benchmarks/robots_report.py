@@ -207,7 +207,7 @@ def _report(rungs: dict, algo: Optional[str], smoke: bool) -> str:
   lines += [f"- {r['env']}: jaxrl: {r['jaxrl_source']}; Brax: {r['brax_source']}. "
             f"Cap {secs(r['cap_s'])} training seconds per run." for r in recs]
   lines += ["", "#### Where each rung ran", ""] + [f"- {_provenance(r)}" for r in recs]
-  lines += [f"\nPlot: {r['plot']}" for r in recs if r.get("plot")]
+  lines += [f"\nPlot: {os.path.basename(r['plot'])}" for r in recs if r.get("plot")]
   return "\n".join(lines)
 
 

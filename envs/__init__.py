@@ -16,6 +16,7 @@ from envs import lazy as _lazy
 # what needs no JAX (envs.catalog, the `jaxrl` command's --help) loads none.
 _EXPORTS = {
     "envs.core": ("Environment", "Step", "check_action"),
+    "envs.gymnasium_registration": ("register_gymnasium",),
     "envs.mdp": ("MDPMeta", "TabularMDP", "stack"),
     "envs.registry": ("from_brax", "from_gymnax", "from_mdp", "make", "names"),
     "envs.spaces": ("Box", "Discrete"),
@@ -30,6 +31,7 @@ _WHERE = {name: module for module, names_ in _EXPORTS.items() for name in names_
 if _typing.TYPE_CHECKING:  # the same names, for type checkers and the API docs (griffe)
   from envs import tabular
   from envs.core import Environment, Step, check_action
+  from envs.gymnasium_registration import register_gymnasium
   from envs.mdp import MDPMeta, TabularMDP, stack
   from envs.registry import from_brax, from_gymnax, from_mdp, make, names
   from envs.spaces import Box, Discrete
@@ -55,7 +57,8 @@ __all__ = [
     "TabularMDP", "TimeLimit", "VecEnv", "Wrapper", "check_action", "cheap_reset",
     "episode_limit",
     "from_brax",
-    "from_gymnax", "from_mdp", "init_stats", "make", "names", "normalize", "reset_mode",
+    "from_gymnax", "from_mdp", "init_stats", "make", "names", "normalize",
+    "register_gymnasium", "reset_mode",
     "stack", "tabular",
     "to_gymnasium", "update_stats",
 ]

@@ -45,3 +45,31 @@ def names(family: Optional[str] = None) -> list[str]:
 def brax_backends(name: str) -> tuple[str, ...]:
   """The backends Brax accepts for environment `name` (no "brax/" prefix)."""
   return BRAX_BACKENDS.get(name, BACKENDS)
+
+
+# Each name's episode limit with its default arguments (the registry's TimeLimit
+# for tabular and Brax envs, gymnax's max_steps_in_episode), which
+# `envs.register_gymnasium` registers as max_episode_steps.
+# tests/test_gymnasium_register.py checks them against the live registry.
+TABULAR_STEPS = 100      # envs.registry.DEFAULT_TABULAR_STEPS (frozen_lake's 4x4)
+BRAX_STEPS = 1000        # envs.registry.BRAX_EPISODE_LENGTH, with action_repeat 1
+GYMNAX_STEPS = {
+    "CartPole-v1": 500, "Pendulum-v1": 200, "Acrobot-v1": 500, "MountainCar-v0": 200,
+    "MountainCarContinuous-v0": 999, "Asterix-MinAtar": 1000, "Breakout-MinAtar": 1000,
+    "Freeway-MinAtar": 2500, "Seaquest-MinAtar": 1000, "SpaceInvaders-MinAtar": 1000,
+    "Catch-bsuite": 1000, "DeepSea-bsuite": 8, "MemoryChain-bsuite": 1000,
+    "UmbrellaChain-bsuite": 100, "DiscountingChain-bsuite": 100,
+    "MNISTBandit-bsuite": 1, "SimpleBandit-bsuite": 100, "FourRooms-misc": 500,
+    "MetaMaze-misc": 200, "PointRobot-misc": 100, "BernoulliBandit-misc": 100,
+    "GaussianBandit-misc": 100, "Reacher-misc": 100, "Swimmer-misc": 500,
+    "Pong-misc": 1000, "FrozenLake-misc": 100}
+
+
+def episode_limit(name: str) -> int:
+  """The episode limit of registry name `name` made with default arguments."""
+  family, _, env = name.partition("/")
+  if family not in FAMILIES or env not in FAMILIES[family]:
+    raise ValueError(f"unknown environment {name!r}")
+  if family == "gymnax":
+    return GYMNAX_STEPS[env]
+  return TABULAR_STEPS if family == "tabular" else BRAX_STEPS

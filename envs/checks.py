@@ -93,9 +93,13 @@ SEED_LIMIT = 2**32
 
 
 def seed(value: Any, name: str = "seed") -> int:
-  """Checks a PRNG seed: an integer in [0, 2**32). `jax.random.PRNGKey` keeps only
-  the low 32 bits without x64 (seed 2**32 + 5 gives seed 5's key), so a larger seed
-  would silently repeat a smaller one."""
+  """Checks a PRNG seed: an integer in [0, 2**32), for train and sweep alike.
+
+  2**32 because it is the range `jax.random.PRNGKey` tells apart: without x64 it
+  keeps only the low 32 bits (seed 2**32 + 5 gives seed 5's key), so a larger seed
+  would silently repeat a smaller one. Not 2**31 (int32): sweeps have taken seeds
+  up to 2**32 - 1, and resumes of their run directories must keep working;
+  `jaxrl.train` passes its seeds to the program as uint32 for the same range."""
   value = int_at_least(value, name, 0)
   if value >= SEED_LIMIT:
     raise ValueError(f"{name} must be < 2**32 = {SEED_LIMIT} (JAX's PRNGKey keeps 32 "

@@ -20,6 +20,10 @@ The vector env steps all N copies in one jitted call and resets finished ones in
 the same step (`AutoresetMode.SAME_STEP`, through `envs.AutoReset`): the returned
 observation is the next episode's first, and ``info["final_obs"]`` (with the mask
 ``info["_final_obs"]``) holds the last observation of the episodes that ended.
+
+`envs.register_gymnasium()` puts every registry env behind `gymnasium.make` and
+`gymnasium.make_vec`, as "jaxrl-gymnax/CartPole-v1" and so on
+(`envs.gymnasium_registration`).
 """
 
 from __future__ import annotations
@@ -39,7 +43,7 @@ from envs import checks, rendering
 from envs.core import Environment
 from envs.registry import make
 from envs.spaces import Discrete
-from envs.wrappers import AutoReset, VecEnv
+from envs.wrappers import AutoReset, TimeLimit, VecEnv, episode_limit
 
 RENDER_MODES = ("rgb_array",)
 
@@ -55,13 +59,30 @@ def to_gymnasium(name: str, *, render_mode: Optional[str] = None,
 
 
 def to_gymnasium_vector(name: str, num_envs: int, *, render_mode: Optional[str] = None,
+                        max_episode_steps: Optional[int] = None,
                         **kwargs: Any) -> "GymnasiumVectorEnv":
-  """`num_envs` copies of `envs.make(name, **kwargs)` as a `gymnasium.vector.VectorEnv`."""
+  """`num_envs` copies of `envs.make(name, **kwargs)` as a `gymnasium.vector.VectorEnv`;
+  `max_episode_steps` cuts episodes shorter than the env's own limit (None: that
+  limit; a longer one is the env's own argument: tabular max_steps, Brax
+  episode_length)."""
   num_envs = checks.int_at_least(num_envs, "num_envs", 1)
   env, params = make(name, **kwargs)
+  if max_episode_steps is not None:
+    env = _shorter(env, params, name, max_episode_steps)
   g = GymnasiumVectorEnv(env, params, num_envs, render_mode=render_mode)
   g.spec = _spec(name, kwargs, functools.partial(to_gymnasium, name))
   return g
+
+
+def _shorter(env: Environment, params: Any, name: str, max_steps: Any) -> Environment:
+  """`env` under a `TimeLimit` of `max_steps` (at most the env's own limit)."""
+  max_steps = checks.int_at_least(max_steps, "max_episode_steps", 1)
+  limit = episode_limit(env, params, default=None)   # None: the env has none
+  if limit is not None and max_steps > limit:
+    raise ValueError(f"max_episode_steps={max_steps} is longer than {name}'s own "
+                     f"episode limit {limit}: lengthen that with the env's argument "
+                     "(tabular max_steps=, Brax episode_length=)")
+  return env if max_steps == limit else TimeLimit(env, max_steps)
 
 
 def _spec(name: str, kwargs: dict, entry_point) -> EnvSpec:
@@ -90,6 +111,15 @@ def _check_env(env: Any, params: Any, render_mode: Optional[str]) -> Any:
     modes = RENDER_MODES if rendering.can_render(env) else ()
     checks.one_of(render_mode, f"render_mode of {env.name}", modes)
   return env.default_params() if params is None else params
+
+
+def _render_metadata(env: Environment) -> dict:
+  """Gymnasium's render metadata: none for an env `rendering` cannot draw (Brax's
+  `fast` has no physics system, so no control step to take a frame rate from)."""
+  if not rendering.can_render(env):
+    return {"render_modes": [], "render_fps": None}
+  return {"render_modes": list(RENDER_MODES),
+          "render_fps": rendering.frames_per_second(env)}
 
 
 def _strong(tree: Any) -> Any:
@@ -132,8 +162,7 @@ class GymnasiumEnv(gym.Env):
     self.observation_space = gymnasium_space(env.observation_space(self.params))
     self.action_space = gymnasium_space(env.action_space(self.params))
     self._discrete_obs = isinstance(self.observation_space, gym.spaces.Discrete)
-    self.metadata = {"render_modes": list(RENDER_MODES) if rendering.can_render(env)
-                     else [], "render_fps": rendering.frames_per_second(env)}
+    self.metadata = _render_metadata(env)
     self.render_mode = render_mode
     self._size = (width, height)
     self._renderer = None
@@ -205,9 +234,7 @@ class GymnasiumVectorEnv(VectorEnv):
     self.observation_space = batch_space(self.single_observation_space, self.num_envs)
     self.action_space = batch_space(self.single_action_space, self.num_envs)
     self._discrete_obs = isinstance(self.single_observation_space, gym.spaces.Discrete)
-    self.metadata = {"autoreset_mode": AutoresetMode.SAME_STEP,
-                     "render_modes": list(RENDER_MODES) if rendering.can_render(env)
-                     else [], "render_fps": rendering.frames_per_second(env)}
+    self.metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, **_render_metadata(env)}
     self.render_mode = render_mode
     self._size = (width, height)
     self._renderer = None

@@ -333,15 +333,15 @@ def _where(idx: tuple, batch: tuple, names: tuple) -> str:
   nb = len(batch)
   parts = [f"batch={tuple(int(i) for i in idx[:nb])}"] if nb else []
   parts += [f"{n}={int(i)}" for n, i in zip(names, idx[nb:])]
-  return "[" + ", ".join(parts) + "]"
+  return "[" + ", ".join(parts) + "]" if parts else ""
 
 
-def _check_finite(x: np.ndarray, name: str, batch: tuple) -> None:
+def _check_finite(x: np.ndarray, name: str, batch: tuple,
+                  axes: tuple = ("x", "u", "y")) -> None:
   bad = ~np.isfinite(x)
   if bad.any():
     idx = tuple(np.argwhere(bad)[0])
-    raise ValueError(f"{name}{_where(idx, batch, ('x', 'u', 'y'))} = {x[idx]} is "
-                     f"not finite")
+    raise ValueError(f"{name}{_where(idx, batch, axes)} = {x[idx]} is not finite")
 
 
 def _check_fits(x: np.ndarray, name: str, batch: tuple, dtype: Any) -> None:
@@ -371,19 +371,22 @@ def row_sum_tolerance(dtype: np.dtype, n: int) -> float:
   return float(64 * eps * max(1.0, math.log2(max(n, 2))))
 
 
-def check_probabilities(p: np.ndarray, name: str, batch: tuple) -> None:
-  _check_finite(p, name, batch)
+def check_probabilities(p: np.ndarray, name: str, batch: tuple,
+                        axes: tuple = ("x", "u", "y")) -> None:
+  """Checks rows p[..., :] (batch + one name per axis of `axes`) are probabilities;
+  errors name the entry or row by those axes (the last axis is the row's)."""
+  _check_finite(p, name, batch, axes)
   neg = p < 0
   if neg.any():
     idx = tuple(np.argwhere(neg)[0])
-    raise ValueError(f"{name}{_where(idx, batch, ('x', 'u', 'y'))} = {p[idx]} is "
+    raise ValueError(f"{name}{_where(idx, batch, axes)} = {p[idx]} is "
                      f"negative; probabilities must be >= 0")
   sums = p.sum(axis=-1, dtype=np.float64)
   tol = row_sum_tolerance(p.dtype, p.shape[-1])
   off = np.abs(sums - 1.0) > tol
   if off.any():
     idx = tuple(np.argwhere(off)[0])
-    raise ValueError(f"{name}{_where(idx, batch, ('x', 'u'))} sums to "
+    raise ValueError(f"{name}{_where(idx, batch, axes[:-1])} sums to "
                      f"{sums[idx]:.9g}; each row must sum to 1 (within {tol:.1e})")
 
 
@@ -411,7 +414,7 @@ def _terminal_initial(terminal, initial, batch, S):
     raise ValueError(f"initial must have shape {batch + (S,)} or {(S,)}, "
                      f"got {initial.shape}")
   initial = np.broadcast_to(initial, batch + (S,))
-  check_probabilities(initial[..., None, None, :], "initial", batch)
+  check_probabilities(initial, "initial", batch, axes=("x",))  # one row per MDP
   return terminal, initial
 
 

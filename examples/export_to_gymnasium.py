@@ -57,10 +57,8 @@ def main():
   os.makedirs(args.out, exist_ok=True)
   path = result.export(os.path.join(args.out, "cartpole.jaxpolicy"))
   policy = jaxrl.load_policy(path)
-  obs_space, act_space = policy.observation_space, policy.action_space
   print(f"exported to {path} ({os.path.getsize(path)} bytes): observations "
-        f"{obs_space['type']}{obs_space['shape']}, actions {act_space['type']}"
-        f"({act_space.get('n', act_space['shape'])})")
+        f"{policy.observation_space}, actions {policy.action_space}")
 
   obs = np.zeros((32, 4), np.float32) + np.linspace(-0.1, 0.1, 32)[:, None]
   same = np.array_equal(policy(obs), result.policy(obs))

@@ -48,9 +48,14 @@ def train(key, num_envs=16, num_steps=20_000, alpha=0.1, gamma=0.99, epsilon=0.2
 
 def main():
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  p.add_argument("--quick", action="store_true", help="a tiny budget (CI)")
+  p.add_argument("--quick", action="store_true",
+                 help="a smoke run: 4,000 env steps, which checks that the code runs "
+                 "(too few to learn; the full run takes 2,000,000)")
   args = p.parse_args()
   steps = 4_000 if args.quick else 2_000_000
+  if args.quick:
+    print("quick mode: a smoke run (4,000 env steps, not 2,000,000): it checks that the "
+          "code runs,\nnot that it learns; expect a poor policy")
   q, rewards = jax.jit(train, static_argnames=("num_envs", "num_steps"))(
       jax.random.PRNGKey(0), num_steps=steps)
   print(f"trained on {steps} env steps, mean reward per step {float(rewards.mean()):.4f}")
@@ -65,6 +70,8 @@ def main():
   print("states where the learned policy is greedy-optimal: "
         f"{int((best.Q[jnp.arange(mdp.num_states), jnp.argmax(q, -1)] >= best.V - 1e-6).sum())}"
         f" of {mdp.num_states}")
+  if args.quick:
+    print("(smoke run: the grade above is not a result; run without --quick to learn)")
 
 
 if __name__ == "__main__":

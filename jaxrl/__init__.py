@@ -24,7 +24,7 @@ if _os.path.basename(_sys.argv[0] if _sys.argv else "") == "jaxrl":
 # costs only what it imports.
 _EXPORTS = {
     "jaxrl.planning": ("DPResult", "finite_horizon", "gauss_seidel_value_iteration",
-                       "greedy", "lp_solve", "make_train", "modified_policy_iteration",
+                       "greedy", "lp_solve", "modified_policy_iteration",
                        "policy_evaluation", "policy_iteration", "q_value_iteration",
                        "relative_value_iteration", "value_iteration"),
     "jaxrl.schedules": ("Schedule",),

@@ -1,7 +1,9 @@
-"""Choosing the devices a batched computation is spread over."""
+"""Choosing the devices a batched computation is spread over, and the memory they
+have free."""
 
 from __future__ import annotations
 
+import os
 from typing import Any, Optional, Sequence
 
 import jax
@@ -40,3 +42,45 @@ def select_devices(devices: Any, avail: Optional[Sequence] = None) -> list:
   if not out or len(set(out)) != len(out):
     raise ValueError(f"devices must be distinct and non-empty, got {devices!r}")
   return out
+
+
+def available_memory(devices: Sequence[Any]) -> Optional[int]:
+  """Bytes free for new arrays on `devices`, or None where that is not known.
+
+  CPU devices share the host's available memory (counted once, however many
+  devices it is split into); an accelerator reports its limit and what is in use.
+  """
+  if all(d.platform == "cpu" for d in devices):
+    return host_available_memory()
+  free = 0
+  for d in devices:
+    try:
+      stats = d.memory_stats() or {}
+    except Exception:  # pylint: disable=broad-except  # not every backend reports it
+      return None
+    if "bytes_limit" not in stats:
+      return None
+    free += stats["bytes_limit"] - stats.get("bytes_in_use", 0)
+  return free
+
+
+def host_available_memory() -> Optional[int]:
+  """The host's available memory: free plus reclaimable cache (psutil's
+  `available`, or Linux's MemAvailable); the free pages alone where neither is
+  there."""
+  try:
+    import psutil  # pylint: disable=import-outside-toplevel
+    return int(psutil.virtual_memory().available)
+  except ImportError:
+    pass
+  try:
+    with open("/proc/meminfo", encoding="ascii") as f:
+      for line in f:
+        if line.startswith("MemAvailable:"):
+          return int(line.split()[1]) * 1024   # kB
+  except (OSError, ValueError, IndexError):
+    pass
+  try:
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+  except (ValueError, OSError, AttributeError):
+    return None

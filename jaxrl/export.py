@@ -5,7 +5,8 @@
     policy(obs)                      # one observation -> one action (jax + numpy +
                                      # flatbuffers; no jaxrl, flax or envs)
     policy(obs_batch)                # [B, *obs_shape] -> [B, *action_shape], one dispatch
-    policy.observation_space, policy.action_space, policy.metadata
+    policy.observation_space, policy.action_space   # Gymnasium spaces, or dicts
+    policy.metadata
 
 The file holds the deterministic policy (the greedy action of a Q table or
 Q-network, the argmax or mean action of an actor-critic, the observation
@@ -19,7 +20,8 @@ This module imports nothing from jaxrl or envs at module level, so the loader
 works without them: `load_policy` needs jax, numpy and flatbuffers (which
 jax.export's serialisation imports but jax does not declare), and this file can
 be copied into a project that does not install jaxrl (or loaded by path with
-importlib, as tests/test_export.py does in a fresh process).
+importlib, as tests/test_export.py does in a fresh process). Gymnasium is optional:
+where it is installed, the spaces are Gymnasium spaces.
 """
 
 from __future__ import annotations
@@ -166,23 +168,28 @@ class LoadedPolicy:
   """A deterministic policy read back from a file: call it on observations.
 
   Attributes:
-    observation_space, action_space: dicts (type, shape, dtype, n or low/high).
-    metadata: the whole header (algo, env, seed_index, platforms, jax_version).
+    observation_space: what it takes: a `gymnasium.spaces.Discrete` or `Box`
+      where Gymnasium is installed (as `envs.to_gymnasium` builds them), else a
+      dict (type, shape, dtype, n or low/high).
+    action_space: what it returns, in the same form.
+    metadata: the whole header (algo, env, seed_index, platforms, jax_version and
+      the spaces as JSON dicts).
   """
 
   def __init__(self, header: dict, exported: Any):
     self.metadata = header
-    self.observation_space = _space_from_json(header["observation_space"])
-    self.action_space = _space_from_json(header["action_space"])
-    self._obs_shape = tuple(self.observation_space["shape"])
-    self._obs_dtype = np.dtype(self.observation_space["dtype"])
+    self._obs = _space_from_json(header["observation_space"])
+    self.observation_space = _gymnasium_space(self._obs)
+    self.action_space = _gymnasium_space(_space_from_json(header["action_space"]))
+    self._obs_shape = tuple(self._obs["shape"])
+    self._obs_dtype = np.dtype(self._obs["dtype"])
     self._exported = exported
     self._call = jax.jit(exported.call)   # built once: later calls only dispatch
 
   def __repr__(self):
     m = self.metadata
     return (f"LoadedPolicy({m.get('algo')} on {m.get('env')}, observations "
-            f"{self.observation_space['type']}{self._obs_shape})")
+            f"{self._obs['type']}{self._obs_shape})")
 
   def __call__(self, obs: Any) -> np.ndarray:
     """Actions for one observation [*obs_shape] or a batch [B, *obs_shape]."""
@@ -191,8 +198,8 @@ class LoadedPolicy:
     if not single and x.shape[1:] != self._obs_shape:
       raise ValueError(f"observations must have shape {self._obs_shape} or "
                        f"[batch, *{self._obs_shape}], got {x.shape}")
-    if self.observation_space["type"] == "discrete":
-      n = self.observation_space["n"]
+    if self._obs["type"] == "discrete":
+      n = self._obs["n"]
       if x.dtype.kind not in "iu" or (x.size and (x.min() < 0 or x.max() >= n)):
         raise ValueError(f"observations are state indices in [0, {n}), got {x.dtype} "
                          f"values {x.ravel()[:5]}")
@@ -256,3 +263,14 @@ def _space_from_json(space: dict) -> dict:
       space[name] = np.asarray([float(v) for v in space[name]],
                                np.float32).reshape(space["shape"])
   return space
+
+
+def _gymnasium_space(space: dict) -> Any:
+  """A header space as a Gymnasium space, or the dict itself without Gymnasium."""
+  try:
+    from gymnasium import spaces  # pylint: disable=import-outside-toplevel
+  except ImportError:
+    return space
+  if space["type"] == "discrete":
+    return spaces.Discrete(int(space["n"]))
+  return spaces.Box(space["low"], space["high"], tuple(space["shape"]), np.float32)

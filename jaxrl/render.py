@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 from typing import Optional
 
 import numpy as np
@@ -36,20 +37,44 @@ def _grid_cell(mdp: TabularMDP, x: int, u: int) -> str:
   return _action(mdp, u)
 
 
+# The widest line of a text table (a narrower terminal: its width).
+MAX_WIDTH = 100
+# Stages of a finite horizon shown: all up to this many, else the first and last.
+MAX_STAGES = 8
+
+
+def _width() -> int:
+  return max(40, min(MAX_WIDTH, shutil.get_terminal_size((MAX_WIDTH, 24)).columns))
+
+
+def stages_shown(n: int) -> list[int]:
+  """Stages k of a horizon n that tables and figures show: all of them up to
+  MAX_STAGES, else k = 0..MAX_STAGES-2 and the last (the rest are in the result)."""
+  return list(range(n)) if n <= MAX_STAGES else [*range(MAX_STAGES - 1), n - 1]
+
+
+def _num(v: float, width: int) -> str:
+  text = f"{v:>{width}.4f}"
+  return text if len(text) <= width else f"{v:>{width}.3g}"
+
+
 def text_table(mdp: TabularMDP, res: DPResult, finite: bool) -> str:
-  """A plain-text rendering of values and policy."""
+  """A plain-text rendering of values and policy, lines at most `MAX_WIDTH` wide.
+
+  Finite horizon: per stage k, J_k and mu_k as the map for grid worlds, else as
+  rows over the states, wrapped into blocks of states that fit the width."""
   V = np.asarray(res.V)
   pol = np.asarray(res.policy)
   if finite:
     J, sym = _values(mdp, V)
-    head = "k  | " + " ".join(f"{_state(mdp, x):>9}" for x in range(mdp.num_states))
-    lines = [f"{sym}_k(x) and mu_k(x), k = 0..{pol.shape[0] - 1}", head,
-             "-" * len(head)]
-    for k in range(pol.shape[0]):
-      lines.append(f"{k:<3}| " + " ".join(f"{J[k, x]:>9.4f}" for x in range(J.shape[1])))
-      lines.append(f"{'':<3}| " + " ".join(f"{_action(mdp, int(pol[k, x])):>9}"
-                                          for x in range(J.shape[1])))
-    return "\n".join(lines)
+    N, ks = pol.shape[0], stages_shown(pol.shape[0])
+    head = f"{sym}_k(x) and mu_k(x), k = 0..{N - 1}"
+    if len(ks) < N:
+      head += f" (k = {ks[-2] + 1}..{N - 2} not shown)"
+    grid = mdp.meta.grid
+    if grid is not None and 9 * len(grid[0]) - 1 <= _width():
+      return head + "\n\n" + _finite_grid(mdp, J, pol, sym, ks)
+    return "\n".join([head, *_finite_rows(mdp, J, pol, ks)])
   vals, sym = _values(mdp, V)
   if mdp.meta.grid is not None:
     H, W = len(mdp.meta.grid), len(mdp.meta.grid[0])
@@ -64,6 +89,41 @@ def text_table(mdp: TabularMDP, res: DPResult, finite: bool) -> str:
   return "\n".join(lines)
 
 
+def _finite_grid(mdp: TabularMDP, J: np.ndarray, pol: np.ndarray, sym: str,
+                 ks: list) -> str:
+  """Per stage k: J_k(x) as the map, mu_k(x) beside it (below where too wide)."""
+  H, W = len(mdp.meta.grid), len(mdp.meta.grid[0])
+  blocks = []
+  for k in ks:
+    vals = [" ".join(_num(J[k, r * W + c], 8) for c in range(W)) for r in range(H)]
+    acts = [" ".join(_grid_cell(mdp, r * W + c, int(pol[k, r * W + c]))
+                     for c in range(W)) for r in range(H)]
+    left = max(len(v) for v in vals)
+    if left + 4 + 2 * W - 1 <= _width():
+      lines = [f"{f'{sym}_{k}(x)':<{left}}    mu_{k}(x)"]
+      lines += [f"{v:<{left}}    {a}" for v, a in zip(vals, acts)]
+    else:
+      lines = [f"{sym}_{k}(x)", *vals, f"mu_{k}(x)", *acts]
+    blocks.append("\n".join(lines))
+  return "\n\n".join(blocks)
+
+
+def _finite_rows(mdp: TabularMDP, J: np.ndarray, pol: np.ndarray, ks: list) -> list:
+  """Rows J_k(x) and mu_k(x) over the states, in blocks of states that fit."""
+  kw = max(3, len(str(ks[-1])) + 1)
+  per = max(1, (_width() - kw - 2 + 1) // 10)
+  lines = []
+  for lo in range(0, mdp.num_states, per):
+    xs = range(lo, min(mdp.num_states, lo + per))
+    head = f"{'k':<{kw}}| " + " ".join(f"{_state(mdp, x):>9}" for x in xs)
+    lines += ([""] if lines else []) + [head, "-" * len(head)]
+    for k in ks:
+      lines.append(f"{k:<{kw}}| " + " ".join(_num(J[k, x], 9) for x in xs))
+      lines.append(f"{'':<{kw}}| " + " ".join(f"{_action(mdp, int(pol[k, x])):>9}"
+                                             for x in xs))
+  return lines
+
+
 def save_figure(mdp: TabularMDP, res: DPResult, finite: bool, path: str,
                 title: Optional[str] = None) -> str:
   """Writes a PNG: value heatmap with policy arrows, or the J_k / mu_k table."""
@@ -73,15 +133,16 @@ def save_figure(mdp: TabularMDP, res: DPResult, finite: bool, path: str,
 
   V, pol = np.asarray(res.V), np.asarray(res.policy)
   if finite:
-    J, sym = _values(mdp, V[:-1])
-    fig, ax = plt.subplots(figsize=(1.2 + 1.1 * mdp.num_states, 1 + 0.6 * J.shape[0]))
+    ks = stages_shown(pol.shape[0])   # a long horizon: its first and last stages
+    J, sym = _values(mdp, V[ks])
+    fig, ax = plt.subplots(figsize=(1.2 + 1.1 * mdp.num_states, 1 + 0.6 * len(ks)))
     im = ax.imshow(J, cmap="viridis", aspect="auto")
-    for k in range(J.shape[0]):
+    for i, k in enumerate(ks):
       for x in range(J.shape[1]):
-        ax.text(x, k, f"{J[k, x]:.3f}\n{_action(mdp, int(pol[k, x]))}", ha="center",
+        ax.text(x, i, f"{J[i, x]:.3f}\n{_action(mdp, int(pol[k, x]))}", ha="center",
                 va="center", color="w", fontsize=8)
     ax.set_xticks(range(mdp.num_states), [_state(mdp, x) for x in range(mdp.num_states)])
-    ax.set_yticks(range(J.shape[0]), [f"k={k}" for k in range(J.shape[0])])
+    ax.set_yticks(range(len(ks)), [f"k={k}" for k in ks])
     ax.set_xlabel("state x")
     fig.colorbar(im, ax=ax, label=f"{sym}_k(x)")
   elif mdp.meta.grid is not None:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from typing import Any, Optional, Union
+from typing import Any, Callable, Optional, Union
 
 import jax
 import numpy as np
@@ -31,9 +31,7 @@ from jaxrl.algorithms import (ALGORITHMS, AlgoSpec, as_leaves, env_arguments, re
 from jaxrl import compiled, continuation
 from jaxrl.runner import env_identity, run, run_on
 from jaxrl.evaluation import evaluate_policy
-
-_MAX_SEED = 2**31 - 1
-
+from jaxrl.progress import progress_listener
 
 class DivergenceWarning(RuntimeWarning):
   """A run's loss or parameters became non-finite; updates stopped there."""
@@ -44,10 +42,16 @@ class TrainResult:
   """What `jaxrl.train` returns. With num_seeds > 1 every array has a leading seed axis.
 
   Attributes:
-    algo, env_name, config, hparams: what was run.
+    algo: the learner's name in `jaxrl.ALGORITHMS`.
+    env_name: the env's registry name (or the name of an (env, params) pair's env).
+    config: the learner's static settings (its `Config`).
+    hparams: its traced hyperparameters (its `HParams`).
     state: the final train state (a pytree of jax arrays).
     metrics: the learning curve, numpy arrays [num_evals] ([num_seeds, num_evals]).
     num_seeds: 1, or the size of the leading seed axis.
+    env: the `envs.Environment` trained on.
+    env_params: its params.
+    spec: the learner's `jaxrl.algorithms.AlgoSpec`.
     env_key: how compiled programs key the env (`jaxrl.compiled`); None: the env
       object's fingerprint.
     env_kwargs: the `envs.make` arguments of a registry env (None: none, or an
@@ -231,7 +235,7 @@ class TrainResult:
       return jax.vmap(run, in_axes=(0, None)) if num_seeds > 1 else run
 
     fn = compiled.Bound("evaluate", (self._static_key(), episodes), build, self.env_params)
-    return np.asarray(fn(self.state, np.int32(seed)))
+    return np.asarray(fn(self.state, np.uint32(seed)))   # every seed < 2**32 fits
 
 
 def _check_key(key: Any) -> Any:
@@ -254,17 +258,18 @@ def _check_key(key: Any) -> Any:
 
 
 def _check_seed(seed: Any, num_seeds: int) -> int:
-  """seed, seed + 1, ..., seed + num_seeds - 1 must be int32 PRNG seeds."""
-  seed = checks.int_at_least(seed, "seed", 0)
-  if seed + num_seeds - 1 > _MAX_SEED:
-    raise ValueError(f"seed + num_seeds - 1 must be <= {_MAX_SEED} (int32 seeds), got "
-                     f"seed={seed}, num_seeds={num_seeds}")
+  """seed, seed + 1, ..., seed + num_seeds - 1 must be PRNG seeds: `checks.seed`,
+  the range sweeps take too (train passes them to the program as uint32)."""
+  seed = checks.seed(seed)
+  checks.seed(seed + num_seeds - 1, f"seed + num_seeds - 1 (seed={seed}, "
+              f"num_seeds={num_seeds})")
   return seed
 
 
 def train(algo: str, env: Union[str, tuple], *, seed: Optional[int] = None,
           num_seeds: Optional[int] = None, total_steps: Optional[int] = None,
           env_kwargs: Optional[dict] = None, init: Optional[TrainResult] = None,
+          progress: Optional[bool] = None, callback: Optional[Callable] = None,
           **settings: Any) -> TrainResult:
   """Trains `algo` on `env` and returns a `TrainResult`.
 
@@ -286,6 +291,17 @@ def train(algo: str, env: Union[str, tuple], *, seed: Optional[int] = None,
       its metrics are init's points followed by the new ones, its config the longer
       run's. Bit for bit the one longer run where that run's schedule does not
       depend on its length (not with an annealed lr: see `jaxrl.continuation`).
+    progress: a progress bar on stderr, moved at each learning-curve point (env
+      steps over all seeds, steps/s, ETA), after a line saying what runs and, when
+      total_steps is rounded up to whole iterations, to what. None (the default):
+      on a terminal only; True: also elsewhere (a plain line at most every 10 s);
+      False: none.
+    callback: callback(point, metrics), called on the host at each learning-curve
+      point as the run reaches it: point is its index (continuing init's with
+      init=), metrics the learning curve's values there, numpy scalars (arrays
+      [num_seeds] with several seeds), e.g. metrics["eval_return"]. It observes: the
+      compiled run goes on regardless; an exception it raises stops later calls and
+      is raised by `train` when the run is done.
     **settings: the algorithm's static config and traced hyperparameters by name
       (e.g. num_envs, alpha, epsilon, epsilon_schedule, gamma; `network`, a factory
       of your own flax module, for PPO, A2C, REINFORCE and DQN).
@@ -297,14 +313,21 @@ def train(algo: str, env: Union[str, tuple], *, seed: Optional[int] = None,
   """
   checks.one_of(algo, "algorithm", ALGORITHMS)
   spec = ALGORITHMS[algo]
+  listen = progress_listener(progress, callback)
   if init is not None:
-    return _train_on(spec, env, init, seed, num_seeds, total_steps, env_kwargs, settings)
+    return _train_on(spec, env, init, seed, num_seeds, total_steps, env_kwargs, settings,
+                     listen)
   num_seeds = checks.int_at_least(1 if num_seeds is None else num_seeds, "num_seeds", 1)
   seed = _check_seed(0 if seed is None else seed, num_seeds)
   env_name, env_obj, params, env_key, env_kwargs = _environment(spec, env, env_kwargs)
   config, hparams = _settings(spec, env_name, total_steps, settings, env_obj, params)
-  state, metrics = run(spec, config, as_leaves(hparams), env_obj, params, seed, num_seeds,
-                       env_key)
+  listener = listen(f"{algo} on {env_name}", config, num_seeds, 0)
+  try:
+    state, metrics = run(spec, config, as_leaves(hparams), env_obj, params, seed,
+                         num_seeds, env_key, listener)
+  finally:
+    if listener is not None:
+      listener.close()
   return _checked(TrainResult(algo, env_name, config, hparams, state, metrics, num_seeds,
                               env_obj, params, spec, env_key, env_kwargs))
 
@@ -329,7 +352,7 @@ def _settings(spec: AlgoSpec, env_name: str, total_steps: Any, settings: dict, e
 
 
 def _train_on(spec: AlgoSpec, env, init, seed, num_seeds, total_steps, env_kwargs,
-              settings) -> TrainResult:
+              settings, listen) -> TrainResult:
   """`train(..., init=init)`: init's run planned longer (see `jaxrl.continuation`)."""
   if not isinstance(init, TrainResult):
     raise TypeError(f"init must be a TrainResult (what jaxrl.train and jaxrl.load "
@@ -341,8 +364,14 @@ def _train_on(spec: AlgoSpec, env, init, seed, num_seeds, total_steps, env_kwarg
                                              params)
   state = continuation.fit_state(spec, config, hparams, env_obj, params, init.state,
                                  init.num_seeds, init.config)
-  state, metrics = run_on(spec, config, as_leaves(hparams), env_obj, params, state, start,
-                          init.num_seeds, env_key)
+  listener = listen(f"{spec.name} on {env_name}, trained on", config, init.num_seeds,
+                    start)
+  try:
+    state, metrics = run_on(spec, config, as_leaves(hparams), env_obj, params, state,
+                            start, init.num_seeds, env_key, listener)
+  finally:
+    if listener is not None:
+      listener.close()
   return _checked(TrainResult(spec.name, env_name, config, hparams, state,
                               continuation.joined(init.metrics, metrics), init.num_seeds, env_obj,
                               params, spec, env_key, env_kwargs), stacklevel=4)

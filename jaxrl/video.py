@@ -41,7 +41,7 @@ def rollout_episodes(result: Any, episodes: int = 1, seed: int = 0,
                      seed_index: int = 0) -> list[Episode]:
   """`episodes` episodes of `result`'s deterministic policy (seed `seed_index`)."""
   episodes = checks.int_at_least(episodes, "episodes", 1)
-  checks.int_at_least(seed, "seed", 0)
+  checks.seed(seed)
   seed_index = _check_seed_index(seed_index, result.num_seeds)
   env, params = result.env, result.env_params
   policy = result.spec.make_policy(result.config, env, params)

@@ -34,6 +34,32 @@ def test_seeds_outside_the_prng_range_are_refused_before_writing(tmp_path, seeds
   assert not out.exists()
 
 
+def test_train_and_sweep_take_one_seed_range():
+  # train took seeds < 2**31 and sweep < 2**32; both take checks.seed's [0, 2**32).
+  # train's seeds go to the program as uint32: its keys are the PRNGKey(s) a sweep
+  # makes on the host, bit for bit (a sweep's run is train's run)
+  import jax
+  from envs import checks
+  top = checks.SEED_LIMIT - 1
+  for s in (0, 2**31 - 1, 2**31 + 5, top):
+    np.testing.assert_array_equal(
+        jax.vmap(jax.random.PRNGKey)(np.array([s], np.uint32))[0], jax.random.PRNGKey(s))
+  kw = dict(total_steps=2000, num_envs=4, num_evals=2, eval_episodes=4)
+  res = jaxrl.train("q_learning", "tabular/frozen_lake", seed=top - 1, num_seeds=2, **kw)
+  sw = jaxrl.sweep("q_learning", "tabular/frozen_lake", {}, seeds=[top - 1, top],
+                   progress=False, compile_cache=None, **kw)
+  for k in ("td_error", "eval_return"):
+    np.testing.assert_array_equal(sw.metrics[k][0], res.metrics[k])
+  assert not np.array_equal(*res.metrics["td_error"])   # two seeds, two runs
+  with pytest.raises(ValueError, match=r"seed \+ num_seeds - 1 \(seed=4294967295, "
+                     r"num_seeds=2\) must be < 2\*\*32"):
+    jaxrl.train("q_learning", "tabular/frozen_lake", seed=top, num_seeds=2, **kw)
+  with pytest.raises(ValueError, match=r"seed must be < 2\*\*32"):
+    jaxrl.train("q_learning", "tabular/frozen_lake", seed=top + 1)
+  with pytest.raises(ValueError, match=r"seed must be < 2\*\*32"):
+    res.evaluate(4, seed=top + 1)
+
+
 def test_booleans_given_as_text_are_refused(tmp_path, capsys):
   with pytest.raises(TypeError, match="slippery must be true or false"):
     envs.make("tabular/frozen_lake", slippery="false")

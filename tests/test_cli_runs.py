@@ -52,7 +52,9 @@ def test_sweep_from_a_toml_file_then_eval(tmp_path, capsys):
   # --resume of a finished sweep recomputes nothing and reprints the table.
   assert main(["sweep", "--config", path, "--out", out, "--resume", "--no-progress",
                "--no-compile-cache"]) == 0
-  assert "| rank |" in capsys.readouterr().out
+  text = capsys.readouterr().out
+  assert "| rank |" in text and "nothing left to run: every run had finished" in text
+  assert "run 0.0 s" not in text                # it timed nothing
   # without --config, a resume takes the run's own config.json (not the bundled
   # default, which holds another sweep)
   assert main(["sweep", "--out", out, "--resume", "--no-progress",

@@ -212,8 +212,8 @@ def test_a_new_static_setting_is_a_new_program(chain_run):
 
 
 def test_seeds_are_checked_before_anything_runs():
-  with pytest.raises(ValueError, match="seed \\+ num_seeds - 1 must be <= 2147483647"):
-    jaxrl.train("q_learning", "tabular/chain", seed=2**31 - 1, num_seeds=2)
+  with pytest.raises(ValueError, match="seed \\+ num_seeds - 1 .* must be < 2\\*\\*32"):
+    jaxrl.train("q_learning", "tabular/chain", seed=2**32 - 1, num_seeds=2)
   with pytest.raises(TypeError, match="seed must be an integer"):
     jaxrl.train("q_learning", "tabular/chain", seed=0.5)
 

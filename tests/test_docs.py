@@ -46,9 +46,9 @@ def test_every_page_is_built_and_in_the_nav(site):
 
 
 @pytest.mark.parametrize("page, objects", [
-    ("api/jaxrl", ["jaxrl.training.train", "jaxrl.training.TrainResult.export",
-                   "jaxrl.training.TrainResult.save", "jaxrl.functional.make_train",
-                   "jaxrl.saving.load", "jaxrl.algorithms.ALGORITHMS",
+    # the public names: jaxrl.train, not jaxrl.training.train
+    ("api/jaxrl", ["jaxrl.train", "jaxrl.TrainResult.export", "jaxrl.TrainResult.save",
+                   "jaxrl.make_train", "jaxrl.load", "jaxrl.ALGORITHMS",
                    "jaxrl.compiled.clear"]),
     ("api/planning", ["jaxrl.planning.value_iteration.value_iteration",
                       "jaxrl.planning.finite_horizon.finite_horizon",
@@ -61,13 +61,34 @@ def test_every_page_is_built_and_in_the_nav(site):
     ("api/envs", ["envs.make", "envs.wrappers.AutoReset", "envs.mdp.TabularMDP",
                   "envs.tabular.inventory.inventory"]),
     ("api/gymnasium_env", ["envs.gymnasium_env.to_gymnasium",
-                           "envs.gymnasium_env.to_gymnasium_vector"]),
+                           "envs.gymnasium_env.to_gymnasium_vector",
+                           "envs.gymnasium_registration.register_gymnasium"]),
 ])
 def test_api_reference_renders_the_docstrings(site, page, objects):
   html = (site[0] / page / "index.html").read_text()
   for name in objects:
     assert f'id="{name}"' in html, f"{name} missing from {page}"
   assert html.count('class="doc doc-contents') >= len(objects)
+
+
+def test_train_result_attributes_render_one_row_each(site):
+  html = (site[0] / "api" / "jaxrl" / "index.html").read_text()
+  start = html.index('id="jaxrl.TrainResult"')
+  table = html[html.index("Attributes:", start):]
+  table = table[:table.index("</table>")]
+  names = re.findall(r"<td><code>(?:<span[^>]*>)?(\w+)(?:</span>)?</code></td>", table)
+  assert names == ["algo", "env_name", "config", "hparams", "state", "metrics",
+                   "num_seeds", "env", "env_params", "spec", "env_key", "env_kwargs"]
+
+
+def test_the_settings_reference_is_a_table_per_learner(site):
+  from jaxrl.algorithms import ALGORITHMS
+  html = (site[0] / "reference" / "settings" / "index.html").read_text()
+  assert html.count("<table>") == len({s.config_cls for s in ALGORITHMS.values()})
+  for spec in ALGORITHMS.values():
+    for cls in (spec.config_cls, spec.hparams_cls):
+      for name in cls.__dataclass_fields__:
+        assert f"<td><code>{name}</code></td>" in html, name
 
 
 def test_code_in_the_pages_is_python():

@@ -40,6 +40,9 @@ def test_own_learner_runs_and_is_graded_by_dp(tmp_path):
   out = _run("own_learner.py", tmp_path)
   assert "trained on 4000 env steps" in out
   assert "optimal 0.5420" in out   # V*(start) of the 4x4 slippery lake, gamma 0.99
+  # 4,000 steps learn little: the output says it is a smoke run, first and last
+  lines = out.strip().splitlines()
+  assert lines[0].startswith("quick mode: a smoke run") and "smoke run" in lines[-1]
 
 
 def test_make_train_by_hand_is_train_with_num_seeds(tmp_path):

@@ -125,10 +125,10 @@ def test_header_spaces_and_single_observations(ppo_box_result, tmp_path):
   path = export.export_policy(ppo_box_result, tmp_path / "sub" / "p.jaxpolicy")
   policy = export.load_policy(path)
   assert policy.metadata["algo"] == "ppo" and policy.metadata["seed_index"] == 0
-  assert policy.observation_space["type"] == "box"
-  assert policy.observation_space["shape"] == [3]
-  np.testing.assert_array_equal(policy.action_space["low"], [-2.0])
-  np.testing.assert_array_equal(policy.action_space["high"], [2.0])
+  assert policy.metadata["observation_space"]["type"] == "box"
+  assert policy.observation_space.shape == (3,)   # a gymnasium Box (installed here)
+  np.testing.assert_array_equal(policy.action_space.low, [-2.0])
+  np.testing.assert_array_equal(policy.action_space.high, [2.0])
   obs = box_obs(5, 3, 30.0)
   batch = policy(obs)
   assert batch.shape == (5, 1) and batch.dtype == np.float32
@@ -140,8 +140,8 @@ def test_header_spaces_and_single_observations(ppo_box_result, tmp_path):
 
 def test_discrete_observations_checked(q_result, tmp_path):
   policy = export.load_policy(export.export_policy(q_result, tmp_path / "q.jaxpolicy"))
-  assert policy.observation_space == {"type": "discrete", "n": 16, "shape": [],
-                                      "dtype": "int32"}
+  assert policy.metadata["observation_space"] == {"type": "discrete", "n": 16,
+                                                  "shape": [], "dtype": "int32"}
   assert int(policy(5)) == int(q_result.policy(np.int32(5)))
   with pytest.raises(ValueError, match=r"\[0, 16\)"):
     policy(np.array([3, 16]))

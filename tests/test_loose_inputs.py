@@ -27,6 +27,50 @@ def test_loop_counts_that_do_not_fit_int32_are_refused_naming_the_argument(count
   assert jaxrl.value_iteration(mdp, max_iters=2**31 - 1).converged
 
 
+CHAIN_POLICY = np.zeros(6, np.int32)   # envs.tabular.chain()'s 6 states
+
+
+@pytest.mark.parametrize("arg, solve", [
+    ("max_iters", lambda m, n: jaxrl.q_value_iteration(m, max_iters=n)),
+    ("check_every", lambda m, n: jaxrl.q_value_iteration(m, check_every=n)),
+    ("max_iters", lambda m, n: jaxrl.relative_value_iteration(m, max_iters=n)),
+    ("max_iters", lambda m, n: jaxrl.modified_policy_iteration(m, max_iters=n)),
+    ("m", lambda m, n: jaxrl.modified_policy_iteration(m, m=n)),
+    ("max_iters", lambda m, n: jaxrl.gauss_seidel_value_iteration(m, max_iters=n)),
+    ("max_iters", lambda m, n: jaxrl.policy_evaluation(m, CHAIN_POLICY,
+                                                       method="iterative", max_iters=n)),
+    ("eval_max_iters", lambda m, n: jaxrl.policy_iteration(m, eval_max_iters=n)),
+    ("horizon", lambda m, n: jaxrl.finite_horizon(m, n)),
+])
+def test_every_planning_count_past_int32_is_refused_naming_it(arg, solve):
+  # policy_iteration's eval_max_iters was named max_iters; a horizon of 2**31
+  # overflowed jnp.int32(horizon) after its tables were allocated
+  with pytest.raises(ValueError, match=f"^{arg}=2147483648 does not fit the int32"):
+    solve(envs.tabular.chain(), 2**31)
+
+
+def test_a_horizon_whose_tables_do_not_fit_memory_is_refused(monkeypatch, tmp_path,
+                                                             capsys):
+  from jaxrl import devices
+  from jaxrl.cli import main
+  from jaxrl.planning.finite_horizon import result_bytes
+  mdp = envs.tabular.inventory()                 # S = A = 3, float32
+  # Q [N, 3, 3] + V [N+1, 3] twice + int32 policy [N, 3]: 72 N + 24 bytes, so
+  # N = 1e8 needs 7.2e9 bytes = 6.7 GiB (`jaxrl solve --horizon 1e8` grew to 8 GB)
+  assert result_bytes(mdp, 10**8) == 72 * 10**8 + 24
+  monkeypatch.setattr(devices, "available_memory", lambda devs: 2**30)   # 1 GiB free
+  with pytest.raises(ValueError, match=r"^horizon=100000000 needs about 6\.7 GiB .*"
+                     r"more than 80% of the 1\.0 GiB free on cpu") as e:
+    jaxrl.finite_horizon(mdp, 10**8)
+  largest = int(str(e.value).rsplit("at most ", 1)[1].replace(",", ""))
+  assert result_bytes(mdp, largest) <= 0.8 * 2**30 < result_bytes(mdp, largest + 1)
+  assert jaxrl.finite_horizon(mdp, 3).converged
+  assert main(["solve", "--horizon", "100000000", "--out", str(tmp_path)]) == 2
+  err = capsys.readouterr().err.strip()
+  assert err.startswith("jaxrl solve: error: --horizon=100000000 needs about 6.7 GiB")
+  assert "\n" not in err and os.listdir(tmp_path) == []
+
+
 @pytest.mark.parametrize("off", ["false", "FALSE", "no", "0", "off", "none", " Off "])
 def test_cache_dir_spellings_of_off_turn_the_cache_off(monkeypatch, off):
   monkeypatch.setenv("JAXRL_CACHE_DIR", off)

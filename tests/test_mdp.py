@@ -159,6 +159,21 @@ def test_bad_terminal_and_initial():
     TabularMDP.from_dense(P, R, 0.9, initial=np.array([0.5, 0.6]))
 
 
+def test_initial_errors_name_its_own_index_not_a_bogus_action():
+  # initial [S] is one row: it used to be checked as P [x, u, y] ("initial[x=0, u=0]")
+  P, R = _two_state()
+  with pytest.raises(ValueError, match=r"^initial sums to 1\.1;"):
+    TabularMDP.from_dense(P, R, 0.9, initial=np.array([0.5, 0.6]))
+  with pytest.raises(ValueError, match=r"^initial\[x=1\] = -0\.1 is negative"):
+    TabularMDP.from_dense(P, R, 0.9, initial=np.array([1.1, -0.1]))
+  with pytest.raises(ValueError, match=r"^initial\[x=0\] = nan is not finite"):
+    TabularMDP.from_dense(P, R, 0.9, initial=np.array([np.nan, 1.0]))
+  batch_P, batch_R = np.stack([P, P]), np.stack([R, R])
+  with pytest.raises(ValueError, match=r"^initial\[batch=\(1,\)\] sums to 0\.9;"):
+    TabularMDP.from_dense(batch_P, batch_R, 0.9,
+                          initial=np.array([[0.5, 0.5], [0.4, 0.5]]))
+
+
 @pytest.mark.parametrize("R_shape", ["expected", "per_successor"])
 def test_rewards_must_fit_in_float32(R_shape):
   # 1e39 is finite in float64 but inf in float32 (max 3.4e38): it used to pass

@@ -84,3 +84,16 @@ def test_save_load_train_on_and_make_train_surface():
   assert functional.make_train("q_learning", "tabular/chain").num_evals >= 1
   for algo, spec in jaxrl.ALGORITHMS.items():
     assert callable(spec.make_sample_policy), algo
+
+
+def test_register_gymnasium_is_exported_without_importing_gymnasium():
+  import os
+  import subprocess
+  import sys
+  assert "register_gymnasium" in envs.__all__ and callable(envs.register_gymnasium)
+  code = ("import sys, envs; envs.register_gymnasium; "
+          "print(sorted(m for m in ('gymnasium', 'jax') if m in sys.modules))")
+  out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=120, check=True,
+                       cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+  assert out.stdout.strip() == "[]"

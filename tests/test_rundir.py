@@ -2,6 +2,7 @@
 resume recomputes what it can keep or keeps what it cannot trust."""
 
 import hashlib
+import json
 import os
 import shutil
 import subprocess
@@ -109,6 +110,42 @@ def test_a_torn_last_line_is_dropped_and_computed_again(finished, tmp_path, call
   resumed = _sweep(out, resume=True)
   assert calls == [4] and resumed.chunks_run == 1
   assert _metrics(out) == full
+
+
+def test_a_partial_resume_times_only_the_steps_it_ran(finished, tmp_path):
+  out = _copy(finished, tmp_path)
+  full = _metrics(out)
+  with open(os.path.join(out, METRICS_FILE), "w") as f:   # the last line, cut
+    f.write(full[:-1][:-25])
+  shutil.rmtree(_ckpt(out, 5))
+  assert _sweep(out, resume=True).chunks_run == 1
+  s = json.loads((out / "summary.json").read_text())
+  # one learning-curve point of four runs was run again: its rate is over those
+  # steps, not over the whole sweep's (which an earlier session ran)
+  assert 0 < s["timed_steps"] < s["env_steps"] and s["run_s"] > 0
+  assert s["steps_per_s"] == pytest.approx(s["timed_steps"] / s["run_s"])
+  assert f"of {s['env_steps']:,} env steps this resume ran" in \
+      (out / "summary.md").read_text()
+
+
+def test_a_resume_that_only_rebuilds_the_summary_keeps_its_timings(finished, tmp_path):
+  out = _copy(finished, tmp_path)
+  recorded = json.loads((out / "summary.json").read_text())
+  assert recorded["run_s"] > 0 and recorded["timed_steps"] == recorded["env_steps"]
+  stale = {**recorded, "ranking": recorded["ranking"][::-1]}
+  (out / "summary.json").write_text(json.dumps(stale))
+  assert _sweep(out, resume=True).chunks_run == 0
+  s = json.loads((out / "summary.json").read_text())
+  assert s["ranking"] == recorded["ranking"]                      # rebuilt
+  for k in ("compile_s", "run_s", "steps_per_s", "timed_steps"):  # as recorded
+    assert s[k] == recorded[k], k
+  # no summary at all: nothing timed the runs, and the summary says so (it wrote
+  # run_s 3e-6 s and 1.3e9 env steps/s)
+  (out / "summary.json").unlink()
+  _sweep(out, resume=True)
+  s = json.loads((out / "summary.json").read_text())
+  assert s["run_s"] is None and s["steps_per_s"] is None and s["compile_s"] is None
+  assert "Timings: none measured" in (out / "summary.md").read_text()
 
 
 def test_a_damaged_middle_line_is_refused_and_nothing_is_touched(finished, tmp_path,
@@ -263,7 +300,6 @@ def test_bad_run_directories_are_one_clear_error(out, match):
 # -------------------------------------------------------------------- eval
 def test_eval_refuses_a_run_that_todays_code_would_rebuild_differently(finished,
                                                                         tmp_path):
-  import json
   out = _copy(finished, tmp_path)
   path = out / "config.json"
   rec = json.loads(path.read_text())
@@ -278,7 +314,6 @@ def test_eval_refuses_a_run_that_todays_code_would_rebuild_differently(finished,
 
 
 def test_eval_takes_the_best_config_from_best_own_record(finished, tmp_path):
-  import json
   out = _copy(finished, tmp_path)
   summary = json.loads((out / "summary.json").read_text())
   summary["best"]["config"] = 1 - summary["best"]["config"]   # a stale summary

@@ -205,8 +205,11 @@ def _launch(kwargs: dict, args, source: str = "") -> int:
   best = result.ranking[0]
   print(f"\nbest: config {best['config']} {best['settings'] or ''}  IQM "
         f"{best['iqm']:.4g}" if best["iqm"] is not None else "\nbest: none finite")
-  print(f"compile {result.compile_s:.1f} s, run {result.run_s:.1f} s on "
-        f"{result.devices} device(s)")
+  if result.chunks_run == 0:   # a resume of a finished sweep: nothing was timed
+    print(f"nothing left to run: every run had finished; {result.devices} device(s)")
+  else:
+    print(f"compile {result.compile_s:.1f} s, run {result.run_s:.1f} s on "
+          f"{result.devices} device(s)")
   print(f"run directory: {out}\n  summary: {os.path.join(out, 'summary.md')}\n  plots: "
         + ", ".join(os.path.join(out, p) for p in result.plots))
   return 0

@@ -104,14 +104,25 @@ def build_mdp(name: str, params: dict, seed: Optional[int]) -> envs.TabularMDP:
   return fn(**kwargs)
 
 
+def _check_flags(args: argparse.Namespace) -> None:
+  """The numbers of the command line, named as flags, before any MDP is built."""
+  from envs import checks
+  checks.positive_float(args.tol, "--tol")
+  checks.loop_count(args.max_iters, "--max-iters")
+  checks.loop_count(args.horizon, "--horizon")
+
+
 def run(args: argparse.Namespace, extra: list[str]) -> int:
   import jaxrl
   from jaxrl import render
+  from jaxrl.planning.finite_horizon import check_horizon
+  _check_flags(args)
   mdp = build_mdp(args.env, parse_params(extra, args.param), args.seed)
   if args.gamma is not None:
     mdp = mdp.with_gamma(args.gamma)
   method = args.method or ("fh" if mdp.meta.name == "inventory" else "vi")
   if method == "fh":
+    check_horizon(mdp, args.horizon, name="--horizon")   # its tables fit memory
     res = jaxrl.finite_horizon(mdp, args.horizon)
   elif method == "pi":
     res = jaxrl.policy_iteration(mdp, max_iters=args.max_iters)

@@ -36,18 +36,19 @@ make_sample_policy = common.make_sample_policy
 @dataclasses.dataclass(frozen=True)
 class Config:
   """Static settings (shapes and loop counts)."""
-  total_steps: int = 500_000
-  num_envs: int = 16
+  total_steps: int = 500_000    # env steps, all envs together (rounded up to whole
+                                # updates per learning-curve point)
+  num_envs: int = 16            # envs stepped in parallel
   num_steps: int = 8            # rollout length per env and update
-  hidden: tuple = (64, 64)
+  hidden: tuple = (64, 64)      # the MLPs' hidden widths
   value_hidden: tuple = ()      # the value MLP's widths (empty: hidden's)
-  activation: str = "tanh"
-  normalize_obs: bool = False
-  normalize_reward: bool = False
-  normalize_advantages: bool = False
-  anneal_lr: bool = False
-  num_evals: int = 10
-  eval_episodes: int = 8
+  activation: str = "tanh"      # "tanh", "relu", "elu" or "swish"
+  normalize_obs: bool = False   # observations scaled by running mean and std
+  normalize_reward: bool = False  # rewards scaled by a running std of the return
+  normalize_advantages: bool = False  # advantages scaled to mean 0, std 1 per rollout
+  anneal_lr: bool = False       # lr decays linearly to 0 over the run
+  num_evals: int = 10           # points on the learning curve
+  eval_episodes: int = 8        # deterministic-policy episodes per point (0: none)
   # Your own flax module, as Brax's network_factory: network(action_dim, discrete)
   # -> a module mapping observations [B, ...] to the actor-critic's output
   # (`jaxrl.deep.policy.check_network`); None: the MLPs of hidden and activation.
@@ -57,13 +58,13 @@ class Config:
 @struct.dataclass
 class HParams:
   """Traced hyperparameters."""
-  lr: Any = 1e-3
-  gamma: Any = 0.99
-  gae_lambda: Any = 1.0
-  ent_coef: Any = 0.01
-  vf_coef: Any = 0.5
-  max_grad_norm: Any = 0.5
-  log_std_init: Any = 0.0
+  lr: Any = 1e-3                # Adam's learning rate
+  gamma: Any = 0.99             # discount
+  gae_lambda: Any = 1.0         # GAE's lambda (1: n-step returns to the rollout's end)
+  ent_coef: Any = 0.01          # weight of the entropy bonus
+  vf_coef: Any = 0.5            # weight of the value loss
+  max_grad_norm: Any = 0.5      # gradients clipped to this global norm
+  log_std_init: Any = 0.0       # Gaussian policies: initial log standard deviation
 
 
 # Continuous control (Brax), found with `jaxrl sweep` in five stages

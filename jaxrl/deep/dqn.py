@@ -43,20 +43,23 @@ defaults = common.no_defaults
 
 @dataclasses.dataclass(frozen=True)
 class Config:
-  total_steps: int = 500_000
-  num_envs: int = 10
-  buffer_size: int = 10_000
-  batch_size: int = 128
+  """Static settings (shapes and loop counts)."""
+  total_steps: int = 500_000        # env steps, all envs together (rounded up to a
+                                    # multiple of num_envs x num_evals)
+  num_envs: int = 10                # envs stepped in parallel
+  buffer_size: int = 10_000         # replay capacity in transitions
+  batch_size: int = 128             # replayed transitions per gradient step
   learning_starts: int = 10_000     # env steps before the first update
   train_every: int = 1              # vectorised steps between updates
   target_every: int = 50            # vectorised steps between target updates
-  hidden: tuple = (120, 84)
-  activation: str = "relu"
-  double: bool = False
-  loss: str = "mse"                 # PureJaxRL; "huber" diverged here at these rates
-  epsilon_schedule: str = "linear"
-  num_evals: int = 10
-  eval_episodes: int = 8
+  hidden: tuple = (120, 84)         # the Q-network's hidden widths
+  activation: str = "relu"          # "tanh", "relu", "elu" or "swish"
+  double: bool = False              # double-DQN target (online argmax, target value)
+  loss: str = "mse"                 # TD loss, "mse" or "huber" (PureJaxRL's mse:
+                                    # huber diverged here at these rates)
+  epsilon_schedule: str = "linear"  # "constant", "linear" or "exponential" decay
+  num_evals: int = 10               # points on the learning curve
+  eval_episodes: int = 8            # greedy-policy episodes per point (0: none)
   # Your own flax module: network(num_actions) -> a module mapping observations
   # [B, ...] to Q values [B, num_actions]; None: the MLP of hidden and activation.
   network: Any = None
@@ -64,13 +67,14 @@ class Config:
 
 @struct.dataclass
 class HParams:
-  lr: Any = 2.5e-4
-  gamma: Any = 0.99
-  epsilon: Any = 1.0
-  epsilon_end: Any = 0.05
-  epsilon_decay_steps: Any = 250_000.0
+  """Traced hyperparameters."""
+  lr: Any = 2.5e-4                  # Adam's learning rate
+  gamma: Any = 0.99                 # discount
+  epsilon: Any = 1.0                # exploration rate at the start
+  epsilon_end: Any = 0.05           # exploration rate after the decay
+  epsilon_decay_steps: Any = 250_000.0  # env steps from epsilon to epsilon_end
   tau: Any = 1.0                    # target update rate: 1 = hard copy
-  max_grad_norm: Any = 10.0
+  max_grad_norm: Any = 10.0         # gradients clipped to this global norm
 
 
 class Transition(NamedTuple):

@@ -37,21 +37,22 @@ make_sample_policy = common.make_sample_policy
 @dataclasses.dataclass(frozen=True)
 class Config:
   """Static settings (shapes and loop counts)."""
-  total_steps: int = 500_000
-  num_envs: int = 4
+  total_steps: int = 500_000    # env steps, all envs together (rounded up to whole
+                                # updates per learning-curve point)
+  num_envs: int = 4             # envs stepped in parallel
   num_steps: int = 128          # rollout length per env and update
-  update_epochs: int = 4
-  num_minibatches: int = 4
-  hidden: tuple = (64, 64)
+  update_epochs: int = 4        # passes over each rollout
+  num_minibatches: int = 4      # minibatches per pass; divides num_envs x num_steps
+  hidden: tuple = (64, 64)      # the MLPs' hidden widths
   value_hidden: tuple = ()      # the value MLP's widths (empty: hidden's)
-  activation: str = "tanh"
-  normalize_obs: bool = False
-  normalize_reward: bool = False
-  anneal_lr: bool = True
-  value_clipping: bool = False
-  normalize_advantages: bool = True
+  activation: str = "tanh"      # "tanh", "relu", "elu" or "swish"
+  normalize_obs: bool = False   # observations scaled by running mean and std
+  normalize_reward: bool = False  # rewards scaled by a running std of the return
+  anneal_lr: bool = True        # lr decays linearly to 0 over the run
+  value_clipping: bool = False  # PPO2's clipped value loss (clipped by clip_eps)
+  normalize_advantages: bool = True  # advantages scaled to mean 0, std 1 per minibatch
   num_evals: int = 10           # points on the learning curve
-  eval_episodes: int = 8
+  eval_episodes: int = 8        # deterministic-policy episodes per point (0: none)
   # Your own flax module, as Brax's network_factory: network(action_dim, discrete)
   # -> a module mapping observations [B, ...] to the actor-critic's output
   # (`jaxrl.deep.policy.check_network`); None: the MLPs of hidden and activation.
@@ -61,13 +62,13 @@ class Config:
 @struct.dataclass
 class HParams:
   """Traced hyperparameters."""
-  lr: Any = 2.5e-4
-  gamma: Any = 0.99
-  gae_lambda: Any = 0.95
-  clip_eps: Any = 0.2
-  ent_coef: Any = 0.01
-  vf_coef: Any = 0.5
-  max_grad_norm: Any = 0.5
+  lr: Any = 2.5e-4              # Adam's learning rate
+  gamma: Any = 0.99             # discount
+  gae_lambda: Any = 0.95        # GAE's lambda (1: Monte-Carlo advantages)
+  clip_eps: Any = 0.2           # the ratio's clip range [1 - eps, 1 + eps]
+  ent_coef: Any = 0.01          # weight of the entropy bonus
+  vf_coef: Any = 0.5            # weight of the value loss
+  max_grad_norm: Any = 0.5      # gradients clipped to this global norm
   log_std_init: Any = 0.0       # Gaussian policies: initial log standard deviation
 
 

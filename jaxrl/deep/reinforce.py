@@ -52,20 +52,21 @@ make_sample_policy = common.make_sample_policy
 @dataclasses.dataclass(frozen=True)
 class Config:
   """Static settings (shapes and loop counts)."""
-  total_steps: int = 500_000    # env steps, all real transitions
-  num_envs: int = 8
+  total_steps: int = 500_000    # env steps, all real transitions (rounded up to
+                                # whole updates per learning-curve point)
+  num_envs: int = 8             # envs stepped in parallel
   num_steps: int = 256          # rollout length per env and update
-  hidden: tuple = (64, 64)
+  hidden: tuple = (64, 64)      # the MLPs' hidden widths
   value_hidden: tuple = ()      # the value MLP's widths (empty: hidden's)
-  activation: str = "tanh"
-  baseline: str = "value"
-  reward_to_go: bool = True
-  normalize_obs: bool = False
-  normalize_reward: bool = False
-  normalize_advantages: bool = False
-  anneal_lr: bool = False
-  num_evals: int = 10
-  eval_episodes: int = 8
+  activation: str = "tanh"      # "tanh", "relu", "elu" or "swish"
+  baseline: str = "value"       # subtracted from the weights: "none", "mean" or "value"
+  reward_to_go: bool = True     # weight step t by G_t (False: by the segment's return)
+  normalize_obs: bool = False   # observations scaled by running mean and std
+  normalize_reward: bool = False  # rewards scaled by a running std of the return
+  normalize_advantages: bool = False  # weights minus baseline to mean 0, std 1
+  anneal_lr: bool = False       # lr decays linearly to 0 over the run
+  num_evals: int = 10           # points on the learning curve
+  eval_episodes: int = 8        # deterministic-policy episodes per point (0: none)
   # Your own flax module, as Brax's network_factory: network(action_dim, discrete)
   # -> a module mapping observations [B, ...] to the actor-critic's output
   # (`jaxrl.deep.policy.check_network`); None: the MLPs of hidden and activation.
@@ -75,12 +76,12 @@ class Config:
 @struct.dataclass
 class HParams:
   """Traced hyperparameters."""
-  lr: Any = 1e-3
-  gamma: Any = 0.99
-  ent_coef: Any = 0.0
-  vf_coef: Any = 0.5
-  max_grad_norm: Any = 1.0
-  log_std_init: Any = 0.0
+  lr: Any = 1e-3                # Adam's learning rate
+  gamma: Any = 0.99             # discount
+  ent_coef: Any = 0.0           # weight of the entropy bonus
+  vf_coef: Any = 0.5            # weight of the value loss (V_phi fits G_t)
+  max_grad_norm: Any = 1.0      # gradients clipped to this global norm
+  log_std_init: Any = 0.0       # Gaussian policies: initial log standard deviation
 
 
 # Continuous control (Brax), found with `jaxrl sweep`: benchmarks/tuning/

@@ -32,32 +32,33 @@ from jaxrl.deep import networks as nets
 @dataclasses.dataclass(frozen=True)
 class Config:
   """Static settings (shapes and loop counts)."""
-  total_steps: int = 100_000
-  num_envs: int = 1
+  total_steps: int = 100_000        # env steps, all envs together (rounded up to a
+                                    # multiple of num_envs x num_evals)
+  num_envs: int = 1                 # envs stepped in parallel
   buffer_size: int = 1_000_000      # capped at the transitions the run steps
-  batch_size: int = 256
+  batch_size: int = 256             # replayed transitions per gradient step
   learning_starts: int = 5_000      # env steps of uniform random actions first
-  train_every: int = 1
-  updates_per_step: int = 1
+  train_every: int = 1              # vectorised steps between rounds of updates
+  updates_per_step: int = 1         # gradient steps per round
   policy_delay: int = 2             # critic steps per actor (and target) step
-  hidden: tuple = (256, 256)
+  hidden: tuple = (256, 256)        # the actor's and critics' hidden widths
   critic_layer_norm: bool = False   # LayerNorm in the critic's hidden layers
-  activation: str = "relu"
-  normalize_obs: bool = False
-  num_evals: int = 10
-  eval_episodes: int = 8
+  activation: str = "relu"          # "tanh", "relu", "elu" or "swish"
+  normalize_obs: bool = False       # observations scaled by running mean and std
+  num_evals: int = 10               # points on the learning curve
+  eval_episodes: int = 8            # deterministic-policy episodes per point (0: none)
 
 
 @struct.dataclass
 class HParams:
   """Traced hyperparameters."""
-  lr: Any = 3e-4
-  gamma: Any = 0.99
-  tau: Any = 0.005
+  lr: Any = 3e-4                    # actor and critic (Adam)
+  gamma: Any = 0.99                 # discount
+  tau: Any = 0.005                  # Polyak rate of the target actor and critics
   policy_noise: Any = 0.2           # target smoothing noise std (in [-1, 1] units)
-  noise_clip: Any = 0.5
-  exploration_noise: Any = 0.1
-  reward_scale: Any = 1.0
+  noise_clip: Any = 0.5             # the smoothing noise clipped to [-c, c]
+  exploration_noise: Any = 0.1      # acting noise std (in [-1, 1] units)
+  reward_scale: Any = 1.0           # rewards times this in the critic's target
 
 
 class Learner(NamedTuple):

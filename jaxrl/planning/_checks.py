@@ -44,9 +44,11 @@ def _first_bad(gamma: np.ndarray, bad: np.ndarray, interval: str, hint: str) -> 
   raise ValueError(f"gamma must lie in {interval}, got {float(gamma[idx])}{where}{hint}")
 
 
-def tol_iters(tol: Any, max_iters: Any) -> tuple[Any, int]:
-  checks.positive_float(tol, "tol")
-  return tol, checks.loop_count(max_iters, "max_iters")
+def tol_iters(tol: Any, max_iters: Any, prefix: str = "") -> tuple[Any, int]:
+  """tol > 0 and max_iters an int32 loop count, named with `prefix` (policy
+  iteration's eval_tol, eval_max_iters)."""
+  checks.positive_float(tol, prefix + "tol")
+  return tol, checks.loop_count(max_iters, prefix + "max_iters")
 
 
 def chunk(chunk_size: Optional[int]) -> Optional[int]:

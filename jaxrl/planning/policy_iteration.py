@@ -99,7 +99,7 @@ def policy_iteration(mdp: TabularMDP, *, max_iters: int = 1_000,
   checks.one_of(evaluation, "evaluation", METHODS + ("auto",))
   if evaluation == "auto":
     evaluation = "exact" if mdp.num_states <= EXACT_MAX_STATES else "iterative"
-  eval_tol, eval_max_iters = _checks.tol_iters(eval_tol, eval_max_iters)
+  eval_tol, eval_max_iters = _checks.tol_iters(eval_tol, eval_max_iters, "eval_")
   chunk = _checks.chunk(chunk_size) or default_chunk(mdp)
   mdp, mesh = spread(devices, mdp)
   return _policy_iteration(mdp, max_iters, jnp.asarray(eval_tol, mdp.R.dtype),

@@ -10,6 +10,20 @@ from jaxrl.sweeps import metrics as mlog
 from jaxrl.sweeps.curves import Curves
 
 
+def rounding(plan) -> list:
+  """A line per distinct total_steps that runs rounded up to whole iterations
+  (every learner steps num_envs [x num_steps] at a time, to each curve point)."""
+  from jaxrl.continuation import steps_per_point
+  lines = []
+  for cfg, _ in plan.groups:
+    spacing = steps_per_point(cfg)
+    line = (f"[jaxrl] total_steps {cfg.total_steps:,} runs as {spacing * cfg.num_evals:,} "
+            f"env steps per run: whole iterations, {cfg.num_evals} points of {spacing:,}")
+    if spacing * cfg.num_evals != cfg.total_steps and line not in lines:
+      lines.append(line)
+  return lines
+
+
 class Report:
   """Takes one chunk's metrics of one batch (from a step's return or io_callback)
   into the curves, metrics.jsonl/TensorBoard/W&B and the progress line."""
@@ -31,6 +45,8 @@ class Report:
     self.progress = mlog.Progress(self.total(), self.labels, enabled=progress)
     if runs is not None:
       self.progress.message(runs.describe())
+    for line in rounding(plan):
+      self.progress.message(line)
 
   def total(self) -> int:
     """Env steps of the whole sweep (exact for the groups seen so far)."""

@@ -110,24 +110,47 @@ def write(out: str, summary: dict) -> None:
   from jaxrl.sweeps.rundir import write_json, write_text
   md = [f"# Sweep: {summary['algo']} on {summary['env']}", "",
         f"{len(summary['configs'])} configs x {len(summary['seeds'])} seeds "
-        f"(seeds {summary['seeds']}), {summary['total_steps']} env steps per run, "
+        f"(seeds {summary['seeds']}), {_steps_line(summary)}, "
         f"{summary['programs']} program(s). Final evaluation return per seed = the last "
         "learning-curve point; IQM/mean with percentile-bootstrap 95% CIs over seeds; "
         "ranked by IQM.", "",
         table(summary["ranking"], summary["swept"]), "",
         f"Best: config {summary['best']['config']} "
         f"({_settings_str(summary['best']['settings'], summary['swept'])}).", "",
-        f"Compile {summary['compile_s']:.1f} s, run {summary['run_s']:.1f} s, "
-        f"{_fmt(summary['steps_per_s'])} env steps/s over all runs, "
-        f"{summary['devices']} device(s).", ""]
+        _timing_line(summary), ""]
   if summary.get("plots"):
     md += ["Plots: " + ", ".join(summary["plots"]), ""]
   write_text(os.path.join(out, "summary.md"), "\n".join(md))
   write_json(os.path.join(out, "summary.json"), summary, indent=2)
 
 
+def _timing_line(summary: dict) -> str:
+  """summary.md's timings: none where none were measured (a resume that only
+  rebuilt the summary), and which env steps a resume's rate is over."""
+  devices = f"{summary['devices']} device(s)"
+  if summary.get("run_s") is None:
+    return (f"Timings: none measured (the runs had finished before the resume that "
+            f"wrote this summary); {devices}.")
+  line = (f"Compile {summary['compile_s']:.1f} s, run {summary['run_s']:.1f} s, "
+          f"{_fmt(summary['steps_per_s'])} env steps/s over all runs")
+  timed, total = summary.get("timed_steps"), summary.get("env_steps")
+  if timed is not None and total is not None and timed < total:
+    line += f" (timed over the {timed:,} of {total:,} env steps this resume ran)"
+  return f"{line}, {devices}."
+
+
 def _settings_str(settings: dict, swept: Sequence[str]) -> str:
   return ", ".join(f"{k}={_fmt(settings.get(k))}" for k in swept) or "fixed settings"
+
+
+def _steps_line(summary: dict) -> str:
+  """'N env steps per run', and what total_steps asked where runs rounded it up."""
+  asked, ran = summary["total_steps"], summary.get("steps_per_run", summary["total_steps"])
+  if ran == asked:
+    return f"{asked:,} env steps per run"
+  ran_s = f"{ran:,}" if isinstance(ran, int) else "/".join(f"{r:,}" for r in ran)
+  return (f"{ran_s} env steps per run (total_steps {asked:,}, rounded up to whole "
+          "iterations)")
 
 
 def plot(out: str, steps: np.ndarray, curves: np.ndarray, rows: list[dict],
@@ -138,6 +161,7 @@ def plot(out: str, steps: np.ndarray, curves: np.ndarray, rows: list[dict],
   import matplotlib
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
+  import matplotlib.ticker  # noqa: F401  (matplotlib.ticker.NullLocator below)
   written = []
   fig, ax = plt.subplots(figsize=(7, 4.5))
   for k in range(curves.shape[0]):
@@ -164,15 +188,23 @@ def plot(out: str, steps: np.ndarray, curves: np.ndarray, rows: list[dict],
     for ax, name in zip(axes[0], numeric):
       xs = np.array([c[name] for c in configs], np.float64)
       finals = curves[:, :, -1]
+      log = xs.min() > 0 and xs.max() / xs.min() > 5
+      spread = _seed_offsets(xs, finals.shape[1], log)
       for k, x in enumerate(xs):
-        ax.scatter(np.full(finals.shape[1], x), finals[k], s=10, color="0.6")
+        # each seed beside the config's value, drawn over the mean's hollow marker
+        ax.scatter(spread(x), finals[k], s=12, color="0.45", zorder=3)
         r = by_config[k]
         if r["mean"] is not None:
           ax.errorbar([x], [r["mean"]], yerr=[[r["mean"] - r["mean_ci"][0]],
                                               [r["mean_ci"][1] - r["mean"]]],
-                      fmt="o", color="C0", capsize=3)
-      if xs.min() > 0 and xs.max() / xs.min() > 5:
+                      fmt="o", color="C0", mfc="none", ms=9, capsize=4, zorder=2)
+      if log:
         ax.set_xscale("log")
+      # ticks at the swept values only (a log axis would label its minor ticks too)
+      ticks = np.unique(xs)
+      ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+      ax.set_xticks(ticks, [_fmt(float(t)) for t in ticks],
+                    rotation=30 if len(ticks) > 4 else 0)
       ax.set_xlabel(name)
       ax.set_ylabel("final evaluation return")
     fig.suptitle("final return per seed (grey) and mean with 95% CI")
@@ -181,6 +213,15 @@ def plot(out: str, steps: np.ndarray, curves: np.ndarray, rows: list[dict],
     plt.close(fig)
     written.append("sensitivity.png")
   return written
+
+
+def _seed_offsets(xs: np.ndarray, seeds: int, log: bool):
+  """x -> the x of each seed's point: spread over 4% of the axis around x (in
+  decades on a log axis), so that the seeds do not hide one another."""
+  lo, hi = (np.log10(xs.min()), np.log10(xs.max())) if log else (xs.min(), xs.max())
+  width = 0.04 * ((hi - lo) or 1.0)
+  d = np.linspace(-width / 2, width / 2, seeds) if seeds > 1 else np.zeros(1)
+  return (lambda x: x * 10.0 ** d) if log else (lambda x: x + d)
 
 
 def lineage_plot(out: str, lines: list, swept: Sequence[str]) -> str:

@@ -57,7 +57,8 @@ class SweepResult:
     steps: env steps per run at each learning-curve point, [K, E].
     metrics: name -> [K, S, E] numpy array (NaN where a metric was not finite).
     ranking: summary rows, best first (mean/median/IQM with 95% CIs per config).
-    best: index of the best config; best_result: its TrainResult (all seeds).
+    best: index of the best config.
+    best_result: the best config's TrainResult (all seeds).
     out: the run directory (None when nothing was written).
   """
   plan: Plan
@@ -244,6 +245,7 @@ def _locked_run(setup: _Setup) -> SweepResult:
   plan, opts = setup.plan, setup.opts
   curves = Curves(len(plan.seeds))
   curves.add_lines(setup.resumed.lines, plan.seeds)
+  steps_before = curves.steps_done()   # what earlier sessions ran (not timed here)
   report = Report(plan, curves, opts.out if setup.writer else None,
                   tensorboard=opts.tensorboard,
                   progress=opts.progress and jax.process_index() == 0,
@@ -268,7 +270,7 @@ def _locked_run(setup: _Setup) -> SweepResult:
   finally:
     report.close()
   return _finish(setup, curves, best, compile_s, run_s, report.batches, chunks,
-                 report.lines)
+                 report.lines, curves.steps_done() - steps_before)
 
 
 def _layout(setup: _Setup, sizes: dict, population: bool = False) -> list:
@@ -339,12 +341,13 @@ def _build_group(setup: _Setup, group: layout.Group, report: Report):
   budget = None if (opts.max_parallel or group.index in setup.resumed.sizes) \
       else execute.memory_budget(setup.devices)
   exe, seconds = _compile(setup, config, program, example, group.size, per_call,
-                          report if callback else None, budget, report.progress)
+                          report if callback else None, budget, report.progress,
+                          len(group.runs))
   return program, exe, seconds
 
 
 def _compile(setup: _Setup, config, program, example, size: int, per_call: int, sink,
-             budget: Optional[int], progress: mlog.Progress):
+             budget: Optional[int], progress: mlog.Progress, runs: int):
   """(Executables, compile seconds): halves the batch until XLA's memory estimate
   fits `budget` (None: no limit) or one run per device is left."""
   n_dev = len(setup.devices)
@@ -358,7 +361,12 @@ def _compile(setup: _Setup, config, program, example, size: int, per_call: int, 
     progress.message(f"[jaxrl] {size} runs need ~{exe.memory_bytes / 2**30:.1f} "
                      f"GiB > budget {budget / 2**30:.1f} GiB: halving the batch")
     size = layout.halve(size, n_dev)
-  progress.message(f"[jaxrl] compiled {size} runs per program in "
+  batches = -(-runs // size)
+  padding = batches * size - runs
+  filled = (f" ({runs} runs in {batches} call(s); {padding} padding cop"
+            f"{'y' if padding == 1 else 'ies'} of the last run fill a multiple of "
+            f"{n_dev} device(s), not reported)" if padding else "")
+  progress.message(f"[jaxrl] compiled {size} runs per program{filled} in "
                    f"{exe.compile_s:.1f} s (tracing and lowering {exe.lower_s:.1f} "
                    f"s, XLA {exe.xla_s:.1f} s)")
   return exe, seconds
@@ -598,10 +606,12 @@ def _hparams_with(hp: Any, values: dict) -> Any:
 
 # ------------------------------------------------------------------- finish
 def _finish(setup: _Setup, curves: Curves, best: BestStates, compile_s: float,
-            run_s: float, batches: list, chunks: int, lines: list) -> SweepResult:
+            run_s: float, batches: list, chunks: int, lines: list,
+            timed_steps: int) -> SweepResult:
   """Ranks the configs, writes the summary, plots and best/, returns the result.
   A resume that ran nothing (the sweep had finished) keeps the summary and plots
-  it finds, so the directory is left as it was."""
+  it finds, so the directory is left as it was; where it must write the summary
+  again, it keeps the timings recorded there (none: it says none were measured)."""
   plan, out = setup.plan, setup.opts.out
   K = len(plan.configs)
   arrays = curves.table(range(K), max(s.num_evals for s in plan.statics))
@@ -627,7 +637,8 @@ def _finish(setup: _Setup, curves: Curves, best: BestStates, compile_s: float,
     ranking = summ.rank(rows)
   b = ranking[0]["config"]
   best_result = _best_result(plan, b, best, curves)
-  summary = _summary(setup, ranking, b, compile_s, run_s, curves.steps_done())
+  summary = _summary(setup, ranking, b, _timings(compile_s, run_s, chunks, timed_steps),
+                     curves.steps_done())
   if sched is not None:
     summary["scheduler"] = _scheduler_summary(setup, curves, lines)
   kept = summ.read(out) if (out is not None and chunks == 0 and setup.opts.resume) \
@@ -636,6 +647,8 @@ def _finish(setup: _Setup, curves: Curves, best: BestStates, compile_s: float,
       rundir.jsonable(ranking))):
     summary = kept
   elif setup.writer:
+    if kept is not None:   # a stale ranking, rebuilt; the timings it recorded kept
+      summary.update({k: kept.get(k) for k in TIMINGS})
     summary["plots"] = summ.plot(out, steps, arrays["eval_return"], rows,
                                  plan.configs, plan.swept, plan.labels())
     if isinstance(sched, schedulers.PBT):
@@ -688,19 +701,41 @@ def _best_result(plan: Plan, b: int, best: BestStates, curves: Curves):
   return train_result(plan, b, state, curves.of_config(b, plan.statics[b].num_evals))
 
 
-def _summary(setup: _Setup, ranking: list, b: int, compile_s: float, run_s: float,
+# summary.json's timings (None: none were measured).
+TIMINGS = ("compile_s", "run_s", "steps_per_s", "timed_steps")
+
+
+def _timings(compile_s: float, run_s: float, chunks: int, steps: int) -> dict:
+  """This invocation's timings; steps_per_s is over the env steps it ran
+  (`timed_steps`: a resume's earlier sessions were not timed here). With no
+  program call (a resume that only rebuilds the summary) nothing was measured:
+  None, not run_s 3e-6 and 1.3e9 env steps/s."""
+  if chunks == 0:
+    return dict.fromkeys(TIMINGS)
+  return {"compile_s": compile_s, "run_s": run_s, "timed_steps": steps,
+          "steps_per_s": steps / run_s if run_s > 0 else None}
+
+
+def _steps_per_run(plan: Plan):
+  """The env steps each run takes: total_steps rounded up to whole iterations (one
+  number, or one per config where a swept static setting changes it)."""
+  from jaxrl.continuation import steps_per_point
+  steps = [steps_per_point(c) * c.num_evals for c in plan.statics]
+  return steps[0] if len(set(steps)) == 1 else steps
+
+
+def _summary(setup: _Setup, ranking: list, b: int, timings: dict,
              steps_total: int) -> dict:
   """summary.json's record (plots added where they are drawn)."""
   plan = setup.plan
   return {"algo": plan.algo, "env": plan.env_name, "seeds": plan.seeds,
           "total_steps": int(plan.statics[0].total_steps),
+          "steps_per_run": _steps_per_run(plan),
           "swept": plan.swept, "configs": rundir.jsonable(plan.configs),
           "programs": len(plan.groups), "static_swept": plan.static_swept,
           "ranking": ranking,
           "best": {"config": b, "settings": rundir.jsonable(plan.settings[b])},
-          "compile_s": compile_s, "run_s": run_s,
-          "steps_per_s": steps_total / run_s if run_s > 0 else None,
-          "devices": len(setup.devices)}
+          **timings, "env_steps": steps_total, "devices": len(setup.devices)}
 
 
 def _warn_diverged(n_div: int, n_runs: int) -> None:

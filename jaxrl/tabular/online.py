@@ -29,24 +29,25 @@ class Config:
   """Static settings: they fix shapes and loop counts."""
   total_steps: int = 200_000   # env steps, all envs together (rounded up to a
                                # multiple of num_envs * num_evals)
-  num_envs: int = 16
+  num_envs: int = 16           # envs stepped in parallel
   num_evals: int = 20          # points on the learning curve
-  eval_episodes: int = 100
-  alpha_schedule: str = "constant"
-  epsilon_schedule: str = "constant"
+  eval_episodes: int = 100     # greedy-policy episodes per point
+  alpha_schedule: str = "constant"    # the step size's: "constant", "linear" or
+                                      # "exponential" from alpha to alpha_end
+  epsilon_schedule: str = "constant"  # the exploration rate's, as alpha_schedule
 
 
 @struct.dataclass
 class HParams:
   """Traced hyperparameters (pytree leaves: vmap over them is a sweep)."""
-  alpha: Any = 0.1
-  alpha_end: Any = 0.01
-  alpha_decay_steps: Any = 100_000.0
-  epsilon: Any = 0.1
-  epsilon_end: Any = 0.01
-  epsilon_decay_steps: Any = 100_000.0
-  gamma: Any = 0.99
-  q_init: Any = 0.0
+  alpha: Any = 0.1             # step size of the TD update (at the start)
+  alpha_end: Any = 0.01        # step size after the decay
+  alpha_decay_steps: Any = 100_000.0   # env steps from alpha to alpha_end
+  epsilon: Any = 0.1           # exploration rate (at the start)
+  epsilon_end: Any = 0.01      # exploration rate after the decay
+  epsilon_decay_steps: Any = 100_000.0   # env steps from epsilon to epsilon_end
+  gamma: Any = 0.99            # discount
+  q_init: Any = 0.0            # every entry of the initial Q table
 
 
 class State(NamedTuple):
