@@ -11,17 +11,22 @@
    for context. Target: overhead <= 10%.
    Writes envs_steps.png (steps/s against N).
 2. Tabular Q-learning env steps/s on tabular/frozen_lake vmapped over 1,024 seeds.
+3. Rendering: frames/s of envs.rendering.Renderer drawing gymnax/CartPole-v1
+   states (320x240, captioned as jaxrl.video captions them) and of writing them
+   as a GIF, for 500 frames (--quick: 200). Target: 500 frames drawn and written
+   in <= 5 s.
 """
 
 from __future__ import annotations
 
 import os
+import tempfile
 
 import jax
 
 import envs
 from benchmarks import common
-from jaxrl import algorithms
+from jaxrl import algorithms, video
 
 
 CASES = [("inverted_pendulum", b) for b in ("generalized", "positional", "spring", "mjx")]
@@ -146,6 +151,42 @@ def q_learning_throughput(num_seeds: int, total_steps: int) -> dict:
           "compile_s": compile_s, **t, "env_steps_per_s": steps / t["median_s"]}
 
 
+def render_speed(frames: int, reps: int) -> dict:
+  """Seconds to draw `frames` CartPole states (a pole balanced by a PD rule, so
+  every frame differs) and to write them as a GIF; draw and write timed in turns."""
+  env, params = envs.make("gymnax/CartPole-v1")
+  step = jax.jit(lambda k, s, u: env.step(k, s, u, params))
+  obs, s = env.reset(jax.random.PRNGKey(0), params)
+  states = []
+  for t in range(frames):
+    states.append(jax.device_get(s))
+    out = step(jax.random.PRNGKey(t), s, int(obs[2] + 0.5 * obs[3] > 0))
+    obs, s = out.obs, out.state
+
+  def draw():
+    r = envs.rendering.Renderer(env, params)
+    try:
+      return [r(x, text=f"ppo on gymnax/CartPole-v1  episode 1  step {t}  return {t}")
+              for t, x in enumerate(states)]
+    finally:
+      r.close()
+
+  drawn = draw()   # warm-up (matplotlib's fonts) and the GIF's frames
+  with tempfile.TemporaryDirectory() as tmp:
+    path = os.path.join(tmp, "cartpole.gif")
+    t = common.timeit_interleaved(
+        {"draw": lambda: len(draw()),
+         "gif": lambda: os.path.getsize(video.write_video(drawn, path, 30.0))},
+        reps=reps, warmup=0)
+  total = t["draw"]["median_s"] + t["gif"]["median_s"]
+  return {"env": "gymnax/CartPole-v1", "frames": frames, "width": 320, "height": 240,
+          "reps": reps, "draw_s": t["draw"]["median_s"], "gif_s": t["gif"]["median_s"],
+          "draw_frames_per_s": frames / t["draw"]["median_s"],
+          "gif_frames_per_s": frames / t["gif"]["median_s"],
+          "frames_per_s": frames / total, "s_per_500_frames": 500 * total / frames,
+          "cores": {k: v["cores"] for k, v in t.items()}}
+
+
 def plot(rows: list[dict], path: str) -> str:
   fig, ax = common.pyplot().subplots(figsize=(7, 4.5))
   for name, backend in CASES:
@@ -174,7 +215,8 @@ def plot(rows: list[dict], path: str) -> str:
 def run(quick: bool = False, out: str = ".") -> dict:
   rows = brax_overhead(quick)
   return {"brax": rows, "plot": plot(rows, os.path.join(out, "envs_steps.png")),
-          "q_learning": q_learning_throughput(1024, 1_000 if quick else 10_000)}
+          "q_learning": q_learning_throughput(1024, 1_000 if quick else 10_000),
+          "render": render_speed(200 if quick else 500, 1 if quick else 3)}
 
 
 def report(res: dict) -> str:
@@ -197,8 +239,15 @@ def report(res: dict) -> str:
   lines += [f"\n### Tabular Q-learning on tabular/frozen_lake, {q['num_seeds']} seeds "
             f"vmapped ({q['steps_per_seed']:,} steps each, median of {q['reps']})",
             common.table([{"env steps/s": q["env_steps_per_s"], "compile s": q["compile_s"],
-                           "run s": q["median_s"]}], ["env steps/s", "compile s", "run s"]),
-            f"\nPlot: {res['plot']}"]
+                           "run s": q["median_s"]}], ["env steps/s", "compile s", "run s"])]
+  r = res.get("render")
+  if r:
+    lines += [f"\n### Rendering {r['env']}: {r['frames']} frames {r['width']}x"
+              f"{r['height']} drawn, then written as a GIF (median of {r['reps']})",
+              common.table([{**r, "target": "<= 5 s"}],
+                           ["frames_per_s", "s_per_500_frames", "target", "draw_s",
+                            "gif_s", "draw_frames_per_s", "gif_frames_per_s"])]
+  lines.append(f"\nPlot: {res['plot']}")
   return "\n".join(lines)
 
 

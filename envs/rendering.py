@@ -93,26 +93,32 @@ class Renderer:
     self._base = base
     self._mujoco = _MujocoFrames(base, self.width, self.height) \
         if isinstance(base, BraxEnv) else None
+    self._figure = None   # one matplotlib figure, made at the first frame
 
   def __call__(self, state: Any, obs: Any = None, text: Optional[str] = None) -> np.ndarray:
     s = base_state(self.env, state)
     if self._mujoco is not None:
       return self._mujoco(s)
-    return _matplotlib_frame(self._draw_fn(), s, obs, text, self.width, self.height)
+    if self._figure is None:
+      self._figure = _Figure(self._scene(), self.width, self.height)
+    return self._figure(s, obs, text)
 
-  def _draw_fn(self):
+  def _scene(self):
+    """scene(ax) draws the parts that never change and returns update(s, obs),
+    which moves the rest to state `s`."""
     base, params = self._base, self.params
     if isinstance(base, TabularEnv):
-      return lambda ax, s, obs: _draw_tabular(ax, base, params, s)
-    draw = _GYMNAX.get(base.gymnax_env.name)
-    if draw is None:
-      return lambda ax, s, obs: _draw_observation(ax, obs)
-    return lambda ax, s, obs: draw(ax, s, params)
+      return lambda ax: _tabular(ax, params)
+    scene = _GYMNAX.get(base.gymnax_env.name)
+    if scene is None:
+      return _observation
+    return lambda ax: scene(ax, params)
 
   def close(self) -> None:
     if self._mujoco is not None:
       self._mujoco.close()
       self._mujoco = None
+    self._figure = None
 
 
 # ------------------------------------------------------------------- MuJoCo
@@ -166,18 +172,28 @@ def _mujoco_renderer(model: Any, width: int, height: int) -> Any:
 
 
 # --------------------------------------------------------------- matplotlib
-def _matplotlib_frame(draw, state, obs, text, width: int, height: int) -> np.ndarray:
-  from matplotlib.backends.backend_agg import FigureCanvasAgg  # pylint: disable=import-outside-toplevel
-  from matplotlib.figure import Figure  # pylint: disable=import-outside-toplevel
-  dpi = 80
-  fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
-  canvas = FigureCanvasAgg(fig)
-  ax = fig.add_axes((0.02, 0.02, 0.96, 0.86 if text else 0.96))
-  draw(ax, state, obs)
-  if text:
-    fig.text(0.5, 0.94, text, ha="center", va="center", fontsize=9)
-  canvas.draw()
-  return np.array(canvas.buffer_rgba())[..., :3]
+class _Figure:
+  """One Agg figure kept across frames: `scene(ax)` draws the static parts once
+  and returns update(state, obs), which moves the artists to each frame's state
+  (a new Figure per frame cost ~25 ms, mostly building its axes and ticks)."""
+
+  def __init__(self, scene, width: int, height: int):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # pylint: disable=import-outside-toplevel
+    from matplotlib.figure import Figure  # pylint: disable=import-outside-toplevel
+    dpi = 80
+    self.fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
+    self.canvas = FigureCanvasAgg(self.fig)
+    self.ax = self.fig.add_axes((0.02, 0.02, 0.96, 0.96))
+    self.caption = self.fig.text(0.5, 0.94, "", ha="center", va="center", fontsize=9)
+    self.update = scene(self.ax)
+
+  def __call__(self, state, obs, text) -> np.ndarray:
+    self.ax.set_position((0.02, 0.02, 0.96, 0.86 if text else 0.96))
+    self.caption.set_text(text or "")
+    self.caption.set_visible(bool(text))
+    self.update(state, obs)
+    self.canvas.draw()
+    return np.array(self.canvas.buffer_rgba())[..., :3]
 
 
 def _grid_kinds(grid) -> np.ndarray:
@@ -186,9 +202,8 @@ def _grid_kinds(grid) -> np.ndarray:
   return np.array([[colours.get(ch, (0.97, 0.97, 0.97)) for ch in row] for row in grid])
 
 
-def _draw_tabular(ax, base: TabularEnv, params, state) -> None:
+def _tabular(ax, params):
   """A grid MDP as its map with the agent; any other as a row of states."""
-  x = int(np.asarray(state.x))
   meta = params.meta
   ax.set_xticks([]), ax.set_yticks([])
   if meta.grid is not None:
@@ -198,18 +213,22 @@ def _draw_tabular(ax, base: TabularEnv, params, state) -> None:
       for c in range(W):
         if meta.grid[r][c] not in ".F":
           ax.text(c, r, meta.grid[r][c], ha="center", va="center", fontsize=10)
-    r, c = divmod(x, W)
-    ax.add_patch(_circle((c, r), 0.3, "tab:red"))
-    return
+    agent = ax.add_patch(_circle((0, 0), 0.3, "tab:red"))
+    return lambda s, obs: agent.set_center(divmod(int(np.asarray(s.x)), W)[::-1])
   S = params.num_states
   cells = np.full((1, S, 3), 0.97)
   cells[0, np.asarray(params.terminal, bool)] = (0.4, 0.8, 0.4)
-  cells[0, x] = (0.9, 0.3, 0.3)
-  ax.imshow(cells, interpolation="nearest", aspect="auto")
+  image = ax.imshow(cells, interpolation="nearest", aspect="auto")
   if S <= 30:
     for i in range(S):
       label = meta.state_names[i] if meta.state_names else str(i)
       ax.text(i, 0, label, ha="center", va="center", fontsize=8)
+
+  def update(s, obs):
+    now = cells.copy()
+    now[0, int(np.asarray(s.x))] = (0.9, 0.3, 0.3)
+    image.set_data(now)
+  return update
 
 
 def _circle(xy, radius, colour):
@@ -217,72 +236,91 @@ def _circle(xy, radius, colour):
   return Circle(xy, radius, color=colour)
 
 
-def _draw_cartpole(ax, s, params) -> None:
-  x, theta = float(s.x), float(s.theta)
-  lim, length = float(params.x_threshold), 2 * float(params.length)
-  ax.set_xlim(-lim * 1.2, lim * 1.2), ax.set_ylim(-0.5, 2.5 * length)
-  ax.axhline(0, color="k", lw=1)
-  ax.add_patch(_rect((x - 0.25, 0), 0.5, 0.3, "tab:blue"))
-  ax.plot([x, x + length * math.sin(theta)], [0.3, 0.3 + length * math.cos(theta)],
-          color="tab:orange", lw=6, solid_capstyle="round")
-  ax.set_xticks([]), ax.set_yticks([]), ax.set_aspect("equal")
-
-
 def _rect(xy, w, h, colour):
   from matplotlib.patches import Rectangle  # pylint: disable=import-outside-toplevel
   return Rectangle(xy, w, h, color=colour)
 
 
-def _draw_pendulum(ax, s, params) -> None:
-  theta = float(s.theta)   # 0 is upright
-  ax.plot([0, math.sin(theta)], [0, math.cos(theta)], color="tab:red", lw=8,
-          solid_capstyle="round")
+def _cartpole(ax, params):
+  lim, length = float(params.x_threshold), 2 * float(params.length)
+  ax.set_xlim(-lim * 1.2, lim * 1.2), ax.set_ylim(-0.5, 2.5 * length)
+  ax.axhline(0, color="k", lw=1)
+  cart = ax.add_patch(_rect((0, 0), 0.5, 0.3, "tab:blue"))
+  pole, = ax.plot([], [], color="tab:orange", lw=6, solid_capstyle="round")
+  ax.set_xticks([]), ax.set_yticks([]), ax.set_aspect("equal")
+
+  def update(s, obs):
+    x, theta = float(s.x), float(s.theta)
+    cart.set_x(x - 0.25)
+    pole.set_data([x, x + length * math.sin(theta)], [0.3, 0.3 + length * math.cos(theta)])
+  return update
+
+
+def _pendulum(ax, params):
+  rod, = ax.plot([], [], color="tab:red", lw=8, solid_capstyle="round")
   ax.add_patch(_circle((0, 0), 0.05, "k"))
   ax.set_xlim(-1.3, 1.3), ax.set_ylim(-1.3, 1.3), ax.set_aspect("equal")
   ax.set_xticks([]), ax.set_yticks([])
 
+  def update(s, obs):
+    theta = float(s.theta)   # 0 is upright
+    rod.set_data([0, math.sin(theta)], [0, math.cos(theta)])
+  return update
 
-def _draw_acrobot(ax, s, params) -> None:
-  a1, a2 = float(s.joint_angle1), float(s.joint_angle2)   # 0, 0 hangs down
-  p1 = (math.sin(a1), -math.cos(a1))
-  p2 = (p1[0] + math.sin(a1 + a2), p1[1] - math.cos(a1 + a2))
-  ax.plot([0, p1[0], p2[0]], [0, p1[1], p2[1]], color="tab:blue", lw=6, marker="o")
+
+def _acrobot(ax, params):
+  links, = ax.plot([], [], color="tab:blue", lw=6, marker="o")
   ax.axhline(1.0, color="k", ls="--", lw=1)
   ax.set_xlim(-2.2, 2.2), ax.set_ylim(-2.2, 2.2), ax.set_aspect("equal")
   ax.set_xticks([]), ax.set_yticks([])
 
+  def update(s, obs):
+    a1, a2 = float(s.joint_angle1), float(s.joint_angle2)   # 0, 0 hangs down
+    p1 = (math.sin(a1), -math.cos(a1))
+    p2 = (p1[0] + math.sin(a1 + a2), p1[1] - math.cos(a1 + a2))
+    links.set_data([0, p1[0], p2[0]], [0, p1[1], p2[1]])
+  return update
 
-def _draw_mountain_car(ax, s, params) -> None:
+
+def _mountain_car(ax, params):
   lo, hi = float(params.min_position), float(params.max_position)
   xs = np.linspace(lo, hi, 200)
   height = lambda p: np.sin(3 * p) * 0.45 + 0.55
   ax.plot(xs, height(xs), color="k")
   goal = float(params.goal_position)
   ax.plot([goal, goal], [height(goal), height(goal) + 0.15], color="tab:green", lw=3)
-  pos = float(s.position)
-  ax.add_patch(_circle((pos, float(height(pos)) + 0.04), 0.04, "tab:red"))
+  car = ax.add_patch(_circle((0, 0), 0.04, "tab:red"))
   ax.set_xlim(lo, hi), ax.set_ylim(0, 1.2), ax.set_xticks([]), ax.set_yticks([])
 
-
-def _draw_observation(ax, obs) -> None:
-  """Any other gymnax env: its observation, as bars (vectors) or an image."""
-  if obs is None:
-    raise RenderError("this gymnax env has no drawing of its own: pass the "
-                      "observation to draw it")
-  o = np.asarray(obs, np.float32)
-  if o.ndim <= 1:
-    o = o.reshape(-1)
-    ax.bar(range(o.size), o, color="tab:blue")
-    ax.axhline(0, color="k", lw=0.5)
-    ax.set_xticks(range(o.size)), ax.set_title("observation", fontsize=9)
-    return
-  if o.ndim == 3:   # channels of a grid (MinAtar): colour by the first set channel
-    idx = np.where(o.max(-1) > 0, o.argmax(-1) + 1, 0)
-    o = idx / max(1, o.shape[-1])
-  ax.imshow(o, cmap="viridis", interpolation="nearest")
-  ax.set_xticks([]), ax.set_yticks([])
+  def update(s, obs):
+    pos = float(s.position)
+    car.set_center((pos, float(height(pos)) + 0.04))
+  return update
 
 
-_GYMNAX = {"CartPole-v1": _draw_cartpole, "Pendulum-v1": _draw_pendulum,
-           "Acrobot-v1": _draw_acrobot, "MountainCar-v0": _draw_mountain_car,
-           "MountainCarContinuous-v0": _draw_mountain_car}
+def _observation(ax):
+  """Any other gymnax env: its observation, as bars (vectors) or an image, drawn
+  anew every frame (its axes cleared)."""
+  def update(s, obs):
+    if obs is None:
+      raise RenderError("this gymnax env has no drawing of its own: pass the "
+                        "observation to draw it")
+    ax.cla()
+    o = np.asarray(obs, np.float32)
+    if o.ndim <= 1:
+      o = o.reshape(-1)
+      ax.bar(range(o.size), o, color="tab:blue")
+      ax.axhline(0, color="k", lw=0.5)
+      ax.set_xticks(range(o.size)), ax.set_title("observation", fontsize=9)
+      return
+    if o.ndim == 3:   # channels of a grid (MinAtar): colour by the first set channel
+      idx = np.where(o.max(-1) > 0, o.argmax(-1) + 1, 0)
+      o = idx / max(1, o.shape[-1])
+    ax.imshow(o, cmap="viridis", interpolation="nearest")
+    ax.set_xticks([]), ax.set_yticks([])
+  return update
+
+
+_GYMNAX = {"CartPole-v1": _cartpole, "Pendulum-v1": _pendulum,
+           "Acrobot-v1": _acrobot, "MountainCar-v0": _mountain_car,
+           "MountainCarContinuous-v0": _mountain_car}

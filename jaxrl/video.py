@@ -7,9 +7,9 @@ Each episode is rolled out under one jit (the policy's greedy or mean action, it
 normaliser included, as `TrainResult.evaluate` acts), to its end or the env's
 episode limit; every state from the first to the last is drawn by
 `envs.rendering.Renderer` (MuJoCo's offscreen renderer for Brax and MJX, headless
-through EGL; matplotlib for gymnax and tabular envs) and written with imageio
-(mp4 through imageio-ffmpeg's bundled ffmpeg, gif through Pillow). An episode of
-T steps gives T + 1 frames.
+through EGL; matplotlib for gymnax and tabular envs) and written as mp4 with
+imageio (through imageio-ffmpeg's bundled ffmpeg) or as gif with Pillow. An
+episode of T steps gives T + 1 frames.
 """
 
 from __future__ import annotations
@@ -170,7 +170,13 @@ def write_video(frames: list, path: str, fps: float) -> str:
                       "'jaxrl[video]'") from None
   os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
   if path.lower().endswith(".gif"):
-    iio.mimsave(path, frames, duration=1000.0 / fps, loop=0)
+    from PIL import Image  # pylint: disable=import-outside-toplevel
+    # Pillow's default (median cut) palette costs ~6 ms a 320x240 frame; its fast
+    # octree ~1.5 ms, and comes closer to the drawn colours.
+    images = [Image.fromarray(np.asarray(f, np.uint8)).quantize(
+        256, method=Image.Quantize.FASTOCTREE) for f in frames]
+    images[0].save(path, save_all=True, append_images=images[1:],
+                   duration=1000.0 / fps, loop=0)
     return path
   with warnings.catch_warnings():
     # imageio-ffmpeg starts ffmpeg with subprocess (fork then exec at once, no JAX

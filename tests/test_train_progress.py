@@ -85,3 +85,10 @@ def test_the_summary_says_what_total_steps_ran_as(tmp_path):
   import json
   record = json.loads((tmp_path / "run" / "summary.json").read_text())
   assert (record["total_steps"], record["steps_per_run"]) == (1000, 1120)
+
+
+def test_the_summary_says_how_many_episodes_its_returns_are(tmp_path):
+  jaxrl.sweep("q_learning", LAKE, {"alpha": [0.1, 0.5]}, seeds=2, total_steps=1600,
+              num_evals=4, eval_episodes=30, out=str(tmp_path / "run"), progress=False)
+  md = (tmp_path / "run" / "summary.md").read_text()
+  assert "the last learning-curve point (the mean return of 30 deterministic episodes)" in md

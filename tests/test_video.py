@@ -79,3 +79,35 @@ def test_bad_arguments_write_nothing(lake, tmp_path):
   with pytest.raises(TypeError, match="TrainResult"):
     video.render_episodes("lake", tmp_path / "lake.mp4")
   assert list(tmp_path.iterdir()) == []
+
+
+def walk(env_name, actions, env_kwargs=None):
+  """The states (x_0 and one per action) of `actions` from a reset of `env_name`."""
+  env, params = envs.make(env_name, **(env_kwargs or {}))
+  _, s = env.reset(jax.random.PRNGKey(0), params)
+  states = [s]
+  for i, u in enumerate(actions):
+    s = env.step(jax.random.PRNGKey(i), s, u, params).state
+    states.append(s)
+  return env, params, states
+
+
+@pytest.mark.parametrize("env_name, actions, env_kwargs", [
+    ("gymnax/CartPole-v1", [0, 0, 1, 1, 1, 0], None),
+    ("tabular/frozen_lake", [u for _, u in ROUTE], {"slippery": False})])
+def test_kept_figure_draws_what_a_fresh_one_does(env_name, actions, env_kwargs):
+  # One Renderer keeps its figure and moves the artists; a fresh Renderer draws
+  # each state on a new figure. Captions come and go (the axes move with them).
+  env, params, states = walk(env_name, actions, env_kwargs)
+  texts = [None if t % 3 == 0 else f"step {t}" for t in range(len(states))]
+  draw = envs.rendering.Renderer(env, params, 160, 128)
+  kept = [draw(s, text=txt) for s, txt in zip(states, texts)]
+  for t, (s, txt) in enumerate(zip(states, texts)):
+    fresh = envs.rendering.Renderer(env, params, 160, 128)(s, text=txt)
+    assert fresh.shape == (128, 160, 3) and fresh.dtype == np.uint8
+    assert np.array_equal(kept[t], fresh), t
+  # Every step moves the cart or the agent: no frame repeats the one before it.
+  assert all(not np.array_equal(a, b) for a, b in zip(kept[:-1], kept[1:]))
+  # Without captions too (the caption alone would differ between steps).
+  bare = [draw(s) for s in states]
+  assert all(not np.array_equal(a, b) for a, b in zip(bare[:-1], bare[1:]))

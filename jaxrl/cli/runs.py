@@ -203,8 +203,11 @@ def _launch(kwargs: dict, args, source: str = "") -> int:
   out = result.out
   print(result.table())
   best = result.ranking[0]
+  episodes = getattr(result.plan.statics[best["config"]], "eval_episodes", None)
   print(f"\nbest: config {best['config']} {best['settings'] or ''}  IQM "
-        f"{best['iqm']:.4g}" if best["iqm"] is not None else "\nbest: none finite")
+        f"{best['iqm']:.4g}" + (f" (final curve points: {episodes} episodes per seed; "
+                                "`jaxrl eval` runs its own)" if episodes else "")
+        if best["iqm"] is not None else "\nbest: none finite")
   if result.chunks_run == 0:   # a resume of a finished sweep: nothing was timed
     print(f"nothing left to run: every run had finished; {result.devices} device(s)")
   else:

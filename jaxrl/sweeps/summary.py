@@ -112,7 +112,7 @@ def write(out: str, summary: dict) -> None:
         f"{len(summary['configs'])} configs x {len(summary['seeds'])} seeds "
         f"(seeds {summary['seeds']}), {_steps_line(summary)}, "
         f"{summary['programs']} program(s). Final evaluation return per seed = the last "
-        "learning-curve point; IQM/mean with percentile-bootstrap 95% CIs over seeds; "
+        f"learning-curve point{_episodes(summary)}; IQM/mean with percentile-bootstrap 95% CIs over seeds; "
         "ranked by IQM.", "",
         table(summary["ranking"], summary["swept"]), "",
         f"Best: config {summary['best']['config']} "
@@ -141,6 +141,11 @@ def _timing_line(summary: dict) -> str:
 
 def _settings_str(settings: dict, swept: Sequence[str]) -> str:
   return ", ".join(f"{k}={_fmt(settings.get(k))}" for k in swept) or "fixed settings"
+
+
+def _episodes(summary: dict) -> str:
+  n = summary.get("eval_episodes")
+  return f" (the mean return of {n} deterministic episodes)" if n else ""
 
 
 def _steps_line(summary: dict) -> str:
