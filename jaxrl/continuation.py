@@ -48,6 +48,12 @@ def steps_per_point(config: Any) -> int:
   return ceil_div(config.total_steps, unit * config.num_evals) * unit
 
 
+def steps_per_run(config: Any) -> int:
+  """The env steps a run of `config` takes: total_steps rounded up to whole
+  iterations, `steps_per_point` at each of its num_evals points."""
+  return steps_per_point(config) * config.num_evals
+
+
 def check_init(init: Any, algo: str, seed: Any, num_seeds: Any) -> None:
   """The algorithm, seed and num_seeds of a continuation of `init`."""
   if init.algo != algo:

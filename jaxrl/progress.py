@@ -107,7 +107,7 @@ class PointProgress:
 
   def __call__(self, point: int, metrics: dict) -> None:
     if self.enabled:
-      done = int(sum(int(x) for x in metrics["step"].reshape(-1)))
+      done = int(np.sum(metrics["step"], dtype=np.int64))   # over seeds
       if self.bar is None:
         self.bar = Progress(self.total, [], stream=self.stream)
         self.bar.start(done)
@@ -139,11 +139,11 @@ def progress_listener(progress: Any, callback: Any) -> Callable:
   def listen(what: str, config: Any, num_seeds: int, start: int):
     if not on and callback is None:
       return None
-    from jaxrl.continuation import steps_per_point
+    from jaxrl.continuation import steps_per_point, steps_per_run
     spacing = steps_per_point(config)
     runs = (config.num_evals - start) * spacing
     asked = config.total_steps - start * spacing
-    listener = PointProgress(on, (start * spacing + runs) * num_seeds, callback)
+    listener = PointProgress(on, steps_per_run(config) * num_seeds, callback)
     rounded = (f" (total_steps {asked:,} rounded up to whole iterations: "
                f"{config.num_evals - start} points of {spacing:,})" if runs != asked else "")
     listener.notice(f"[jaxrl] {what}: {num_seeds} seed(s) x {runs:,} env steps"

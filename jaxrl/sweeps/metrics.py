@@ -1,4 +1,5 @@
-"""Host side of a sweep's metrics: JSONL lines, TensorBoard and W&B runs, progress.
+"""Host side of a sweep's metrics: JSONL lines, TensorBoard and W&B runs (progress:
+`jaxrl.progress`).
 
 Every evaluation point of every (config, seed) becomes one JSON line,
 
@@ -17,8 +18,6 @@ import os
 from typing import Optional, Sequence
 
 import numpy as np
-
-from jaxrl.progress import Progress  # noqa: F401  (re-exported: mlog.Progress)
 
 METRICS_FILE = "metrics.jsonl"
 

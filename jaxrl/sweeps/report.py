@@ -6,6 +6,8 @@ from typing import Optional
 
 import numpy as np
 
+from jaxrl.continuation import steps_per_point, steps_per_run
+from jaxrl.progress import Progress
 from jaxrl.sweeps import metrics as mlog
 from jaxrl.sweeps.curves import Curves
 
@@ -13,13 +15,12 @@ from jaxrl.sweeps.curves import Curves
 def rounding(plan) -> list:
   """A line per distinct total_steps that runs rounded up to whole iterations
   (every learner steps num_envs [x num_steps] at a time, to each curve point)."""
-  from jaxrl.continuation import steps_per_point
   lines = []
   for cfg, _ in plan.groups:
-    spacing = steps_per_point(cfg)
-    line = (f"[jaxrl] total_steps {cfg.total_steps:,} runs as {spacing * cfg.num_evals:,} "
-            f"env steps per run: whole iterations, {cfg.num_evals} points of {spacing:,}")
-    if spacing * cfg.num_evals != cfg.total_steps and line not in lines:
+    line = (f"[jaxrl] total_steps {cfg.total_steps:,} runs as {steps_per_run(cfg):,} "
+            f"env steps per run: whole iterations, {cfg.num_evals} points of "
+            f"{steps_per_point(cfg):,}")
+    if steps_per_run(cfg) != cfg.total_steps and line not in lines:
       lines.append(line)
   return lines
 
@@ -34,7 +35,6 @@ class Report:
     W&B run options (`wandb_log.options`), None on every process but 0."""
     self.plan, self.curves, self.labels = plan, curves, plan.labels()
     self.batches: list = []         # [layout.Batch], indexed by a program's tag
-    self.group_steps: dict = {}     # group -> exact env steps per run (once seen)
     runs = None
     if wandb is not None:
       from jaxrl.sweeps import wandb_log
@@ -42,7 +42,7 @@ class Report:
     self.log = mlog.MetricsLog(out, tensorboard=tensorboard, labels=self.labels,
                                wandb=runs)
     self.lines: list = []           # lines with a scheduler's record (lineage)
-    self.progress = mlog.Progress(self.total(), self.labels, enabled=progress)
+    self.progress = Progress(self.total(), self.labels, enabled=progress)
     if runs is not None:
       self.progress.message(runs.describe())
     for line in rounding(plan):
@@ -51,7 +51,7 @@ class Report:
   def total(self) -> int:
     """Env steps of the whole sweep (exact for the groups seen so far)."""
     S = len(self.plan.seeds)
-    return sum(self.group_steps.get(g, cfg.total_steps) * len(idx) * S
+    return sum(steps_per_run(cfg) * len(idx) * S
                for g, (cfg, idx) in enumerate(self.plan.groups))
 
   def __call__(self, tag, c, m: dict, extra: Optional[dict] = None) -> None:
@@ -60,10 +60,6 @@ class Report:
     tag, c = int(tag), int(c)
     batch = self.batches[tag]
     m = {k: np.asarray(v) for k, v in m.items()}
-    if batch.group not in self.group_steps:  # totals round up to whole updates
-      num_evals = self.plan.groups[batch.group][0].num_evals
-      self.group_steps[batch.group] = int(m["step"][0]) // (c + 1) * num_evals
-      self.progress.total = self.total()
     for i, (config, s) in enumerate(batch.runs):
       values = {k: v[i] for k, v in m.items()}
       d = int(values.get("diverged_at", -1))

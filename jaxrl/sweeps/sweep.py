@@ -35,7 +35,8 @@ from jaxrl import algorithms, compiled, training
 from jaxrl.checkpoint import Checkpoints
 from jaxrl.devices import select_devices
 from jaxrl.program import ceil_div
-from jaxrl.sweeps import execute, layout, metrics as mlog, rundir, schedulers
+from jaxrl.progress import Progress
+from jaxrl.sweeps import execute, layout, rundir, schedulers
 from jaxrl.sweeps import wandb_log
 from jaxrl.sweeps import summary as summ
 from jaxrl.sweeps.best import BestStates, train_result
@@ -347,7 +348,7 @@ def _build_group(setup: _Setup, group: layout.Group, report: Report):
 
 
 def _compile(setup: _Setup, config, program, example, size: int, per_call: int, sink,
-             budget: Optional[int], progress: mlog.Progress, runs: int):
+             budget: Optional[int], progress: Progress, runs: int):
   """(Executables, compile seconds): halves the batch until XLA's memory estimate
   fits `budget` (None: no limit) or one run per device is left."""
   n_dev = len(setup.devices)
@@ -719,8 +720,8 @@ def _timings(compile_s: float, run_s: float, chunks: int, steps: int) -> dict:
 def _steps_per_run(plan: Plan):
   """The env steps each run takes: total_steps rounded up to whole iterations (one
   number, or one per config where a swept static setting changes it)."""
-  from jaxrl.continuation import steps_per_point
-  steps = [steps_per_point(c) * c.num_evals for c in plan.statics]
+  from jaxrl.continuation import steps_per_run
+  steps = [steps_per_run(c) for c in plan.statics]
   return steps[0] if len(set(steps)) == 1 else steps
 
 
