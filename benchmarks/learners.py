@@ -248,7 +248,7 @@ def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
   from jaxrl.deep import common as dcommon, policy as pol, ppo, rollout as ro
   # Both loops run inside a loop of one trip, as Program.train runs a one-chunk
   # program: at the top of a program XLA:CPU spreads small kernels over its threads.
-  from jaxrl.program import one_trip
+  from jaxrl.deep._xla import one_trip
   env, params = envs.make(env_name)
   config = ppo.Config(**PUREJAXRL_SETTINGS)
   hp = ppo.HParams()
@@ -260,7 +260,7 @@ def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
 
   def sgd_inputs(key):
     k_net, k_obs, k_act, k_f = jax.random.split(key, 4)
-    return ac.net.init(k_net, jax.numpy.zeros((1,) + obs_dim)), ppo.Batch(
+    return ac.net.init(k_net, jax.numpy.zeros((1,) + obs_dim)), dcommon.Batch(
         jax.random.normal(k_obs, (steps, mb) + obs_dim),
         jax.random.randint(k_act, (steps, mb), 0, n_actions),
         *jax.random.normal(k_f, (4, steps, mb)))
@@ -277,12 +277,12 @@ def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
     return one_trip(lambda p: jax.lax.scan(update, p, None, updates), net_params)[0]
 
   def rollout_inputs(key):
-    return dcommon.init_actor_critic(ac, dcommon.clipped_adam_direction(hp), key, hp)
+    return dcommon.init_actor_critic(ac, dcommon.optimizer(hp, step=False, eps=1e-5), key, hp)
 
   def rollouts(state):
     def one(state, _):
       carry, traj = dcommon.rollout(ac, state, config.num_steps)
-      adv, target = ppo.advantages(ac, state.params, traj, hp)
+      adv, target = dcommon.advantages(ac, state.params, traj, hp)
       return state._replace(obs=carry.obs, env_state=carry.env_state, key=carry.key), (
           adv.sum() + target.sum())
     return one_trip(lambda s: jax.lax.scan(one, s, None, updates), state)[1]
@@ -356,7 +356,7 @@ def dqn_gradient_floor(reps: int, seeds_list=(1, 16), steps: int = 400,
   ratio (`ratio_bound`).
   """
   from jaxrl.deep import dqn, networks as nets
-  from jaxrl.program import one_trip
+  from jaxrl.deep._xla import one_trip
   env, params = envs.make(env_name)
   config, hp = dqn.Config(), dqn.HParams()
   net = nets.QNetwork(env.action_space(params).n, tuple(config.hidden), config.activation)

@@ -20,11 +20,12 @@ _EXPORTS = {
     "envs.mdp": ("MDPMeta", "TabularMDP", "stack"),
     "envs.registry": ("from_brax", "from_gymnax", "from_mdp", "make", "names"),
     "envs.spaces": ("Box", "Discrete"),
+    "envs.normalization": ("NormalizeObservation", "NormalizeReward", "RunningStats",
+                           "init_stats", "normalize", "update_stats"),
     "envs.wrappers": ("ActionRepeat", "AutoReset", "ClipAction", "EpisodeStats",
-                      "NormalizeObservation", "NormalizeReward", "RescaleAction",
-                      "RunningStats", "TimeLimit", "VecEnv", "Wrapper", "cheap_reset",
-                      "episode_limit", "init_stats", "normalize", "reset_mode",
-                      "update_stats"),
+                      "MaskObservation", "RescaleAction", "TimeLimit", "VecEnv",
+                      "Wrapper", "cheap_reset", "episode_limit", "learner_env",
+                      "reset_mode"),
 }
 _WHERE = {name: module for module, names_ in _EXPORTS.items() for name in names_}
 
@@ -35,11 +36,11 @@ if _typing.TYPE_CHECKING:  # the same names, for type checkers and the API docs 
   from envs.mdp import MDPMeta, TabularMDP, stack
   from envs.registry import from_brax, from_gymnax, from_mdp, make, names
   from envs.spaces import Box, Discrete
+  from envs.normalization import (NormalizeObservation, NormalizeReward, RunningStats,
+                                  init_stats, normalize, update_stats)
   from envs.wrappers import (ActionRepeat, AutoReset, ClipAction, EpisodeStats,
-                             NormalizeObservation, NormalizeReward, RescaleAction,
-                             RunningStats, TimeLimit, VecEnv, Wrapper, cheap_reset,
-                             episode_limit, init_stats, normalize, reset_mode,
-                             update_stats)
+                             MaskObservation, RescaleAction, TimeLimit, VecEnv, Wrapper,
+                             cheap_reset, episode_limit, learner_env, reset_mode)
 
 
 
@@ -52,12 +53,13 @@ def to_gymnasium(name: str, **kwargs):
 
 
 __all__ = [
-    "ActionRepeat", "AutoReset", "Box", "ClipAction", "Discrete", "Environment", "EpisodeStats",
-    "MDPMeta", "NormalizeObservation", "NormalizeReward", "RescaleAction", "RunningStats", "Step",
+    "ActionRepeat", "AutoReset", "Box", "ClipAction", "Discrete", "Environment",
+    "EpisodeStats", "MDPMeta", "MaskObservation", "NormalizeObservation",
+    "NormalizeReward", "RescaleAction", "RunningStats", "Step",
     "TabularMDP", "TimeLimit", "VecEnv", "Wrapper", "check_action", "cheap_reset",
     "episode_limit",
     "from_brax",
-    "from_gymnax", "from_mdp", "init_stats", "make", "names", "normalize",
+    "from_gymnax", "from_mdp", "init_stats", "learner_env", "make", "names", "normalize",
     "register_gymnasium", "reset_mode",
     "stack", "tabular",
     "to_gymnasium", "update_stats",

@@ -27,6 +27,28 @@ GYMNAX = ("CartPole-v1", "Pendulum-v1", "Acrobot-v1", "MountainCar-v0",
           "FrozenLake-misc")
 FAMILIES = {"tabular": TABULAR, "brax": BRAX, "gymnax": GYMNAX}
 
+# Partially observed variants: "<name>-masked" is <name> under
+# `envs.MaskObservation(env, keep)`, the observation indices kept (positions and
+# angles; the velocities hidden): CartPole [x, x_dot, theta, theta_dot],
+# Pendulum [cos, sin, theta_dot], Brax's inverted_pendulum [q (2), qd (2)].
+MASKED = {"gymnax/CartPole-v1": (0, 2), "gymnax/Pendulum-v1": (0, 1),
+          "brax/inverted_pendulum": (0, 1)}
+MASKED_SUFFIX = "-masked"
+
+
+def masked_names(family: str) -> list[str]:
+  """The masked variants of one family's names, in MASKED's order."""
+  return [n + MASKED_SUFFIX for n in MASKED if n.startswith(family + "/")]
+
+
+def masked_base(name: str) -> Optional[str]:
+  """The name a masked variant masks ("gymnax/CartPole-v1-masked" ->
+  "gymnax/CartPole-v1"), None for any other name."""
+  if isinstance(name, str) and name.endswith(MASKED_SUFFIX):
+    base = name[:-len(MASKED_SUFFIX)]
+    return base if base in MASKED else None
+  return None
+
 # Brax's physics pipelines, and the environments that refuse some of them (brax
 # 0.14.2); the rest take all four.
 BACKENDS = ("generalized", "positional", "spring", "mjx")
@@ -39,7 +61,8 @@ def names(family: Optional[str] = None) -> list[str]:
     raise ValueError(f"unknown env family {family!r}; expected one of "
                      f"{', '.join(FAMILIES)}")
   chosen = [family] if family else list(FAMILIES)
-  return [f"{f}/{n}" for f in chosen for n in FAMILIES[f]]
+  return [name for f in chosen
+          for name in [f"{f}/{n}" for n in FAMILIES[f]] + masked_names(f)]
 
 
 def brax_backends(name: str) -> tuple[str, ...]:
@@ -67,6 +90,7 @@ GYMNAX_STEPS = {
 
 def episode_limit(name: str) -> int:
   """The episode limit of registry name `name` made with default arguments."""
+  name = masked_base(name) or name
   family, _, env = name.partition("/")
   if family not in FAMILIES or env not in FAMILIES[family]:
     raise ValueError(f"unknown environment {name!r}")

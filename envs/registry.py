@@ -12,14 +12,14 @@ from typing import Any, Optional
 
 import jax
 
-from envs import checks, tabular
+from envs import catalog, checks, tabular
 from envs.brax_env import BACKENDS, BraxEnv, quiet_brax
 from envs.catalog import BRAX_BACKENDS, brax_backends
 from envs.core import Environment
 from envs.gymnax_env import GymnaxEnv
 from envs.mdp import TabularMDP
 from envs.tabular_env import TabularEnv
-from envs.wrappers import ActionRepeat, TimeLimit
+from envs.wrappers import ActionRepeat, MaskObservation, TimeLimit
 
 # Default episode limits: Gymnasium's for FrozenLake-v1 (the frozen lake's own per
 # map), Brax training's 1000 steps.
@@ -47,14 +47,17 @@ def names(family: Optional[str] = None) -> list[str]:
   if family is not None:
     checks.one_of(family, "env family", families)
   chosen = [family] if family else list(families)
-  return [f"{f}/{n}" for f in chosen for n in families[f]()]
+  return [name for f in chosen
+          for name in [f"{f}/{n}" for n in families[f]()] + catalog.masked_names(f)]
 
 
 def make(name: str, **kwargs: Any) -> tuple[Environment, Any]:
   """Builds a registered environment and its default params.
 
   Args:
-    name: e.g. "tabular/frozen_lake", "brax/ant", "gymnax/CartPole-v1".
+    name: e.g. "tabular/frozen_lake", "brax/ant", "gymnax/CartPole-v1"; a name in
+      `envs.catalog.MASKED` with "-masked" after it ("gymnax/CartPole-v1-masked")
+      is that env with its velocities hidden (`MaskObservation`).
     **kwargs: tabular: generator arguments plus ``observation`` ("index" or
       "onehot"), ``max_steps`` (time limit, default `DEFAULT_TABULAR_STEPS`; the
       frozen lake's per map, as Gymnasium: `tabular.FROZEN_LAKE_TIME_LIMITS`) and
@@ -78,6 +81,10 @@ def make(name: str, **kwargs: Any) -> tuple[Environment, Any]:
   known = names(family)
   if name not in known:
     raise ValueError(f"unknown environment {name!r}{checks.suggest(name, known)}")
+  base = catalog.masked_base(name)
+  if base is not None:   # a partially observed variant (envs.catalog.MASKED)
+    env, params = make(base, **kwargs)
+    return MaskObservation(env, catalog.MASKED[base]), params
   return builders[family](env_name, dict(kwargs))
 
 

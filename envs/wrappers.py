@@ -10,7 +10,7 @@ normaliser statistics merged across the batch).
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple, Optional
+from typing import Any, NamedTuple
 
 import chex
 import jax
@@ -129,6 +129,13 @@ def reset_mode(env: Environment) -> str:
   return "every_step" if cheap_reset(env) else "pool"
 
 
+def learner_env(env: Environment, num_envs: int) -> Environment:
+  """The batch every learner trains on: `num_envs` auto-reset copies of `env` (reset
+  as `reset_mode` says) with episode statistics,
+  ``EpisodeStats(AutoReset(VecEnv(env, num_envs), reset_mode(env)))``."""
+  return EpisodeStats(AutoReset(VecEnv(env, num_envs), reset_mode(env)))
+
+
 class AutoReset(Wrapper):
   """Starts a new episode when one ends, from a freshly drawn initial state.
 
@@ -241,146 +248,6 @@ class EpisodeStats(Wrapper):
     return out._replace(state=new, info=info)
 
 
-class RunningStats(NamedTuple):
-  """Welford statistics: mean, M2 (sum of squared deviations), count (may be fractional:
-  the prior's weight)."""
-  mean: chex.Array
-  m2: chex.Array
-  count: chex.Array
-
-  @property
-  def var(self) -> chex.Array:
-    return self.m2 / jnp.maximum(self.count, 1e-12)
-
-
-PRIOR_COUNT = 1e-4  # SB3's VecNormalize and PureJaxRL start from mean 0, var 1 at this weight
-
-
-def init_stats(shape: tuple, prior_count: float = PRIOR_COUNT) -> RunningStats:
-  """Statistics of `prior_count` pseudo-observations with mean 0 and variance 1, as
-  SB3's and PureJaxRL's normalisers start (so a first batch of nearly equal
-  observations is not divided by a near-zero variance)."""
-  count = jnp.asarray(prior_count, jnp.float32)
-  return RunningStats(jnp.zeros(shape), jnp.full(shape, count), count)
-
-
-def update_stats(stats: RunningStats, batch: chex.Array, num_batch_axes: int,
-                 mask: Optional[chex.Array] = None) -> RunningStats:
-  """Merges a batch into the statistics (Chan, Golub & LeVeque's parallel update).
-
-  Args:
-    stats: statistics of shape [...] (mean, m2) and [] (count).
-    batch: samples [*batch_axes, ...]; the first `num_batch_axes` axes are samples.
-    mask: optional bool [*batch_axes]: only samples where it is True count (a NaN in
-      a masked-out sample does not leak in). All False leaves `stats` unchanged.
-  """
-  axes = tuple(range(num_batch_axes))
-  x = batch.astype(jnp.float32)
-  if mask is None:
-    mask = jnp.ones(x.shape[:num_batch_axes], bool)
-  m = jnp.reshape(mask, mask.shape + (1,) * (x.ndim - mask.ndim))
-  n_b = jnp.sum(mask.astype(jnp.float32))
-  safe_n = jnp.maximum(n_b, 1.0)
-  mean_b = jnp.sum(jnp.where(m, x, 0.0), axis=axes) / safe_n
-  m2_b = jnp.sum(jnp.where(m, (x - mean_b) ** 2, 0.0), axis=axes)
-  n = stats.count + n_b
-  delta = mean_b - stats.mean
-  frac = n_b / jnp.maximum(n, 1e-12)
-  mean = stats.mean + delta * frac
-  m2 = stats.m2 + m2_b + delta ** 2 * stats.count * frac
-  empty = n_b == 0
-  return RunningStats(jnp.where(empty, stats.mean, mean), jnp.where(empty, stats.m2, m2),
-                      jnp.where(empty, stats.count, n))
-
-
-def normalize(obs: chex.Array, stats: RunningStats, clip: float = 10.0,
-              eps: float = 1e-8) -> chex.Array:
-  """(obs - mean) / sqrt(var + eps), clipped to [-clip, clip]."""
-  z = (obs.astype(jnp.float32) - stats.mean) / jnp.sqrt(stats.var + eps)
-  return jnp.clip(z, -clip, clip)
-
-
-class NormalizeState(NamedTuple):
-  inner: Any
-  stats: RunningStats
-
-
-class NormalizeObservation(Wrapper):
-  """Normalises observations by running mean and variance, merged across the batch.
-
-  The statistics are part of the state (a checkpoint carries them). They start as
-  SB3's and PureJaxRL's do (mean 0, variance 1, weight `PRIOR_COUNT`) and merge
-  every batch of observations the env steps to; the reset batch is not merged, so
-  the nearly equal first states of a Brax batch (variance ~1e-5) do not blow the
-  first observations up to the clip. ``info["final_obs"]`` is normalised with the
-  same statistics. A policy applies them with `normalize(obs, state.stats)`.
-  """
-
-  def __init__(self, env: Environment, clip: float = 10.0, eps: float = 1e-8):
-    super().__init__(env)
-    self.clip = checks.positive_float(clip, "clip")
-    self.eps = checks.positive_float(eps, "eps")
-
-  def _reset(self, key, params):
-    obs, inner = self.env.reset(key, params)
-    stats = init_stats(self.observation_space(params).shape)
-    return normalize(obs, stats, self.clip, self.eps), NormalizeState(inner, stats)
-
-  def _step(self, key, state, action, params):
-    out = self.env.step(key, state.inner, action, params)
-    stats = update_stats(state.stats, out.obs, len(self.batch_shape))
-    info = dict(out.info)
-    if "final_obs" in info:
-      info["final_obs"] = normalize(info["final_obs"], stats, self.clip, self.eps)
-    return out._replace(obs=normalize(out.obs, stats, self.clip, self.eps),
-                        state=NormalizeState(out.state, stats), info=info)
-
-
-class NormalizeRewardState(NamedTuple):
-  inner: Any
-  discounted_return: chex.Array   # [*batch] running discounted return of each env
-  stats: RunningStats             # scalar statistics of those returns
-
-
-class NormalizeReward(Wrapper):
-  """Scales rewards by the running standard deviation of the discounted return.
-
-  As Gymnasium's and SB3's reward normalisers: every env keeps its discounted
-  return R_t = gamma R_{t-1} + r_t (set back to 0 when its episode ends), the
-  variance of R over all envs and steps so far is tracked, and the reward passed
-  on is r_t / sqrt(var + eps), clipped to [-clip, clip]. The mean is not
-  subtracted (that would change the optimal policy's incentives to live or
-  die). The unscaled reward is in ``info["raw_reward"]``; wrap `EpisodeStats`
-  inside this wrapper to report unscaled episode returns. `gamma` is a fixed
-  constructor setting: it only sets the scale, not the learner's discount.
-  """
-
-  def __init__(self, env: Environment, gamma: float = 0.99, clip: float = 10.0,
-               eps: float = 1e-8):
-    super().__init__(env)
-    gamma = float(gamma)
-    if not 0.0 <= gamma < 1.0:
-      raise ValueError(f"NormalizeReward needs gamma in [0, 1), got {gamma}")
-    self.gamma = gamma
-    self.clip = checks.positive_float(clip, "clip")
-    self.eps = checks.positive_float(eps, "eps")
-
-  def _reset(self, key, params):
-    obs, inner = self.env.reset(key, params)
-    zeros = jnp.zeros(self.batch_shape)
-    return obs, NormalizeRewardState(inner, zeros, init_stats(()))
-
-  def _step(self, key, state, action, params):
-    out = self.env.step(key, state.inner, action, params)
-    ret = self.gamma * state.discounted_return + out.reward
-    stats = update_stats(state.stats, ret, len(self.batch_shape))
-    reward = jnp.clip(out.reward / jnp.sqrt(stats.var + self.eps), -self.clip, self.clip)
-    done = out.terminated | out.truncated
-    new = NormalizeRewardState(out.state, jnp.where(done, 0.0, ret), stats)
-    return out._replace(reward=reward, state=new,
-                        info={**out.info, "raw_reward": out.reward})
-
-
 class ClipAction(Wrapper):
   """Clips Box actions to the action space's bounds."""
 
@@ -440,6 +307,52 @@ class ActionRepeat(Wrapper):
     return out
 
 
+class MaskObservation(Wrapper):
+  """Shows only the observation entries `keep` (indices into a 1-D observation): a
+  partially observed task, e.g. positions without their velocities, which a
+  feed-forward policy cannot act on and a recurrent one can. The state, rewards
+  and episode ends are the env's own; an ``info["final_obs"]`` is masked too."""
+
+  def __init__(self, env: Environment, keep: Any):
+    super().__init__(env)
+    space = env.observation_space(env.default_params())
+    if not isinstance(space, Box) or len(space.shape) != 1:
+      raise ValueError(f"MaskObservation needs a 1-D Box observation space; {env.name} "
+                       f"has {space}")
+    if isinstance(keep, (int, str)) or not hasattr(keep, "__iter__"):
+      raise TypeError(f"keep must be a list of observation indices, got {keep!r}")
+    keep = tuple(keep)
+    n = space.shape[0]
+    if not keep or any(isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < n
+                       for i in keep) or len(set(keep)) != len(keep):
+      raise ValueError(f"keep must be distinct indices in [0, {n}) of {env.name}'s "
+                       f"observation, got {keep}")
+    self.keep = keep
+
+  @property
+  def name(self) -> str:
+    return f"MaskObservation({self.env.name}, keep={list(self.keep)})"
+
+  def _mask(self, obs):
+    return obs[..., jnp.asarray(self.keep)]
+
+  def observation_space(self, params):
+    space = self.env.observation_space(params)
+    idx = list(self.keep)
+    return Box(space.low[idx], space.high[idx], (len(idx),))
+
+  def _reset(self, key, params):
+    obs, state = self.env.reset(key, params)
+    return self._mask(obs), state
+
+  def _step(self, key, state, action, params):
+    out = self.env.step(key, state, action, params)
+    info = out.info
+    if "final_obs" in info:
+      info = {**info, "final_obs": self._mask(info["final_obs"])}
+    return out._replace(obs=self._mask(out.obs), info=info)
+
+
 def episode_limit(env: Environment, params: Any, default: int = 1000) -> int:
   """The longest episode `env` allows: its TimeLimit, gymnax's
   ``max_steps_in_episode``, else `default`. Evaluation loops run this many steps."""
@@ -449,3 +362,16 @@ def episode_limit(env: Environment, params: Any, default: int = 1000) -> int:
     env = env.env
   limit = getattr(params, "max_steps_in_episode", None)
   return int(limit) if limit is not None and checks.is_concrete(limit) else default
+
+
+# The normalisers live in envs.normalization; their names stay reachable here.
+from envs.normalization import (PRIOR_COUNT, NormalizeObservation,  # noqa: E402
+                                NormalizeReward, NormalizeRewardState, NormalizeState,
+                                RunningStats, init_stats, normalize, update_stats)
+
+__all__ = ["ActionRepeat", "AutoReset", "AutoResetState", "ClipAction", "EpisodeStats",
+           "EpisodeStatsState", "MaskObservation", "NormalizeObservation", "NormalizeReward",
+           "NormalizeRewardState", "NormalizeState", "PRIOR_COUNT", "RescaleAction",
+           "RunningStats", "TimeLimit", "TimeLimitState", "VecEnv", "Wrapper",
+           "cheap_reset", "episode_limit", "init_stats", "learner_env", "normalize",
+           "reset_mode", "update_stats"]

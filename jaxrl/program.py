@@ -22,8 +22,9 @@ from typing import Any, Callable, NamedTuple
 
 import chex
 import jax
-import jax.extend.core
 import jax.numpy as jnp
+
+from jaxrl.deep._xla import one_trip
 
 
 class Program(NamedTuple):
@@ -45,26 +46,6 @@ class Program(NamedTuple):
       return state, jax.tree.map(lambda x: x[None], metrics)
     return jax.lax.scan(lambda s, c: self.chunk(s, hp, c), state,
                         jnp.arange(start, self.num_evals, dtype=jnp.int32))
-
-
-def one_trip(chunk, state):
-  """`chunk(state)` -> (state, metrics), run as a loop of one trip that XLA
-  cannot remove. XLA drops a loop of one trip and runs its body's
-  loops at the top of the program, where XLA:CPU spreads every small kernel
-  over its thread pool: measured 1.3-1.5x slower for PPO and DQN on CartPole
-  with 1 seed (PPO: 95k against 143k env steps/s) than the same loops inside a loop,
-  which run on one thread. The trip count goes through an optimisation barrier,
-  so the loop stays. `chunk` is traced once (a Brax chunk's trace costs seconds):
-  its jaxpr gives the metrics' shapes and is replayed as the loop's body."""
-  closed, out_shape = jax.make_jaxpr(chunk, return_shape=True)(state)
-  body = jax.extend.core.jaxpr_as_fun(closed)
-  out_tree = jax.tree.structure(out_shape)
-  metrics = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), out_shape[1])
-  n = jax.lax.optimization_barrier(jnp.int32(1))
-  state, metrics = jax.lax.fori_loop(
-      0, n, lambda i, sm: jax.tree.unflatten(out_tree, body(*jax.tree.leaves(sm[0]))),
-      (state, metrics))
-  return state, metrics
 
 
 def ceil_div(a: int, b: int) -> int:

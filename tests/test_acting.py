@@ -140,3 +140,84 @@ def test_dqn_takes_a_custom_q_network():
 def test_sweeps_refuse_a_network():
   with pytest.raises(ValueError, match="not for sweeps"):
     jaxrl.sweep("ppo", "gymnax/CartPole-v1", None, network=PriorNet)
+
+
+# ---------------------------------------------------------- SAC and TD3: (actor, critic)
+class BiasActor(nn.Module):
+  """A Gaussian actor of one's own (SAC): a linear mean, a learned log std vector."""
+  action_dim: int
+
+  @nn.compact
+  def __call__(self, obs):
+    mean = nn.Dense(self.action_dim, name="mean")(obs)
+    log_std = self.param("log_std", nn.initializers.constant(-1.0), (self.action_dim,))
+    return mean, jnp.broadcast_to(log_std, mean.shape)
+
+
+class TanhActor(nn.Module):
+  """A deterministic actor of one's own (TD3)."""
+  action_dim: int
+
+  @nn.compact
+  def __call__(self, obs):
+    return jnp.tanh(nn.Dense(self.action_dim, name="mu")(obs))
+
+
+class TwinLinearQ(nn.Module):
+  """Two linear Q heads on [obs, action]: [B, 2]."""
+
+  @nn.compact
+  def __call__(self, obs, action):
+    return nn.Dense(2, name="twin")(jnp.concatenate([obs, action], axis=-1))
+
+
+class OneQ(nn.Module):
+  """One Q head: not the twin pair SAC and TD3 take the minimum of."""
+
+  @nn.compact
+  def __call__(self, obs, action):
+    return nn.Dense(1)(jnp.concatenate([obs, action], axis=-1))
+
+
+OFF = dict(total_steps=600, learning_starts=200, batch_size=32, num_evals=2,
+           eval_episodes=1)
+
+
+def test_sac_trains_with_its_own_actor_and_critic():
+  res = jaxrl.train("sac", "gymnax/Pendulum-v1", **OFF,
+                    network=lambda d: (BiasActor(d), TwinLinearQ()))
+  learner = res.params
+  assert learner.actor["params"]["mean"]["kernel"].shape == (3, 1)
+  assert learner.actor["params"]["log_std"].shape == (1,)
+  assert learner.critic["params"]["twin"]["kernel"].shape == (4, 2)
+  assert np.isfinite(res.metrics["eval_return"][-1])
+  # the policy acts with the same actor: tanh of its mean, on Pendulum's [-2, 2]
+  x = _observations("gymnax/Pendulum-v1", 2)
+  mean = BiasActor(1).apply(learner.actor, jnp.asarray(x))[0]
+  np.testing.assert_allclose(res.policy(x), 2 * np.tanh(np.asarray(mean)), atol=1e-5)
+
+
+def test_td3_builds_its_own_actor_and_critic():
+  from jaxrl.functional import make_train
+  fns = make_train("td3", "gymnax/Pendulum-v1", **OFF,
+                   network=lambda d: (TanhActor(d), TwinLinearQ()))
+  state = jax.eval_shape(fns.init, jax.random.PRNGKey(0), fns.hparams)
+  assert state.learner.actor["params"]["mu"]["kernel"].shape == (3, 1)
+  assert state.learner.target_critic["params"]["twin"]["kernel"].shape == (4, 2)
+
+
+@pytest.mark.parametrize("algo, network, error, match", [
+    ("sac", lambda d: BiasActor(d), TypeError, r"must return \(actor, critic\)"),
+    ("sac", lambda d, e: (BiasActor(d), TwinLinearQ()), TypeError,
+     r"network\(action_dim\) failed"),
+    ("sac", lambda d: (TanhActor(d), TwinLinearQ()), ValueError,
+     "SAC needs the pre-tanh Gaussian's"),
+    ("td3", lambda d: (TanhActor(d), OneQ()), ValueError, "TD3 needs twin Q values"),
+    ("td3", "mlp", TypeError, "network must be a factory"),
+])
+def test_bad_actor_critic_pairs_are_refused_before_anything_compiles(algo, network, error,
+                                                                      match):
+  before = compiled.info()["misses"]
+  with pytest.raises(error, match=match):
+    jaxrl.train(algo, "gymnax/Pendulum-v1", network=network)
+  assert compiled.info()["misses"] == before

@@ -6,8 +6,8 @@ import pytest
 from scipy import stats
 
 from jaxrl.deep import networks as nets
-from jaxrl.deep import ppo
-from jaxrl.deep.gae import gae
+from jaxrl.deep import losses
+from jaxrl.deep.losses import gae
 
 
 def test_gae_with_truncation_and_termination():
@@ -64,9 +64,9 @@ def test_ppo_clipped_surrogate():
   logp_old = jnp.zeros(2)
   logp = jnp.log(jnp.array([1.5, 1.5]))
   adv = jnp.array([1.0, -1.0])
-  assert float(ppo.clipped_surrogate(logp, logp_old, adv, 0.2)) == pytest.approx(0.15)
+  assert float(losses.clipped_surrogate(logp, logp_old, adv, 0.2)) == pytest.approx(0.15)
   # Inside the clip range it is the plain surrogate -rho A.
-  assert float(ppo.clipped_surrogate(jnp.log(jnp.array([1.1])), jnp.zeros(1),
+  assert float(losses.clipped_surrogate(jnp.log(jnp.array([1.1])), jnp.zeros(1),
                                      jnp.array([2.0]), 0.2)) == pytest.approx(-2.2)
 
 
@@ -74,8 +74,8 @@ def test_ppo_value_clipping():
   # v_old = 0, v = 1, target = 2, eps = 0.2: unclipped error 1, clipped (0.2 - 2)^2
   # = 3.24; the max is taken: 0.5 * 3.24 = 1.62.
   args = (jnp.array([1.0]), jnp.array([0.0]), jnp.array([2.0]), 0.2)
-  assert float(ppo.value_loss(*args, clip=True)) == pytest.approx(1.62)
-  assert float(ppo.value_loss(*args, clip=False)) == pytest.approx(0.5)
+  assert float(losses.value_loss(*args, clip=True)) == pytest.approx(1.62)
+  assert float(losses.value_loss(*args, clip=False)) == pytest.approx(0.5)
 
 
 def test_gaussian_log_prob_and_entropy():

@@ -7,7 +7,7 @@ import pytest
 
 import envs
 import jaxrl
-from jaxrl.deep import dqn, reinforce
+from jaxrl.deep import losses, reinforce
 
 GRID = ["S..", ".#.", "..G"]  # shortest path: 4 moves
 GRID_KW = {"layout": GRID, "observation": "onehot", "step_reward": -0.1, "max_steps": 50}
@@ -40,10 +40,10 @@ def test_dqn_targets_plain_and_double():
   qo = jnp.array([[5.0, 0.0], [0.0, 5.0]])
   r = jnp.ones(2)
   term = jnp.array([False, True])
-  np.testing.assert_allclose(dqn.td_targets(qt, qo, r, term, 0.5, False), [2.5, 1.0])
-  np.testing.assert_allclose(dqn.td_targets(qt, qo, r, term, 0.5, True), [1.5, 1.0])
+  np.testing.assert_allclose(losses.td_targets(qt, qo, r, term, 0.5, False), [2.5, 1.0])
+  np.testing.assert_allclose(losses.td_targets(qt, qo, r, term, 0.5, True), [1.5, 1.0])
   term = jnp.array([False, False])
-  np.testing.assert_allclose(dqn.td_targets(qt, qo, r, term, 0.5, True), [1.5, 1.0])
+  np.testing.assert_allclose(losses.td_targets(qt, qo, r, term, 0.5, True), [1.5, 1.0])
 
 
 def test_reinforce_returns_bootstrap_only_at_cuts():
@@ -56,12 +56,12 @@ def test_reinforce_returns_bootstrap_only_at_cuts():
   disc = jnp.where(term, 0.0, 0.5)
   cut = jnp.array([False, False, True, True])
   v = jnp.array([7.0, 7.0, jnp.nan, 4.0])   # V at a terminal obs is never used: NaN-safe
-  g = reinforce.reward_to_go(r, disc, v, cut)
+  g = losses.reward_to_go(r, disc, v, cut)
   np.testing.assert_allclose(g, [2.75, 3.5, 3.0, 11.0])
   # A time-limit cut after step 1 with V(x'_1) = 4 bootstraps: G_1 = 2 + .5*4 = 4,
   # G_0 = 1 + .5*4 = 3.
   v1 = v.at[1].set(4.0)
-  g1 = reinforce.reward_to_go(r, disc, v1, cut.at[1].set(True))
+  g1 = losses.reward_to_go(r, disc, v1, cut.at[1].set(True))
   np.testing.assert_allclose(g1[:2], [3.0, 4.0])
   # The notes' whole-episode weights r(tau): each step takes G at its segment start.
   start = jnp.array([True, False, False, True])
@@ -101,8 +101,8 @@ def test_reinforce_baselines_and_loss():
   # -((-1)(-.25) + (-2)(.5) + 0)/3 = 0.25.
   logp = jnp.array([-1.0, -2.0, -0.5])
   w = jnp.array([2.75, 3.5, 3.0])
-  assert float(reinforce.reinforce_loss(logp, w, jnp.zeros(3))) == pytest.approx(3.75)
-  assert float(reinforce.reinforce_loss(logp, w, jnp.full(3, 3.0))) == pytest.approx(0.25)
+  assert float(losses.policy_gradient_loss(logp, w, jnp.zeros(3))) == pytest.approx(3.75)
+  assert float(losses.policy_gradient_loss(logp, w, jnp.full(3, 3.0))) == pytest.approx(0.25)
 
 
 def test_reinforce_steps_only_real_transitions():

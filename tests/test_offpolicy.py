@@ -10,7 +10,7 @@ import pytest
 import envs
 import jaxrl
 from jaxrl.deep import networks as nets
-from jaxrl.deep import offpolicy, replay, sac, td3
+from jaxrl.deep import offpolicy, replay, sac, td3, tuned
 
 SPEC = offpolicy.BoxSpec(2, np.array([-1.0, -2.0], np.float32), np.array([1.0, 2.0], np.float32))
 TINY = dict(total_steps=600, learning_starts=200, batch_size=32, hidden=[16],
@@ -364,28 +364,36 @@ def test_the_sweeps_memory_estimate_counts_the_replay_buffer():
 
 
 def test_td3_brax_defaults_are_per_robot():
+  own = tuned._table("td3")["env"]["brax/halfcheetah"]
   cheetah = td3.defaults("brax/halfcheetah")
-  assert cheetah == td3._BRAX_ENV["halfcheetah"] and cheetah["lr"] == 1e-3
+  assert cheetah == {k: tuple(v) if isinstance(v, list) else v for k, v in own.items()
+                     if k not in ("source", "figure")}
+  assert cheetah["lr"] == 1e-3 and cheetah["hidden"] == (128, 128)
   assert td3.defaults("brax/hopper") == {}          # not tuned: the class defaults
+  assert td3.defaults("gymnax/Pendulum-v1")["total_steps"] == 30_000
   fields = set(td3.Config.__dataclass_fields__) | set(td3.HParams.__dataclass_fields__)
-  for env, over in td3._BRAX_ENV.items():
-    assert set(over) <= fields, env
+  for env in tuned._table("td3")["env"]:
+    assert set(td3.defaults(env)) <= fields, env
   td3.defaults("brax/halfcheetah")["lr"] = 1.0        # a copy
   assert td3.defaults("brax/halfcheetah")["lr"] == 1e-3
 
 
 def test_sac_brax_defaults_are_per_robot_over_the_family_set():
   from benchmarks import robots
-  assert sac.defaults("brax/inverted_pendulum") == sac._BRAX   # no entry: the family
+  family = sac.defaults("brax/inverted_pendulum")   # no entry: the family
+  assert family["hidden"] == (64, 64) and family["num_envs"] == 16
   cheetah = sac.defaults("brax/halfcheetah")
-  assert cheetah == {**sac._BRAX, **sac._BRAX_ENV["halfcheetah"]}
+  assert {k: cheetah[k] for k in family if k not in ("hidden", "lr", "total_steps")} \
+      == {k: v for k, v in family.items() if k not in ("hidden", "lr", "total_steps")}
   assert cheetah["hidden"] == (128, 128) and cheetah["lr"] == 2e-3
   hopper = sac.defaults("brax/hopper")    # keeps the wider, slower-lr set
-  assert hopper["hidden"] == (256, 256) and hopper["lr"] == sac._BRAX["lr"]
+  assert hopper["hidden"] == (256, 256) and hopper["lr"] == family["lr"]
+  assert hopper["normalize_obs"] is True and hopper["num_evals"] == 20
   fields = set(sac.Config.__dataclass_fields__) | set(sac.HParams.__dataclass_fields__)
-  for env, over in sac._BRAX_ENV.items():
-    assert set(over) <= fields, env
-    assert env in robots.SAC_RUNGS, env
+  for env in tuned._table("sac")["env"]:
+    assert set(sac.defaults(env)) <= fields, env
+    assert env.startswith("gymnax/") or env[len("brax/"):] in robots.SAC_RUNGS, env
+    assert tuned.provenance("sac", env), env
   # a copy: changing it does not change the next call's
   sac.defaults("brax/halfcheetah")["hidden"] = (1,)
   assert sac.defaults("brax/halfcheetah")["hidden"] == (128, 128)

@@ -377,21 +377,30 @@ def test_eval_episodes_zero_trains_the_same_and_evaluates_nothing():
 
 # ------------------------------------------------------------------ PPO defaults
 def test_ppo_brax_defaults_are_per_env_over_the_family_set():
+  from jaxrl.deep import tuned
+  family = tuned._table("ppo")["family"]["brax/"]
+  family = {k: v for k, v in family.items() if k not in ("source", "figure")}
+  own = tuned._table("ppo")["env"]["brax/inverted_pendulum"]
   base = ppo.defaults("brax/inverted_pendulum")
-  assert base == {**ppo._BRAX, **ppo._BRAX_ENV["inverted_pendulum"]}
-  assert base["num_steps"] == 8 and base["lr"] == ppo._BRAX["lr"]
-  assert ppo.defaults("brax/humanoid") == ppo._BRAX   # no entry: the family set
+  assert base["num_steps"] == own["num_steps"] == 8 and base["lr"] == family["lr"]
+  assert ppo.defaults("brax/humanoid") == family   # no entry: the family set
   idp = ppo.defaults("brax/inverted_double_pendulum")
   assert (idp["lr"], idp["gamma"], idp["clip_eps"]) == (2e-3, 0.995, 0.05)
   assert idp["normalize_advantages"] is False
-  assert idp["gae_lambda"] == ppo._BRAX["gae_lambda"]  # inherited from the family set
+  assert idp["gae_lambda"] == family["gae_lambda"]  # inherited from the family set
   cheetah = ppo.defaults("brax/halfcheetah")
-  assert cheetah["num_envs"] >= 2048
+  assert cheetah["num_envs"] >= 2048 and cheetah["hidden"] == (256, 256)  # a tuple
+  hopper = ppo.defaults("brax/hopper")   # the locomotion set, then its own
+  assert hopper["hidden"] == (256, 256) and hopper["num_steps"] == 32
+  assert hopper["gamma"] == 0.99 != cheetah["gamma"]
   assert ppo.defaults("gymnax/CartPole-v1") == {}
+  assert ppo.env_defaults("brax/reacher") == {"action_repeat": 4}
+  assert ppo.env_defaults("brax/hopper") == {}
   fields = set(ppo.Config.__dataclass_fields__) | set(ppo.HParams.__dataclass_fields__)
-  for env, over in ppo._BRAX_ENV.items():
-    assert set(over) <= fields, env
-    assert env in robots.RUNGS, env
+  for env in tuned._table("ppo")["env"]:
+    assert set(ppo.defaults(env)) <= fields, env
+    assert env[len("brax/"):] in robots.RUNGS, env
+    assert tuned.provenance("ppo", env), env   # every set says where it came from
   ppo.defaults("brax/halfcheetah")["lr"] = 1.0
   assert ppo.defaults("brax/halfcheetah")["lr"] == 3e-4
   assert np.isfinite(cheetah["lr"])

@@ -20,7 +20,7 @@ import pytest
 
 import envs
 from jaxrl import algorithms
-from jaxrl.deep import common, ppo
+from jaxrl.deep import _xla, common, ppo
 from jaxrl.deep import rollout as ro
 
 TRIVIAL = {"parameter", "get-tuple-element", "tuple", "constant", "bitcast"}
@@ -94,7 +94,7 @@ def _ppo_cartpole(num_steps: int):
                                                 "update_epochs": 2})
   ac = ro.make_actor_critic(env, params, config)
   hp = algorithms.as_leaves(hp)
-  init = lambda k: common.init_actor_critic(ac, common.clipped_adam_direction(hp), k, hp)
+  init = lambda k: common.init_actor_critic(ac, common.optimizer(hp, step=False, eps=1e-5), k, hp)
   return config, hp, ac, init
 
 
@@ -134,7 +134,7 @@ def test_fused_keys_give_jax_randoms_bits():
   draws = {
       "split": lambda k: jax.random.key_data(jax.random.split(k, 5)) if
       jax.dtypes.issubdtype(k.dtype, jax.dtypes.prng_key) else jax.random.split(k, 5),
-      "fold_in": lambda k: ro.unfused_key(jax.random.fold_in(k, 7)),
+      "fold_in": lambda k: _xla.unfused_key(jax.random.fold_in(k, 7)),
       "uniform": lambda k: jax.random.uniform(k, (3, 5)),
       "normal": lambda k: jax.random.normal(k, (4, 2)),
       "categorical": lambda k: jax.random.categorical(k, jnp.zeros((6, 3))),
@@ -146,17 +146,17 @@ def test_fused_keys_give_jax_randoms_bits():
   }
   for name, draw in draws.items():
     want = np.asarray(draw(key))
-    np.testing.assert_array_equal(np.asarray(draw(ro.fused_key(key))), want, err_msg=name)
-    got = jax.jit(lambda k: draw(ro.fused_key(k)))(key)
+    np.testing.assert_array_equal(np.asarray(draw(_xla.fused_key(key))), want, err_msg=name)
+    got = jax.jit(lambda k: draw(_xla.fused_key(k)))(key)
     np.testing.assert_array_equal(np.asarray(got), want, err_msg=name)
   keys = jax.random.split(key, 3)
   np.testing.assert_array_equal(
-      jax.vmap(lambda k: jax.random.uniform(ro.fused_key(k), (4,)))(keys),
+      jax.vmap(lambda k: jax.random.uniform(_xla.fused_key(k), (4,)))(keys),
       jax.vmap(lambda k: jax.random.uniform(k, (4,)))(keys))
   # Round trip, and keys that are not raw Threefry data pass through untouched.
-  np.testing.assert_array_equal(ro.unfused_key(ro.fused_key(key)), key)
+  np.testing.assert_array_equal(_xla.unfused_key(_xla.fused_key(key)), key)
   typed = jax.random.key(0)
-  assert ro.fused_key(typed) is typed and ro.unfused_key(key) is key
+  assert _xla.fused_key(typed) is typed and _xla.unfused_key(key) is key
 
 
 def test_rollout_draws_as_with_raw_keys():
@@ -203,7 +203,7 @@ def test_rollout_and_brax_env_trace_the_physics_once(monkeypatch):
   config, hp = algorithms.split_settings(spec, {"num_envs": 4, "num_steps": 8})
   ac = ro.make_actor_critic(env, params, config)
   hp = algorithms.as_leaves(hp)
-  state = common.init_actor_critic(ac, common.clipped_adam_direction(hp),
+  state = common.init_actor_critic(ac, common.optimizer(hp, step=False, eps=1e-5),
                                    jax.random.PRNGKey(0), hp)
   counts.update(reset=0, step=0)
   jax.jit(lambda s: common.rollout(ac, s, 8)).trace(state)

@@ -1,12 +1,11 @@
-"""jaxrl.deep.shuffle: PPO's minibatch permutation by a one-operand sort."""
+"""jaxrl.deep._xla.permutation: PPO's minibatch permutation by a one-operand sort."""
 
 import jax
 import numpy as np
 import pytest
 from scipy import stats
 
-from jaxrl.deep import rollout as ro
-from jaxrl.deep import shuffle
+from jaxrl.deep import _xla as shuffle
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 7, 8, 100, 512, 1000, 4096, shuffle.MAX_N + 5])
@@ -35,7 +34,7 @@ def test_positions_are_uniform_and_keys_matter():
   # One fixed key gives one permutation, also as PPO passes it (a fused key).
   k = jax.random.PRNGKey(11)
   np.testing.assert_array_equal(shuffle.permutation(k, 512),
-                                shuffle.permutation(ro.fused_key(k), 512))
+                                shuffle.permutation(shuffle.fused_key(k), 512))
 
 
 def test_a_permutation_needs_a_static_positive_int():

@@ -289,3 +289,44 @@ def test_brax_action_repeat_counts_its_episode_in_inner_steps():
   np.testing.assert_allclose(out.obs, o.obs, rtol=1e-5, atol=1e-6)
   with pytest.raises(ValueError, match="action_repeat must be >= 1"):
     envs.make("brax/reacher", backend="spring", action_repeat=0)
+
+
+def test_mask_observation_shows_only_the_kept_entries():
+  env, params = envs.make("gymnax/CartPole-v1")
+  masked, mparams = envs.make("gymnax/CartPole-v1-masked")   # x and theta, no velocities
+  assert masked.observation_space(mparams).shape == (2,)
+  np.testing.assert_array_equal(masked.observation_space(mparams).high,
+                                env.observation_space(params).high[[0, 2]])
+  key = jax.random.PRNGKey(0)
+  obs, state = env.reset(key, params)
+  mobs, mstate = masked.reset(key, mparams)
+  np.testing.assert_array_equal(mobs, obs[jnp.array([0, 2])])
+  for t in range(3):   # the same dynamics, rewards and ends: only the observation differs
+    k = jax.random.PRNGKey(t + 1)
+    out, mout = env.step(k, state, 1, params), masked.step(k, mstate, 1, mparams)
+    np.testing.assert_array_equal(mout.obs, out.obs[jnp.array([0, 2])])
+    assert (float(mout.reward), bool(mout.terminated)) == (float(out.reward),
+                                                           bool(out.terminated))
+    state, mstate = out.state, mout.state
+  # behind an auto-reset of N envs, the final observation is the masked one too
+  venv = envs.learner_env(envs.MaskObservation(env, (0, 2)), 3)
+  o, s = venv.reset(key, params)
+  out = venv.step(key, s, jnp.ones(3, jnp.int32), params)
+  assert o.shape == out.obs.shape == out.info["final_obs"].shape == (3, 2)
+  assert "gymnax/Pendulum-v1-masked" in envs.names("gymnax")
+  assert "brax/inverted_pendulum-masked" in envs.names("brax")
+  pend, pparams = envs.make("gymnax/Pendulum-v1-masked")
+  assert pend.observation_space(pparams).shape == (2,)
+
+
+def test_mask_observation_refuses_bad_indices():
+  env, _ = envs.make("gymnax/CartPole-v1")
+  with pytest.raises(ValueError, match=r"keep must be distinct indices in \[0, 4\)"):
+    envs.MaskObservation(env, (0, 4))
+  with pytest.raises(ValueError, match="keep must be distinct indices"):
+    envs.MaskObservation(env, (1, 1))
+  with pytest.raises(TypeError, match="keep must be a list of observation indices"):
+    envs.MaskObservation(env, 2)
+  tab, _ = envs.make("tabular/frozen_lake")
+  with pytest.raises(ValueError, match="needs a 1-D Box observation space"):
+    envs.MaskObservation(tab, (0,))

@@ -5,7 +5,7 @@ sum_t grad log pi_theta(u_t | x_t) A_t with a learned critic V_phi, A_t from
 n-step returns (gae_lambda = 1: n runs to the rollout's end or the episode's) or
 GAE, an entropy bonus, and one gradient step on each rollout of N envs x T steps.
 
-Read top to bottom: `rollout` (shared, `jaxrl.deep.rollout`) -> `ppo.advantages`
+Read top to bottom: `rollout` (shared, `jaxrl.deep.rollout`) -> `common.advantages`
 (GAE) -> `a2c_loss` -> `update` -> `chunk`.
 """
 
@@ -14,15 +14,13 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-import chex
-import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxrl.deep import common
+from jaxrl.deep import common, losses
 from jaxrl.deep import policy as pol
-from jaxrl.deep import ppo
 from jaxrl.deep import rollout as ro
+from jaxrl.deep import tuned
 from jaxrl.deep.common import TrainState
 from jaxrl.program import Program
 
@@ -67,20 +65,11 @@ class HParams:
   log_std_init: Any = 0.0       # Gaussian policies: initial log standard deviation
 
 
-# Continuous control (Brax), found with `jaxrl sweep` in five stages
-# (benchmarks/tuning/a2c_brax*.toml, 2-3 seeds each). Stages 1-4 (normalised
-# advantages) reached 1000 and then collapsed on some seeds; stage 5, RL Zoo's
-# PyBullet recipe (reward normalisation, raw advantages, small initial std, lr
-# annealed to 0), held 1000 on every seed of every config from 300k steps on.
-_BRAX = {"total_steps": 600_000, "num_envs": 64, "num_steps": 16,
-         "normalize_obs": True, "normalize_reward": True, "anneal_lr": True,
-         "ent_coef": 0.0, "lr": 1e-3, "gae_lambda": 0.9, "log_std_init": -1.0}
-
-
 def defaults(env_name: str) -> dict:
-  """Tuned settings per env family: the Config/HParams defaults for gymnax classic
-  control; `_BRAX` for `brax/*`."""
-  return dict(_BRAX) if env_name.startswith("brax/") else {}
+  """Tuned settings per env family (`jaxrl/deep/tuned/a2c.toml`, with the sweeps
+  that found them): the Config/HParams defaults for gymnax classic control; one set
+  for `brax/*`."""
+  return tuned.defaults("a2c", env_name)
 
 
 def validate(config: Config, hp: HParams, env, params) -> None:
@@ -90,17 +79,13 @@ def validate(config: Config, hp: HParams, env, params) -> None:
   pol.check_network(pol.policy_spec(env, params), config, env, params)
 
 
-def policy_gradient_loss(logp: chex.Array, adv: chex.Array) -> chex.Array:
-  """-E[log pi(u_t | x_t) A_t] with A_t held constant. logp, adv: [B]."""
-  chex.assert_rank([logp, adv], 1)
-  return -jnp.mean(logp * jax.lax.stop_gradient(adv))
-
-
-def a2c_loss(ac: ro.ActorCritic, config: Config, p: Any, data: ppo.Batch, hp: HParams):
+def a2c_loss(ac: ro.ActorCritic, config: Config, p: Any, data: common.Batch,
+             hp: HParams):
   """(total loss, (policy loss, value loss, entropy)) on the whole rollout."""
   pi, v = ac.net.apply(p, data.obs)
-  adv = ppo.normalized(data.advantage) if config.normalize_advantages else data.advantage
-  pg = policy_gradient_loss(pol.log_prob(ac.spec, pi, data.action), adv)
+  adv = losses.normalized(data.advantage) if config.normalize_advantages \
+      else data.advantage
+  pg = losses.policy_gradient_loss(pol.log_prob(ac.spec, pi, data.action), adv)
   vl = 0.5 * jnp.mean((v - data.target) ** 2)
   ent = pol.entropy(ac.spec, pi).mean()
   return pg + hp.vf_coef * vl - hp.ent_coef * ent, (pg, vl, ent)
@@ -111,8 +96,8 @@ def update(ac: ro.ActorCritic, config: Config, num_updates: int, hp: HParams,
   """Rollout, advantages, one gradient step, guard: one A2C update."""
   # The loss recomputes log-probabilities: the rollout's are not kept.
   carry, traj = common.rollout(ac, state, config.num_steps, drop=("log_prob",))
-  adv, target = ppo.advantages(ac, state.params, traj, hp)
-  data = ppo.flatten(traj, adv, target)
+  adv, target = common.advantages(ac, state.params, traj, hp)
+  data = common.flatten(traj, adv, target)
   return common.gradient_step(config, num_updates, hp, state, carry, traj,
                               lambda q: a2c_loss(ac, config, q, data, hp))
 

@@ -1,9 +1,10 @@
 """What every deep learner repeats: validation, optimisers, train state, metrics, acting.
 
 The policy-gradient learners (PPO, A2C, REINFORCE) share one train state, one
-initialisation, one guarded optimiser step, one deterministic policy (the
-observation normaliser applied) and one evaluation; DQN shares the validation,
-the optimiser and the metric helpers.
+initialisation, one rollout batch with its GAE advantages, one guarded optimiser
+step, one deterministic policy (the observation normaliser applied) and one
+evaluation; every deep learner shares the validation, the optimiser factory and
+the metric helpers.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import optax
 
 import envs
 from envs import checks
+from jaxrl.deep import losses
 from jaxrl.deep import networks as nets
 from jaxrl.deep import policy as pol
 from jaxrl.deep import rollout as ro
@@ -77,14 +79,6 @@ def validate_replay(config: Any) -> None:
                      f"num_evals = {config.num_envs * config.num_evals}")
 
 
-def per_robot(table: dict, env_name: str) -> dict:
-  """A copy of `table[robot]` for env_name "brax/<robot>" ({} for other envs or robots
-  without an entry): the learners' per-robot tuned settings."""
-  if not env_name.startswith("brax/"):
-    return {}
-  return dict(table.get(env_name[len("brax/"):], {}))
-
-
 def validate_rollout_budget(config: Any) -> None:
   """total_steps must hold one rollout of num_envs x num_steps per curve point."""
   batch = config.num_envs * config.num_steps
@@ -94,22 +88,24 @@ def validate_rollout_budget(config: Any) -> None:
                      f"{config.num_evals})")
 
 
-def clipped_adam(hp: Any) -> optax.GradientTransformation:
-  """Adam at hp.lr after clipping the global gradient norm to hp.max_grad_norm."""
-  return optax.chain(optax.clip_by_global_norm(hp.max_grad_norm), optax.adam(hp.lr))
+def optimizer(hp: Any, *, step: bool = True, clip: bool = True, flat: bool = True,
+              eps: float = 1e-8) -> optax.GradientTransformation:
+  """Adam: the one optimiser factory of every deep learner.
 
+  step: with the step size hp.lr (False: the direction alone, which the caller
+  scales by a learning rate that may be annealed, see `apply_lr`: PPO, A2C,
+  REINFORCE); clip: after clipping the global gradient norm to hp.max_grad_norm
+  (SAC and TD3: no); eps: Adam's epsilon (PureJaxRL's PPO: 1e-5).
 
-def clipped_adam_direction(hp: Any) -> optax.GradientTransformation:
-  """Clipped Adam without the step size (eps 1e-5, as PureJaxRL): the caller scales
-  by a learning rate that may be annealed, see `apply_lr`.
-
-  It runs on the parameters raveled into one vector (`optax.flatten`; its state
-  holds the moments as vectors): one kernel per operation instead of one per
-  layer's kernel and bias (PPO on CartPole: 104 kernels per minibatch step
-  instead of 162). The same per-element arithmetic; the global norm sums in
-  another order, so results agree with per-leaf Adam to float tolerance."""
-  return optax.flatten(optax.chain(optax.clip_by_global_norm(hp.max_grad_norm),
-                                   optax.scale_by_adam(eps=1e-5)))
+  flat: on the parameters raveled into one vector (`optax.flatten`; its state holds
+  the moments as vectors): one kernel per operation instead of one per layer's
+  kernel and bias (PPO on CartPole: 104 kernels per minibatch step instead of 162;
+  DQN: ~5% more env steps/s on CartPole with 1 seed). The same per-element
+  arithmetic; the global norm sums in another order, so results agree with
+  per-leaf Adam to float tolerance."""
+  adam = optax.adam(hp.lr, eps=eps) if step else optax.scale_by_adam(eps=eps)
+  opt = optax.chain(optax.clip_by_global_norm(hp.max_grad_norm), adam) if clip else adam
+  return optax.flatten(opt) if flat else opt
 
 
 def apply_lr(opt: optax.GradientTransformation, grads: Any, opt_state: Any,
@@ -176,11 +172,35 @@ def gradient_step(config: Any, num_updates: int, hp: Any, state: TrainState,
   rollout (A2C, REINFORCE), guarded; (new state, this update's stats)."""
   (total, (pg, vl, ent)), grads = jax.value_and_grad(loss, has_aux=True)(state.params)
   lr = annealed_lr(hp, config.anneal_lr, state.update, num_updates)
-  p, opt_state = apply_lr(clipped_adam_direction(hp), grads, state.opt_state,
+  p, opt_state = apply_lr(optimizer(hp, step=False, eps=1e-5), grads, state.opt_state,
                           state.params, lr)
   new = guarded(state, total, p, opt_state, carry, config.num_envs * config.num_steps)
   return new, {"loss": total, "policy_loss": pg, "value_loss": vl, "entropy": ent,
                **rollout_stats(traj)}
+
+
+class Batch(NamedTuple):
+  """A flattened rollout [B = N T] with its advantages and value targets."""
+  obs: chex.Array
+  action: chex.Array
+  log_prob: chex.Array
+  value: chex.Array
+  advantage: chex.Array
+  target: chex.Array
+
+
+def advantages(ac: ro.ActorCritic, p: Any, traj: ro.Transition,
+               hp: Any) -> tuple[chex.Array, chex.Array]:
+  """GAE advantages and value targets [T, N] (`losses.gae`, hp.gamma and
+  hp.gae_lambda), bootstrapping from V(final_obs)."""
+  return losses.gae(traj.reward, traj.value, ro.next_values(ac, p, traj),
+                    traj.terminated, traj.truncated, hp.gamma, hp.gae_lambda)
+
+
+def flatten(traj: ro.Transition, adv: chex.Array, target: chex.Array) -> Batch:
+  """The rollout [T, N, ...] with its advantages as one Batch [T N, ...]."""
+  data = Batch(traj.obs, traj.action, traj.log_prob, traj.value, adv, target)
+  return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), data)
 
 
 def rollout_stats(traj: ro.Transition) -> dict:
@@ -211,7 +231,7 @@ def rollout_program(config: Any, env: envs.Environment, params: Any,
   evaluate = make_evaluate(env, params, config.eval_episodes, ac.spec, ac.net)
 
   def init(key, hp) -> TrainState:
-    return init_actor_critic(ac, clipped_adam_direction(hp), key, hp)
+    return init_actor_critic(ac, optimizer(hp, step=False, eps=1e-5), key, hp)
 
   def chunk(state: TrainState, hp, c):
     del c

@@ -27,7 +27,7 @@ import envs
 from envs import checks
 from jaxrl import schedules
 from jaxrl.actions import epsilon_greedy, greedy
-from jaxrl.deep import common, replay
+from jaxrl.deep import common, losses, replay
 from jaxrl.deep import networks as nets
 from jaxrl.deep.guard import guard_update
 from jaxrl.evaluation import evaluate_policy
@@ -142,22 +142,11 @@ def _epsilon(config, hp):
                         hp.epsilon_decay_steps, low=0.0, high=1.0)
 
 
-# ------------------------------------------------------------------ pure ops
-def td_targets(q_next_target: chex.Array, q_next_online: chex.Array, reward: chex.Array,
-               terminated: chex.Array, gamma: chex.Array, double: bool) -> chex.Array:
-  """r_t + gamma [not terminated_t] Q_target(x_t+1, u*), u* = argmax Q_target (DQN)
-  or argmax Q_online (double DQN).  q_next_*: [B, A]; reward, terminated: [B]."""
-  chex.assert_rank([q_next_target, q_next_online, reward, terminated], [2, 2, 1, 1])
-  best = jnp.argmax(q_next_online if double else q_next_target, axis=-1)
-  bootstrap = jnp.take_along_axis(q_next_target, best[:, None], -1)[:, 0]
-  return reward + gamma * jnp.where(terminated, 0.0, bootstrap)
-
-
 def q_loss(setup: Setup, p: Any, target: Any, batch: Transition, hp: HParams):
   """Mean Huber or squared TD error of Q_theta(x_t, u_t) on a minibatch."""
   net, config = setup.net, setup.config
   q = jnp.take_along_axis(net.apply(p, batch.obs), batch.action[:, None], -1)[:, 0]
-  y = td_targets(net.apply(target, batch.next_obs), net.apply(p, batch.next_obs),
+  y = losses.td_targets(net.apply(target, batch.next_obs), net.apply(p, batch.next_obs),
                  batch.reward, batch.terminated, hp.gamma, config.double)
   err = q - jax.lax.stop_gradient(y)
   return jnp.mean(optax.huber_loss(err) if config.loss == "huber" else 0.5 * err ** 2)
@@ -177,20 +166,12 @@ def act_and_store(setup: Setup, state: TrainState, epsilon: chex.Array,
   return state, out.info
 
 
-def optimizer(hp: HParams) -> optax.GradientTransformation:
-  """Clipped Adam (`common.clipped_adam`) on the parameters raveled into one vector
-  (`optax.flatten`): one kernel per operation instead of one per layer's kernel
-  and bias, the same per-element arithmetic (measured: ~5% more env steps/s on
-  CartPole with 1 seed). Checkpoints written before it cannot be resumed."""
-  return optax.flatten(common.clipped_adam(hp))
-
-
 def learn(setup: Setup, state: TrainState, hp: HParams, key: chex.PRNGKey):
   """One SGD step on a replayed minibatch: (params, opt_state, loss, gradient norm)."""
   batch = replay.sample(state.buffer, key, setup.config.batch_size)
   loss, grads = jax.value_and_grad(q_loss, argnums=1)(setup, state.params, state.target,
                                                        batch, hp)
-  upd, opt_state = optimizer(hp).update(grads, state.opt_state, state.params)
+  upd, opt_state = common.optimizer(hp).update(grads, state.opt_state, state.params)
   return optax.apply_updates(state.params, upd), opt_state, loss, optax.tree.norm(grads)
 
 
@@ -218,9 +199,7 @@ def step(setup: Setup, hp: HParams, state: TrainState, i: chex.Array):
   # only the loop index, so under vmap over seeds the target moves only on its steps.
   sync = (i % config.target_every == 0) & do_learn
   target = jax.lax.cond(
-      sync, lambda: jax.tree.map(lambda tg, q: hp.tau * q + (1 - hp.tau) * tg,
-                                 state.target, p),
-      lambda: state.target)
+      sync, lambda: losses.polyak(state.target, p, hp.tau), lambda: state.target)
   state = state._replace(params=p, opt_state=opt_state, target=target,
                          diverged_at=diverged_at)
   return state, (loss, do_learn, info["episode_return"].sum(), info["episode_done"].sum())
@@ -238,8 +217,7 @@ def chunk_metrics(state: TrainState, stats, epsilon: chex.Array,
 def make_program(config: Config, env, params) -> Program:
   """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
   net = q_network(config, env, params)
-  venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, config.num_envs),
-                                          envs.reset_mode(env)))
+  venv = envs.learner_env(env, config.num_envs)
   setup = Setup(config, net, venv, params)
   iters = common.ceil_div(config.total_steps, config.num_envs * config.num_evals)
   evaluate = make_evaluate(env, params, config, net)
@@ -251,7 +229,7 @@ def make_program(config: Config, env, params) -> Program:
     p = net.init(k_net, obs.astype(jnp.float32))
     buf = replay.init(Transition(x, jnp.int32(0), jnp.float32(0), x, jnp.bool_(False)),
                       config.buffer_size)
-    return TrainState(p, p, optimizer(hp).init(p), buf, env_state, obs, key,
+    return TrainState(p, p, common.optimizer(hp).init(p), buf, env_state, obs, key,
                       jnp.int32(0), jnp.int32(-1))
 
   def chunk(state: TrainState, hp: HParams, c):

@@ -28,6 +28,7 @@ from __future__ import annotations
 from typing import Any, Callable, NamedTuple
 
 import chex
+import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -35,6 +36,7 @@ import optax
 
 import envs
 from jaxrl.deep import common, replay
+from jaxrl.deep import networks as nets
 from jaxrl.deep import rollout as ro
 from jaxrl.deep.guard import guard_update
 from jaxrl.evaluation import evaluate_policy
@@ -105,9 +107,52 @@ def box_spec(env: envs.Environment, params: Any, algo: str) -> BoxSpec:
                  np.asarray(space.high, np.float32))
 
 
+def networks(config: Any, action_dim: int, default: Callable) -> tuple:
+  """(actor, critic): the two flax modules the Config's `network` factory builds,
+  `network(action_dim) -> (actor, critic)` (as Brax's network_factory), else
+  `default()`'s MLPs."""
+  if config.network is None:
+    return default()
+  factory = config.network
+  if not callable(factory):
+    raise TypeError("network must be a factory network(action_dim) -> (actor, critic) "
+                    f"of flax.linen.Modules, got {factory!r}")
+  try:
+    pair = factory(action_dim)
+  except TypeError as e:   # most often a factory of other arguments
+    raise TypeError(f"network(action_dim) failed for network({action_dim}): {e}") from e
+  if not (isinstance(pair, tuple) and len(pair) == 2
+          and all(isinstance(m, nn.Module) for m in pair)):
+    raise TypeError("network(action_dim) must return (actor, critic), two "
+                    f"flax.linen.Modules; {getattr(factory, '__qualname__', factory)!r}"
+                    f"({action_dim}) returned {type(pair).__name__}")
+  return pair
+
+
+def check_networks(config: Any, env, params, spec: BoxSpec, make: Callable,
+                   actor_shapes: Any, actor_what: str, algo: str) -> None:
+  """A custom `network` factory's actor maps observations [B, ...] to
+  `actor_shapes` (with B = 2) and its critic (observations [B, ...], actions
+  [B, D]) to twin Q values [B, 2] (checked abstractly, before anything compiles)."""
+  if config.network is None:
+    return
+  actor, critic = make(config, spec.action_dim)
+  obs = jax.eval_shape(env.reset, jax.random.PRNGKey(0), params)[0]
+  x = jnp.zeros((2,) + tuple(obs.shape), jnp.float32)
+  u = jnp.zeros((2, spec.action_dim), jnp.float32)
+  for module, inputs, want, what in ((actor, (x,), actor_shapes, actor_what),
+                                     (critic, (x, u), (2, 2), "twin Q values [B, 2]")):
+    got = jax.tree.map(lambda s: tuple(s.shape), nets.output_shapes(module, *inputs))
+    if got != want:
+      shapes = ", ".join(str(tuple(v.shape)) for v in inputs)
+      raise ValueError(f"network: {type(module).__name__} maps inputs of shape {shapes} "
+                       f"to shapes {got}; {algo} needs {what}, here {want}")
+
+
 def to_bounds(spec: BoxSpec, u: chex.Array) -> chex.Array:
-  """An action in [-1, 1]^D mapped affinely onto the env's [low, high]."""
-  return spec.low + (jnp.clip(u, -1.0, 1.0) + 1.0) * 0.5 * (spec.high - spec.low)
+  """An action in [-1, 1]^D mapped affinely onto the env's [low, high]
+  (`networks.to_bounds`)."""
+  return nets.to_bounds(u, spec.low, spec.high)
 
 
 def validate(config: Any, env, params, algo: str) -> BoxSpec:
@@ -273,14 +318,12 @@ def entry_points(algo: str, make_agent: Callable) -> tuple[Callable, Callable, C
   return make_program, make_policy, make_sample_policy
 
 
-def optimizer(hp: Any):
-  """Adam at hp.lr: every network (and SAC's temperature) of SAC and TD3."""
-  return optax.adam(hp.lr)
-
-
 def adam_step(hp: Any, grads: Any, opt_state: Any, params: Any) -> tuple[Any, Any]:
-  """(params, opt_state) after one `optimizer(hp)` step along `grads`."""
-  upd, opt_state = optimizer(hp).update(grads, opt_state, params)
+  """(params, opt_state) after one Adam step at hp.lr along `grads` (no clipping, per
+  leaf: `common.optimizer(hp, clip=False, flat=False)`, every network of SAC and TD3
+  and SAC's temperature)."""
+  upd, opt_state = common.optimizer(hp, clip=False, flat=False).update(grads, opt_state,
+                                                                       params)
   return optax.apply_updates(params, upd), opt_state
 
 
@@ -303,11 +346,6 @@ def critic_step(critic: Any, hp: Any, params: Any, opt_state: Any, batch: Transi
   (value, q), grads = jax.value_and_grad(loss, has_aux=True)(params)
   params, opt_state = adam_step(hp, grads, opt_state, params)
   return params, opt_state, value, q
-
-
-def polyak(target: Any, online: Any, tau: chex.Array) -> Any:
-  """target <- tau online + (1 - tau) target."""
-  return jax.tree.map(lambda t, o: tau * o + (1.0 - tau) * t, target, online)
 
 
 def learned(state: TrainState) -> Any:

@@ -33,10 +33,10 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs import checks
-from jaxrl.deep import common
+from jaxrl.deep import common, losses
 from jaxrl.deep import policy as pol
-from jaxrl.deep import ppo
 from jaxrl.deep import rollout as ro
+from jaxrl.deep import tuned
 from jaxrl.deep.common import TrainState
 from jaxrl.program import Program
 
@@ -84,18 +84,11 @@ class HParams:
   log_std_init: Any = 0.0       # Gaussian policies: initial log standard deviation
 
 
-# Continuous control (Brax), found with `jaxrl sweep`: benchmarks/tuning/
-# reinforce_brax.toml (lr x log_std_init, 300k steps) then reinforce_brax_2.toml,
-# where lr 3e-3, log_std_init -1 ended at 1000 on 3 of 3 seeds after 600k steps.
-_BRAX = {"total_steps": 600_000, "num_envs": 64, "num_steps": 64,
-         "normalize_obs": True, "normalize_advantages": True, "lr": 3e-3,
-         "log_std_init": -1.0}
-
-
 def defaults(env_name: str) -> dict:
-  """Tuned settings per env family: the Config/HParams defaults for gymnax classic
-  control; `_BRAX` for `brax/*`."""
-  return dict(_BRAX) if env_name.startswith("brax/") else {}
+  """Tuned settings per env family (`jaxrl/deep/tuned/reinforce.toml`, with the sweeps
+  that found them): the Config/HParams defaults for gymnax classic control; one set
+  for `brax/*`."""
+  return tuned.defaults("reinforce", env_name)
 
 
 def validate(config: Config, hp: HParams, env, params) -> None:
@@ -107,33 +100,6 @@ def validate(config: Config, hp: HParams, env, params) -> None:
 
 
 # ------------------------------------------------------------------ pure ops
-def reward_to_go(r_t: chex.Array, discount_t: chex.Array, v_t: chex.Array,
-                 cut_t: chex.Array) -> chex.Array:
-  """Monte-Carlo returns of one env's rollout, bootstrapped only where cut.
-
-  G_t = r_t + discount_t (v_t if cut_t else G_{t+1}); the last step must be cut.
-
-  Args:
-    r_t: rewards [T]; discount_t: gamma, or 0 where the episode terminated [T];
-    v_t: V(x'_t) of the observation step t reached [T] (ignored where not cut or
-      where discount_t is 0, so a NaN there does not leak in); cut_t: bool [T].
-  Returns:
-    G_t [T].
-  """
-  chex.assert_rank([r_t, discount_t, v_t, cut_t], 1)
-  chex.assert_type(cut_t, bool)
-
-  def back(g_next, x):
-    r, d, v, cut = x
-    tail = jnp.where(cut, v, g_next)
-    g = r + jnp.where(d == 0.0, 0.0, d * tail)
-    return g, g
-
-  _, g = jax.lax.scan(back, jnp.zeros_like(r_t[0]), (r_t, discount_t, v_t, cut_t),
-                      reverse=True)
-  return g
-
-
 def segment_start(x_t: chex.Array, start_t: chex.Array) -> chex.Array:
   """x at the first step of each step's episode segment: x_s for s <= t the last
   step with start_s (start_0 must be True). x_t, start_t: [T]."""
@@ -154,18 +120,13 @@ def leave_one_out_mean(w: chex.Array) -> chex.Array:
   return (w.sum() - w) / (n - 1) if n > 1 else jnp.zeros_like(w)
 
 
-def reinforce_loss(logp: chex.Array, weight: chex.Array, baseline: chex.Array) -> chex.Array:
-  """-E_t[log pi(u_t|x_t) (w_t - b_t)], weights and baseline held constant. [B]."""
-  chex.assert_rank([logp, weight, baseline], 1)
-  return -jnp.mean(logp * jax.lax.stop_gradient(weight - baseline))
-
-
 # ------------------------------------------------------------------ the steps
 def returns(traj: ro.Transition, v_next: chex.Array, gamma: chex.Array) -> chex.Array:
-  """G_t [T, N] of a rollout (`reward_to_go` per env)."""
+  """G_t [T, N] of a rollout (`losses.reward_to_go` per env)."""
   discount = jnp.where(traj.terminated, 0.0, gamma)
   cut = (traj.terminated | traj.truncated).at[-1].set(True)
-  return jax.vmap(reward_to_go, in_axes=1, out_axes=1)(traj.reward, discount, v_next, cut)
+  return jax.vmap(losses.reward_to_go, in_axes=1, out_axes=1)(traj.reward, discount,
+                                                             v_next, cut)
 
 
 def weights(config: Config, traj: ro.Transition, g: chex.Array,
@@ -190,9 +151,9 @@ def loss_fn(ac: ro.ActorCritic, config: Config, p: Any, traj: ro.Transition,
   pi, v = ac.net.apply(p, traj.obs)
   w, b = weights(config, traj, g, jax.lax.stop_gradient(v))
   adv = (w - b).reshape(-1)
-  adv = ppo.normalized(adv) if config.normalize_advantages else adv
+  adv = losses.normalized(adv) if config.normalize_advantages else adv
   logp = pol.log_prob(ac.spec, pi, traj.action).reshape(-1)   # [T N]
-  pg = reinforce_loss(logp, adv, jnp.zeros_like(adv))
+  pg = losses.policy_gradient_loss(logp, adv, jnp.zeros_like(adv))
   vl = 0.5 * jnp.mean((v - g) ** 2)
   ent = pol.entropy(ac.spec, pi).mean()
   return pg + hp.vf_coef * vl - hp.ent_coef * ent, (pg, vl, ent)

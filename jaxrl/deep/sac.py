@@ -36,7 +36,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs import checks
-from jaxrl.deep import common, offpolicy
+from jaxrl.deep import common, losses, offpolicy, tuned
 from jaxrl.deep import networks as nets
 
 
@@ -59,6 +59,11 @@ class Config:
   autotune: bool = True             # learn alpha towards the target entropy
   num_evals: int = 10               # points on the learning curve
   eval_episodes: int = 8            # deterministic-policy episodes per point (0: none)
+  # Your own flax modules, as Brax's network_factory: network(action_dim) ->
+  # (actor, critic); the actor maps observations [B, ...] to the pre-tanh Gaussian's
+  # (mean [B, D], log_std [B, D]), the critic (observations, actions [B, D]) to twin
+  # Q values [B, 2]. None: the MLPs of hidden, activation and critic_layer_norm.
+  network: Any = None
 
 
 @struct.dataclass
@@ -90,53 +95,9 @@ learned = offpolicy.learned
 
 
 def defaults(env_name: str) -> dict:
-  """Tuned settings per env family (see `_DEFAULTS`); for `brax/<env>`, `_BRAX`
-  updated by `_BRAX_ENV[env]` where that env has its own."""
-  if env_name.startswith("gymnax/"):
-    return dict(_DEFAULTS.get(env_name, {}))
-  if env_name.startswith("brax/"):
-    return {**_BRAX, **common.per_robot(_BRAX_ENV, env_name)}
-  return {}
-
-
-# gymnax/Pendulum-v1: RL Zoo's SAC set (lr 1e-3, 20k steps) with a 1k-step warm-up
-# and 64x64 networks (16x fewer multiply-adds than 256x256 on two cores; measured
-# 2026-12-13, 5 seeds: every final evaluation -111..-162).
-_DEFAULTS = {"gymnax/Pendulum-v1": {"total_steps": 20_000, "lr": 1e-3,
-                                    "learning_starts": 1_000, "hidden": (64, 64)}}
-# Brax: one set for every `brax/*` env, tuned on inverted_pendulum (generalized;
-# benchmarks/tuning/sac_brax_pendulum.toml, 2 seeds): 16 envs per step, 8 gradient
-# steps per vectorised step (update-to-data 1/2), lr 1e-3, 64x64 networks: 1000 by
-# 20k-30k env steps (lr 3e-4: 50k; 2 steps per vectorised step: 80k-90k).
-_BRAX = {"total_steps": 100_000, "num_envs": 16, "updates_per_step": 8,
-         "batch_size": 256, "learning_starts": 5_000, "lr": 1e-3, "hidden": (64, 64)}
-# Per-robot sets over `_BRAX` (the robots suite's SAC rungs train with them).
-_BRAX_ENV = {
-    # benchmarks/tuning/sac_brax_halfcheetah.toml (spring, one seed, 200k steps):
-    # 256x256 at lr 1e-3 passed 2000 at 140k steps and reached 2604 at 160k; 64x64
-    # ended at 1864 (lr 1e-3) and 1435 (3e-4), 256x256 at lr 3e-4 at 1910.
-    "halfcheetah": {"total_steps": 200_000, "hidden": (256, 256), "normalize_obs": True,
-                    "num_evals": 10, "eval_episodes": 4},
-}
-# benchmarks/tuning/sac_brax_hopper_2.toml and _3.toml (positional, one seed): every
-# set stands (~1000) by 20k steps and none hops steadily by 200k; halfcheetah's
-# 256x256 set swung highest (1569 and 1749 at 100k and 140k, 1392 at 200k). Without
-# observation normalisation both lrs stayed at 270-1090. On the robots suite's SAC
-# rung (3 seeds, 2026-12-14) this set ended at 1090, 1579 and 1605 after 200k steps.
-# _4.toml and _5.toml: 128x128 (lr 1e-3 and 2e-3) ended lower (735-1563 and
-# 800-1130), so hopper keeps 256x256. _7.toml (batch 128, whose gradient step costs
-# half of batch 256's) and _8.toml (batch 128 with Brax's gamma 0.997): one seed of
-# three past 1500 within 200k steps in each, against two of three at batch 256 on
-# the rung, so hopper keeps batch 256 and gamma 0.99. _9.toml (actor_every 2): one
-# seed of three past 1500, at 200k, so hopper steps its actor every gradient step.
-# It evaluates every 10k steps (20 points, as halfcheetah): a 1000-step hopper
-# episode swings by +-500 between points, and the rung's time to 1500 is read at
-# them.
-_BRAX_ENV["hopper"] = dict(_BRAX_ENV["halfcheetah"], num_evals=20)
-# benchmarks/tuning/sac_brax_halfcheetah_2.toml (2 seeds, 200k steps): 128x128, whose
-# gradient step costs 2.5x less here, at lr 2e-3 passed 2000 on both seeds (110k and
-# 70k steps); at lr 1e-3 one seed stayed near 1450.
-_BRAX_ENV["halfcheetah"].update(hidden=(128, 128), lr=2e-3, num_evals=20)
+  """Tuned settings per env (`jaxrl/deep/tuned/sac.toml`, each with the sweep that
+  found it); {} where none was tuned (the Config/HParams defaults)."""
+  return tuned.defaults("sac", env_name)
 
 
 def validate(config: Config, hp: HParams, env, params) -> None:
@@ -149,7 +110,10 @@ def validate(config: Config, hp: HParams, env, params) -> None:
                         100.0)
   checks.float_in_range(hp.reward_scale, "reward_scale", 0.0, float("inf"),
                         low_open=True, high_open=True)
-  offpolicy.validate(config, env, params, "sac")
+  spec = offpolicy.validate(config, env, params, "sac")
+  d = spec.action_dim
+  offpolicy.check_networks(config, env, params, spec, networks, ((2, d), (2, d)),
+                           "the pre-tanh Gaussian's (mean [B, D], log_std [B, D])", "SAC")
 
 
 # ------------------------------------------------------------------ pure ops
@@ -211,7 +175,7 @@ def update(critic: nets.TwinQ, actor: nets.SquashedGaussianActor, config: Config
   else:
     out = jax.lax.cond(g % config.actor_every == 0, policy_step, wait, None)
   actor_p, actor_opt, log_alpha, alpha_opt, a_loss, al_loss, entropy = out
-  new = Learner(actor_p, critic_p, offpolicy.polyak(learner.target_critic, critic_p, hp.tau),
+  new = Learner(actor_p, critic_p, losses.polyak(learner.target_critic, critic_p, hp.tau),
                 log_alpha, actor_opt, critic_opt, alpha_opt)
   loss = c_loss + a_loss + al_loss
   return new, loss, {"loss": loss, "critic_loss": c_loss, "actor_loss": a_loss,
@@ -219,8 +183,10 @@ def update(critic: nets.TwinQ, actor: nets.SquashedGaussianActor, config: Config
 
 
 def networks(config: Config, action_dim: int):
-  return (nets.SquashedGaussianActor(action_dim, tuple(config.hidden), config.activation),
-          nets.TwinQ(tuple(config.hidden), config.activation, config.critic_layer_norm))
+  """(actor, critic): the `network` factory's, else the MLPs of hidden."""
+  return offpolicy.networks(config, action_dim, lambda: (
+      nets.SquashedGaussianActor(action_dim, tuple(config.hidden), config.activation),
+      nets.TwinQ(tuple(config.hidden), config.activation, config.critic_layer_norm)))
 
 
 def make_agent(config: Config, spec: offpolicy.BoxSpec) -> offpolicy.Agent:
@@ -232,7 +198,7 @@ def make_agent(config: Config, spec: offpolicy.BoxSpec) -> offpolicy.Agent:
     a = actor.init(k_actor, x)
     c = critic.init(k_critic, x, jnp.zeros(x.shape[:-1] + (action_dim,), jnp.float32))
     log_alpha = jnp.log(jnp.asarray(hp.init_alpha, jnp.float32))
-    opt = offpolicy.optimizer(hp)
+    opt = common.optimizer(hp, clip=False, flat=False)
     return Learner(a, c, c, log_alpha, opt.init(a), opt.init(c), opt.init(log_alpha))
 
   def explore(learner, x, key, hp):

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs import checks
-from jaxrl.deep import common, offpolicy
+from jaxrl.deep import common, losses, offpolicy, tuned
 from jaxrl.deep import networks as nets
 
 
@@ -47,6 +47,11 @@ class Config:
   normalize_obs: bool = False       # observations scaled by running mean and std
   num_evals: int = 10               # points on the learning curve
   eval_episodes: int = 8            # deterministic-policy episodes per point (0: none)
+  # Your own flax modules, as Brax's network_factory: network(action_dim) ->
+  # (actor, critic); the actor maps observations [B, ...] to actions [B, D] in
+  # [-1, 1], the critic (observations, actions [B, D]) to twin Q values [B, 2].
+  # None: the MLPs of hidden, activation and critic_layer_norm.
+  network: Any = None
 
 
 @struct.dataclass
@@ -76,22 +81,9 @@ learned = offpolicy.learned
 
 
 def defaults(env_name: str) -> dict:
-  """Tuned settings per env (see `_DEFAULTS`; `brax/<robot>`: `_BRAX_ENV`)."""
-  return common.per_robot(_BRAX_ENV, env_name) or dict(_DEFAULTS.get(env_name, {}))
-
-
-# gymnax/Pendulum-v1: SAC's Pendulum set (lr 1e-3, 1k-step warm-up, 64x64), 30k steps.
-_DEFAULTS = {"gymnax/Pendulum-v1": {"total_steps": 30_000, "lr": 1e-3,
-                                    "learning_starts": 1_000, "hidden": (64, 64)}}
-# Brax robots (spring backend for halfcheetah): SAC's halfcheetah set (16 envs, 8
-# gradient steps per 16-env step, 128x128, observation normalisation) with TD3's
-# noise and delay; benchmarks/tuning/td3_brax_halfcheetah.toml (2 seeds, 200k
-# steps): lr 1e-3 passed 2000 on both seeds (150k and 110k steps; finals 2170 and
-# 2770), lr 2e-3 on one. Other robots: the class defaults (not tuned).
-_BRAX_ENV = {"halfcheetah": {"total_steps": 200_000, "num_envs": 16,
-                             "updates_per_step": 8, "batch_size": 256,
-                             "learning_starts": 5_000, "lr": 1e-3, "hidden": (128, 128),
-                             "normalize_obs": True, "num_evals": 20, "eval_episodes": 4}}
+  """Tuned settings per env (`jaxrl/deep/tuned/td3.toml`, each with the sweep that
+  found it); {} where none was tuned (the Config/HParams defaults)."""
+  return tuned.defaults("td3", env_name)
 
 
 def validate(config: Config, hp: HParams, env, params) -> None:
@@ -102,7 +94,9 @@ def validate(config: Config, hp: HParams, env, params) -> None:
     checks.float_in_range(getattr(hp, name), name, 0.0, 10.0)
   checks.float_in_range(hp.reward_scale, "reward_scale", 0.0, float("inf"),
                         low_open=True, high_open=True)
-  offpolicy.validate(config, env, params, "td3")
+  spec = offpolicy.validate(config, env, params, "td3")
+  offpolicy.check_networks(config, env, params, spec, networks, (2, spec.action_dim),
+                           "actions [B, D] in [-1, 1]", "TD3")
 
 
 def critic_target(critic: nets.TwinQ, actor: nets.DeterministicActor, learner: Learner,
@@ -134,8 +128,8 @@ def update(critic: nets.TwinQ, actor: nets.DeterministicActor, config: Config,
   def delayed(_):   # actor_loss is policy_delay x its value (see sac.update)
     a_loss, grads = jax.value_and_grad(actor_loss)(learner.actor)
     actor_p, actor_opt = offpolicy.adam_step(hp, grads, learner.actor_opt, learner.actor)
-    return (actor_p, actor_opt, offpolicy.polyak(learner.target_actor, actor_p, hp.tau),
-            offpolicy.polyak(learner.target_critic, critic_p, hp.tau),
+    return (actor_p, actor_opt, losses.polyak(learner.target_actor, actor_p, hp.tau),
+            losses.polyak(learner.target_critic, critic_p, hp.tau),
             config.policy_delay * a_loss)
 
   def wait(_):
@@ -150,15 +144,21 @@ def update(critic: nets.TwinQ, actor: nets.DeterministicActor, config: Config,
                      "q": jnp.mean(q)}
 
 
+def networks(config: Config, action_dim: int):
+  """(actor, critic): the `network` factory's, else the MLPs of hidden."""
+  return offpolicy.networks(config, action_dim, lambda: (
+      nets.DeterministicActor(action_dim, tuple(config.hidden), config.activation),
+      nets.TwinQ(tuple(config.hidden), config.activation, config.critic_layer_norm)))
+
+
 def make_agent(config: Config, spec: offpolicy.BoxSpec) -> offpolicy.Agent:
-  actor = nets.DeterministicActor(spec.action_dim, tuple(config.hidden), config.activation)
-  critic = nets.TwinQ(tuple(config.hidden), config.activation, config.critic_layer_norm)
+  actor, critic = networks(config, spec.action_dim)
 
   def init(key, x, action_dim, hp):
     k_actor, k_critic = jax.random.split(key)
     a = actor.init(k_actor, x)
     c = critic.init(k_critic, x, jnp.zeros(x.shape[:-1] + (action_dim,), jnp.float32))
-    opt = offpolicy.optimizer(hp)
+    opt = common.optimizer(hp, clip=False, flat=False)
     return Learner(a, c, a, c, opt.init(a), opt.init(c))
 
   def explore(learner, x, key, hp):

@@ -17,6 +17,12 @@ from jaxrl.sweeps import summary as summ
 _KEYS = ("config", "seed", "eval", "hparams", "copied_from", "next_hparams", "stopped")
 
 
+def finite_score(x) -> float:
+  """x as a float to rank on: -inf where it is not finite (a diverged run ranks last)."""
+  x = float(x)
+  return x if math.isfinite(x) else -math.inf
+
+
 class Curves:
   """Every run's points, its latest return and env steps, and which diverged."""
 

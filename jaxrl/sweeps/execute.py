@@ -34,7 +34,7 @@ import numpy as np
 from jax.experimental import io_callback
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxrl.program import one_trip
+from jaxrl.deep._xla import one_trip
 
 RUNS = "runs"
 
@@ -72,7 +72,7 @@ def build(program, hparams_example, mesh: Mesh, batch_size: int, *,
   if sink is None:
     def step(states, hps, c0, tag):
       del tag
-      # Inside a loop XLA keeps (see `jaxrl.program.one_trip`).
+      # Inside a loop XLA keeps (see `jaxrl.deep._xla.one_trip`).
       states, metrics = one_trip(lambda s: chunk(s, hps, c0), states)
       return states, jax.lax.with_sharding_constraint(metrics, repl)
   else:

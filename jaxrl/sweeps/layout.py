@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from typing import NamedTuple, Optional, Sequence
 
+from jaxrl.program import ceil_div
+
 Run = tuple[int, int]        # (config index, seed index)
 
 
@@ -35,8 +37,8 @@ def batch_size(num_runs: int, num_devices: int, max_parallel: Optional[int]) -> 
   """Runs per program: as few batches as `max_parallel` allows, split evenly, each
   rounded up to a multiple of the device count."""
   cap = min(max_parallel or num_runs, num_runs)
-  num_batches = _ceil_div(num_runs, cap)
-  return _ceil_div(_ceil_div(num_runs, num_batches), num_devices) * num_devices
+  num_batches = ceil_div(num_runs, cap)
+  return ceil_div(ceil_div(num_runs, num_batches), num_devices) * num_devices
 
 
 def groups(group_configs: Sequence[Sequence[int]], num_seeds: int, num_devices: int,
@@ -79,7 +81,3 @@ def batch_of_run(layout: Sequence[Group]) -> dict:
 def divisor_at_most(n: int, k: int) -> int:
   """The largest divisor of n that is <= k (chunks per program call)."""
   return max(d for d in range(1, min(n, k) + 1) if n % d == 0)
-
-
-def _ceil_div(a: int, b: int) -> int:
-  return -(-a // b)

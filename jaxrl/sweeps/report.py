@@ -1,8 +1,10 @@
-"""Host side of a running sweep's metrics: curves, metric lines and progress."""
+"""Host side of a running sweep's metrics: `Report` takes each point into the
+curves, metrics.jsonl (TensorBoard, W&B) and the progress line; `Lineage` keeps a
+scheduler's record of each run (hyperparameters, copies, stops)."""
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -29,19 +31,20 @@ class Report:
   """Takes one chunk's metrics of one batch (from a step's return or io_callback)
   into the curves, metrics.jsonl/TensorBoard/W&B and the progress line."""
 
-  def __init__(self, plan, curves: Curves, out: Optional[str], *, tensorboard: bool,
-               progress: bool, wandb: Optional[dict] = None):
-    """out: where metrics.jsonl goes (None: only this process's memory); wandb:
-    W&B run options (`wandb_log.options`), None on every process but 0."""
+  def __init__(self, plan, curves: Curves, batches: list, out: Optional[str], *,
+               tensorboard: bool, progress: bool, wandb: Optional[dict] = None):
+    """batches: [layout.Batch] indexed by a program's tag (the training loop adds
+    them; read here); out: where metrics.jsonl goes (None: only this process's
+    memory); wandb: W&B run options (`wandb_log.options`), None on every process
+    but 0."""
     self.plan, self.curves, self.labels = plan, curves, plan.labels()
-    self.batches: list = []         # [layout.Batch], indexed by a program's tag
+    self.batches = batches
     runs = None
     if wandb is not None:
       from jaxrl.sweeps import wandb_log
       runs = wandb_log.WandbRuns(plan, wandb, out)
     self.log = mlog.MetricsLog(out, tensorboard=tensorboard, labels=self.labels,
                                wandb=runs)
-    self.lines: list = []           # lines with a scheduler's record (lineage)
     self.progress = Progress(self.total(), self.labels, enabled=progress)
     if runs is not None:
       self.progress.message(runs.describe())
@@ -65,11 +68,7 @@ class Report:
       d = int(values.get("diverged_at", -1))
       newly_diverged = d >= 0 and (config, s) not in self.curves.diverged
       self.curves.add(config, s, c, values)
-      more = (extra or {}).get(i)
-      self.log.write(config, self.plan.seeds[s], c, values, more)
-      if more:
-        self.lines.append({"config": config, "seed": self.plan.seeds[s], "eval": c,
-                           "step": int(values["step"]), **more})
+      self.log.write(config, self.plan.seeds[s], c, values, (extra or {}).get(i))
       if newly_diverged:
         self.progress.message(
             f"[jaxrl] {self.labels[config]} seed {self.plan.seeds[s]}: loss or "
@@ -83,6 +82,25 @@ class Report:
       self.progress.close()
     finally:
       self.log.close()
+
+
+class Lineage:
+  """A scheduler's record of each run at each point, as its metric lines carry it
+  (hyperparameters, copied_from, next_hparams, stopped), oldest first: the PBT
+  lineage and the halving rungs of the summary are read from it."""
+
+  def __init__(self, plan, lines: Sequence[dict] = ()):
+    """lines: those an earlier session wrote (a resume reads them back)."""
+    self.plan, self.lines = plan, list(lines)
+
+  def add(self, batch, c: int, m: dict, extra: dict) -> None:
+    """Point c of `batch` (a layout.Batch): extra, run index in the batch -> what
+    the scheduler records for it; m: name -> [B] (the env step read from it)."""
+    step = np.asarray(m["step"])
+    for i in sorted(extra):
+      config, s = batch.runs[i]
+      self.lines.append({"config": config, "seed": self.plan.seeds[s], "eval": int(c),
+                         "step": int(step[i]), **extra[i]})
 
 
 def intro(plan, devices: list) -> str:

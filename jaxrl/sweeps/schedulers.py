@@ -33,6 +33,12 @@ program call per block and learning-curve point. The default block is the runs
 left after the last rung, so no rung compiles anything; a larger block trades
 padding in the late rungs (wasted work, free on an accelerator with room to
 spare) for fewer, larger calls in the early ones.
+
+Each scheduler is one `act(...)` on the sweep's one loop (`jaxrl.sweeps.population`):
+after every learning-curve point it records what each run's metric line says and
+may change the population (PBT: an exploit gather and new hyperparameters;
+halving: the survivors' gather). A plain sweep runs the same loop with `NEVER`,
+which never acts. Halving lives in `jaxrl.sweeps.halving`.
 """
 
 from __future__ import annotations
@@ -47,11 +53,29 @@ import numpy as np
 
 from envs import checks
 from jaxrl import algorithms
-from jaxrl.program import ceil_div
 from jaxrl.sweeps import space as space_mod
+from jaxrl.sweeps.curves import finite_score
+from jaxrl.sweeps import summary as summ
+from jaxrl.sweeps.halving import (RANK_BY, Halving, block_size, configs_left,
+                                  rung_window, survivors, window_scores)
+
+__all__ = ["PBT", "Halving", "NEVER", "make", "record", "ready", "pbt_step", "exploit",
+           "lineage", "block_size", "configs_left", "rung_window", "window_scores",
+           "survivors"]
 
 NAMES = ("pbt", "halving")
-RANK_BY = ("mean", "latest")
+
+
+class Never:
+  """A plain sweep's scheduler: it records nothing in the metric lines and never
+  changes the population."""
+  name = None
+
+  def act(self, pop, plan, c, num_evals, returns, curves) -> tuple[None, bool]:
+    return None, False
+
+
+NEVER = Never()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,15 +88,80 @@ class PBT:
   seed: int = 0
   name: str = "pbt"
 
+  def ready(self, c: int, num_evals: int) -> bool:
+    """Whether members are ranked and replaced after point c (0-based) of a run."""
+    done = c + 1
+    return done < num_evals and done % self.ready_every == 0
 
-@dataclasses.dataclass(frozen=True)
-class Halving:
-  """Successive halving over configs (see the module docstring)."""
-  ready_every: int = 1
-  eta: int = 3
-  block: Optional[int] = None   # runs per program call; None: those left at the end
-  rank_by: str = "mean"         # "mean" since the previous rung, or "latest"
-  name: str = "halving"
+  def check(self, plan) -> None:
+    traced = [k for k in plan.swept if k not in plan.static_swept]
+    if not traced:
+      raise ValueError("PBT perturbs traced hyperparameters, and this space sweeps "
+                       "none: add one (e.g. lr) to the space")
+    for name, v in (("fraction", self.fraction),
+                    ("resample_probability", self.resample_probability)):
+      if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise TypeError(f"{name} must be a number, got {v!r}")
+    if not 0 < self.fraction <= 0.5:
+      raise ValueError(f"fraction must lie in (0, 0.5] (bottom and top fractions must "
+                       f"not overlap), got {self.fraction}")
+    if not 0 <= self.resample_probability <= 1:
+      raise ValueError(f"resample_probability must lie in [0, 1], got "
+                       f"{self.resample_probability}")
+    if not self.perturb or any(isinstance(f, bool) or not isinstance(f, (int, float))
+                               or f <= 0 for f in self.perturb):
+      raise ValueError(f"perturb must be positive factors like (0.8, 1.2), got "
+                       f"{self.perturb}")
+    checks.seed(self.seed, "scheduler seed")
+    members = len(plan.configs) * len(plan.seeds)
+    if members * self.fraction < 1:
+      raise ValueError(f"PBT with {members} members and fraction {self.fraction} "
+                       "replaces nobody: use more configs or seeds, or a larger fraction")
+    for name in traced:
+      _check_bounds(plan, name)
+
+  def check_batch(self, size: int, runs: int) -> None:
+    """PBT exploits across the whole population: one program call must hold it."""
+    if size < runs:
+      raise ValueError(f"a {self.name} scheduler needs every run in one program; the "
+                       f"{runs} runs were split into batches of {size} (max_parallel, "
+                       "or the memory estimate): use fewer configs or seeds, or give "
+                       "max_parallel >= the number of runs")
+
+  def act(self, pop, plan, c: int, num_evals: int, returns: np.ndarray,
+          curves) -> tuple[dict, bool]:
+    """(what each member's line records, whether it acted) after point c: every
+    `ready_every` points the bottom members take a top member's state (`exploit`,
+    its key folded with a salt of member and point, not of the padded batch size,
+    so a copy is the same on any number of devices) and explored hyperparameters."""
+    del curves
+    live, extra = pop.live, pop.records(plan.swept)
+    if not self.ready(c, num_evals):
+      return extra, False
+    current = {n: np.asarray(getattr(pop.hparams, n)) for n in plan.swept}
+    src, new, copies = pbt_step(self, plan, c, returns, current, len(live))
+    for i, j in copies.items():
+      extra[i]["copied_from"] = [live[j][0], plan.seeds[live[j][1]]]
+      extra[i]["next_hparams"] = {n: float(new[n][i]) for n in plan.swept}
+    salt = np.arange(pop.size, dtype=np.uint32) + np.uint32((c * len(live)) % 2**31)
+    pop.states = [pop.jit(exploit)(pop.states[0], jnp.asarray(src), jnp.asarray(salt))]
+    pop.set_hparams(dataclasses.replace(pop.hparams, **new))
+    return extra, True
+
+  def rank(self, rows: list, lines: list) -> list:
+    """The summary's ranking: by IQM of the final returns."""
+    del lines
+    return summ.rank(rows)
+
+  def summary(self, plan, curves, lines: list) -> dict:
+    """The best member, how many exploits, and its hyperparameter schedule."""
+    scores = {run: (v if v is not None and np.isfinite(v) else -np.inf)
+              for run, v in curves.latest.items()}
+    member = max(scores, key=lambda r: (scores[r], -r[0], -r[1]))
+    return {"best_member": {"config": member[0], "seed": plan.seeds[member[1]],
+                            "final_return": curves.latest.get(member)},
+            "exploits": sum(1 for l in lines if l.get("copied_from") is not None),
+            "schedule": lineage(lines, member, plan.seeds)}
 
 
 Scheduler = Union[PBT, Halving]
@@ -121,39 +210,7 @@ def _check(sched: Scheduler, plan) -> None:
                      f"this space sweeps static settings {plan.static_swept} "
                      f"({len(plan.groups)} programs): fix them, or sweep without a "
                      "scheduler")
-  traced = [k for k in plan.swept if k not in plan.static_swept]
-  if isinstance(sched, PBT):
-    if not traced:
-      raise ValueError("PBT perturbs traced hyperparameters, and this space sweeps "
-                       "none: add one (e.g. lr) to the space")
-    for name, v in (("fraction", sched.fraction),
-                    ("resample_probability", sched.resample_probability)):
-      if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise TypeError(f"{name} must be a number, got {v!r}")
-    if not 0 < sched.fraction <= 0.5:
-      raise ValueError(f"fraction must lie in (0, 0.5] (bottom and top fractions must "
-                       f"not overlap), got {sched.fraction}")
-    if not 0 <= sched.resample_probability <= 1:
-      raise ValueError(f"resample_probability must lie in [0, 1], got "
-                       f"{sched.resample_probability}")
-    if not sched.perturb or any(isinstance(f, bool) or not isinstance(f, (int, float))
-                                or f <= 0 for f in sched.perturb):
-      raise ValueError(f"perturb must be positive factors like (0.8, 1.2), got "
-                       f"{sched.perturb}")
-    checks.seed(sched.seed, "scheduler seed")
-    members = len(plan.configs) * len(plan.seeds)
-    if members * sched.fraction < 1:
-      raise ValueError(f"PBT with {members} members and fraction {sched.fraction} "
-                       "replaces nobody: use more configs or seeds, or a larger fraction")
-    for name in traced:
-      _check_bounds(plan, name)
-  else:
-    eta = checks.int_at_least(sched.eta, "eta", 2)
-    if len(plan.configs) < eta:
-      raise ValueError(f"successive halving keeps 1/eta = 1/{eta} of the configs at each "
-                       f"rung; this sweep has {len(plan.configs)} config(s)")
-    if sched.block is not None:
-      checks.int_at_least(sched.block, "block", 1)
+  sched.check(plan)
 
 
 def _check_bounds(plan, name: str) -> None:
@@ -185,21 +242,7 @@ def record(sched: Optional[Scheduler]) -> Optional[dict]:
 
 def ready(sched: Scheduler, c: int, num_evals: int) -> bool:
   """Whether the scheduler acts after point c (0-based) of a run."""
-  done = c + 1
-  if done >= num_evals:
-    return False
-  if isinstance(sched, PBT):
-    return done % sched.ready_every == 0
-  k = done / sched.ready_every
-  if k < 1:
-    return False
-  power = round(math.log(k, sched.eta))
-  return sched.ready_every * sched.eta ** power == done
-
-
-def _score(x) -> float:
-  x = float(x)
-  return x if math.isfinite(x) else -math.inf
+  return sched.ready(c, num_evals)
 
 
 # --------------------------------------------------------------------- PBT
@@ -211,7 +254,7 @@ def pbt_step(sched: PBT, plan, c: int, returns: np.ndarray, hp: dict,
   hp: name -> [B] float32, the traced values each member ran with."""
   B = len(returns)
   rng = np.random.default_rng([sched.seed, c])
-  order = sorted(range(real), key=lambda i: (_score(returns[i]), -i))  # worst first
+  order = sorted(range(real), key=lambda i: (finite_score(returns[i]), -i))  # worst first
   n = max(1, int(math.floor(sched.fraction * real)))
   bottom, top = order[:n], order[real - n:]
   src = np.arange(B)
@@ -251,63 +294,6 @@ def exploit(states: Any, src: jax.Array, salt: jax.Array) -> Any:
   copied = src != jnp.arange(src.shape[0])
   folded = jax.vmap(jax.random.fold_in)(new.key, salt)
   return new._replace(key=jnp.where(copied[:, None], folded, new.key))
-
-
-# ----------------------------------------------------------------- halving
-def configs_left(sched: Halving, num_configs: int, num_evals: int) -> int:
-  """How many configs run past the last rung."""
-  n = num_configs
-  for c in range(num_evals):
-    if ready(sched, c, num_evals):
-      n = max(1, n // sched.eta)
-  return n
-
-
-def block_size(sched: Halving, num_configs: int, num_seeds: int, num_evals: int,
-               num_devices: int, max_parallel: Optional[int]) -> int:
-  """Runs per program call of a halving sweep: `block`, or the runs left after the
-  last rung, capped by `max_parallel`, rounded up to a multiple of the devices."""
-  want = sched.block or configs_left(sched, num_configs, num_evals) * num_seeds
-  if max_parallel:
-    want = min(want, max_parallel)
-  return ceil_div(want, num_devices) * num_devices
-
-
-def rung_window(sched: Halving, c: int, num_evals: int) -> list:
-  """The points (0-based) a rung after point c ranks runs on: those since the
-  previous rung (`rank_by="mean"`), or c alone ("latest")."""
-  if sched.rank_by == "latest":
-    return [c]
-  first = max((e + 1 for e in range(c) if ready(sched, e, num_evals)), default=0)
-  return list(range(first, c + 1))
-
-
-def window_scores(sched: Halving, runs: list, c: int, num_evals: int,
-                  points: dict, returns: np.ndarray) -> np.ndarray:
-  """[len(runs)] each run's score at the rung after point c: the mean of its
-  evaluation returns over `rung_window` (`points`: (config, seed index, point) ->
-  metrics of the points before c, as `Curves.points`; `returns`: point c's). A
-  non-finite return in the window makes the score -inf."""
-  window = rung_window(sched, c, num_evals)
-  out = np.empty(len(runs))
-  for i, (config, s) in enumerate(runs):
-    vals = [_score(returns[i]) if e == c else
-            _score(points[(config, s, e)].get("eval_return", math.nan)) for e in window]
-    out[i] = float(np.mean(vals))
-  return out
-
-
-def survivors(sched: Halving, runs: list, returns: np.ndarray) -> list:
-  """The configs that go on past a rung: the top 1/eta (at least one) of those in
-  `runs` by mean over seeds of `returns` ([len(runs)], one score per run, as
-  `window_scores` gives them)."""
-  per: dict = {}
-  for (config, _), r in zip(runs, returns):
-    per.setdefault(config, []).append(_score(r))
-  means = {k: float(np.mean(v)) for k, v in per.items()}
-  keep = max(1, len(means) // sched.eta)
-  ranked = sorted(means, key=lambda k: (-means[k], k))
-  return sorted(ranked[:keep])
 
 
 def lineage(lines: list, member: tuple, seeds: list) -> list:

@@ -162,8 +162,7 @@ def chunk_metrics(setup: Setup, hp: HParams, state: State, stats,
 
 def make_program(config: Config, env, params, *, sarsa: bool = False) -> Program:
   """The learner as `Program(init, chunk, num_evals)` (see `jaxrl.program`)."""
-  venv = envs.EpisodeStats(envs.AutoReset(envs.VecEnv(env, config.num_envs),
-                                          envs.reset_mode(env)))
+  venv = envs.learner_env(env, config.num_envs)
   setup = Setup(config, venv, params, num_states(env, params),
                 env.action_space(params).n, sarsa)
   # Whole iterations of N env steps per learning-curve point, rounded up.
