@@ -25,6 +25,7 @@ gradient steps instead of computing and discarding them.
 
 from __future__ import annotations
 
+import functools
 from typing import Any, Callable, NamedTuple
 
 import chex
@@ -192,82 +193,104 @@ def _normalized(config: Any, stats: envs.RunningStats, obs: chex.Array) -> chex.
   return envs.normalize(obs, stats) if config.normalize_obs else obs.astype(jnp.float32)
 
 
+class _Loop(NamedTuple):
+  """What the off-policy loop closes over (static)."""
+  config: Any
+  venv: envs.Environment   # N auto-reset copies with episode statistics
+  params: Any              # env params
+  spec: BoxSpec
+  agent: Agent
+  iters: int               # vectorised steps per chunk
+
+
 def _make_program(config: Any, env: envs.Environment, params: Any, spec: BoxSpec,
                   agent: Agent) -> Program:
   """The off-policy learner as `Program(init, chunk, num_evals)`."""
   venv = ro.training_env(env, config.num_envs, normalize_obs=False)
-  n = config.num_envs
-  iters = ceil_div(config.total_steps, n * config.num_evals)   # vectorised steps per chunk
-  cap = capacity(config)
+  iters = ceil_div(config.total_steps, config.num_envs * config.num_evals)
+  loop = _Loop(config, venv, params, spec, agent, iters)
   evaluate = make_evaluate(env, params, config, spec, agent)
+  return Program(lambda key, hp: _init(loop, key, hp),
+                 lambda state, hp, c: _chunk(loop, evaluate, state, hp, c),
+                 config.num_evals)
 
-  def init(key, hp) -> TrainState:
-    key, k_learner, k_env = jax.random.split(key, 3)
-    obs, env_state = venv.reset(k_env, params)
-    stats = envs.init_stats(obs.shape[1:])
-    learner = agent.init(k_learner, _normalized(config, stats, obs), spec.action_dim, hp)
-    x = obs[0]
-    example = Transition(x, jnp.zeros(spec.action_dim, jnp.float32), jnp.float32(0), x,
-                         jnp.bool_(False))
-    return TrainState(learner, replay.init(example, cap), env_state, obs, stats, key,
-                      jnp.int32(0), jnp.int32(0), jnp.int32(-1))
 
-  def learn(state: TrainState, hp, key, i):
-    """updates_per_step guarded gradient steps: (learner, updates, diverged_at, stats)."""
-    def one(carry, kg):
-      (learner, updates, diverged_at), (k, g) = carry, kg
-      k_batch, k_update = jax.random.split(k)
-      batch = replay.sample(state.buffer, k_batch, config.batch_size)
-      batch = batch._replace(obs=_normalized(config, state.obs_stats, batch.obs),
-                             next_obs=_normalized(config, state.obs_stats, batch.next_obs))
-      new, loss, stats = agent.update(learner, batch, k_update, hp, g)
-      (learner,), diverged_at = guard_update(loss, (new,), (learner,), state.t,
-                                             diverged_at)
-      return (learner, updates + 1, diverged_at), stats
-    (learner, updates, diverged_at), stats = jax.lax.scan(
-        one, (state.learner, state.updates, state.diverged_at),
-        (jax.random.split(key, config.updates_per_step),
-         updates_before(config, i) + jnp.arange(config.updates_per_step, dtype=jnp.int32)))
-    return learner, updates, diverged_at, jax.tree.map(jnp.mean, stats)
+def _init(loop: _Loop, key: chex.PRNGKey, hp: Any) -> TrainState:
+  config, spec = loop.config, loop.spec
+  key, k_learner, k_env = jax.random.split(key, 3)
+  obs, env_state = loop.venv.reset(k_env, loop.params)
+  stats = envs.init_stats(obs.shape[1:])
+  learner = loop.agent.init(k_learner, _normalized(config, stats, obs), spec.action_dim,
+                            hp)
+  x = obs[0]
+  example = Transition(x, jnp.zeros(spec.action_dim, jnp.float32), jnp.float32(0), x,
+                       jnp.bool_(False))
+  return TrainState(learner, replay.init(example, capacity(config)), env_state, obs,
+                    stats, key, jnp.int32(0), jnp.int32(0), jnp.int32(-1))
 
-  def skip(state: TrainState, hp, key, i):
-    del hp, key, i
-    zeros = {k: jnp.float32(0.0) for k in agent.info}
-    return state.learner, state.updates, state.diverged_at, zeros
 
-  def step(state: TrainState, hp, i):
-    key, k_act, k_rand, k_env, k_learn = jax.random.split(state.key, 5)
-    x = _normalized(config, state.obs_stats, state.obs)
-    warm = i * n < config.learning_starts      # i: the loop index, the same in every run
-    u = jnp.where(warm, jax.random.uniform(k_rand, (n, spec.action_dim), minval=-1.0,
-                                           maxval=1.0),
-                  agent.explore(state.learner, x, k_act, hp))
-    out = venv.step(k_env, state.env_state, to_bounds(spec, u), params)
-    tr = Transition(state.obs, u, out.reward, out.info["final_obs"], out.terminated)
-    stats = (envs.update_stats(state.obs_stats, out.obs, 1) if config.normalize_obs
-             else state.obs_stats)
-    state = state._replace(buffer=replay.add(state.buffer, tr), env_state=out.state,
-                           obs=out.obs, obs_stats=stats, key=key, t=state.t + n)
-    do_learn = (i >= first_learning_step(config)) & (i % config.train_every == 0)
-    learner, updates, diverged_at, info = jax.lax.cond(do_learn, learn, skip, state, hp,
-                                                        k_learn, i)
-    state = state._replace(learner=learner, updates=updates, diverged_at=diverged_at)
-    return state, (info, do_learn, out.info["episode_return"].sum(),
-                   out.info["episode_done"].sum())
+def _learn(loop: _Loop, state: TrainState, hp: Any, key: chex.PRNGKey, i: chex.Array):
+  """updates_per_step guarded gradient steps: (learner, updates, diverged_at, stats)."""
+  config = loop.config
 
-  def chunk(state: TrainState, hp, c):
-    state, (info, learned, ret, done) = jax.lax.scan(
-        lambda s, i: step(s, hp, i), state, c * iters + jnp.arange(iters))
-    state, k_eval = take_eval_key(state)
-    count = jnp.maximum(learned.sum(), 1)
-    episodes = done.sum()
-    return state, {"step": state.t, "eval_return": evaluate(k_eval, state),
-                   "train_return": mean_episode_return(ret.sum(), episodes),
-                   "episodes": episodes, "updates": state.updates,
-                   "diverged_at": state.diverged_at,
-                   **{k: v.sum() / count for k, v in info.items()}}
+  def one(carry, kg):
+    (learner, updates, diverged_at), (k, g) = carry, kg
+    k_batch, k_update = jax.random.split(k)
+    batch = replay.sample(state.buffer, k_batch, config.batch_size)
+    batch = batch._replace(obs=_normalized(config, state.obs_stats, batch.obs),
+                           next_obs=_normalized(config, state.obs_stats, batch.next_obs))
+    new, loss, stats = loop.agent.update(learner, batch, k_update, hp, g)
+    (learner,), diverged_at = guard_update(loss, (new,), (learner,), state.t,
+                                           diverged_at)
+    return (learner, updates + 1, diverged_at), stats
+  (learner, updates, diverged_at), stats = jax.lax.scan(
+      one, (state.learner, state.updates, state.diverged_at),
+      (jax.random.split(key, config.updates_per_step),
+       updates_before(config, i) + jnp.arange(config.updates_per_step, dtype=jnp.int32)))
+  return learner, updates, diverged_at, jax.tree.map(jnp.mean, stats)
 
-  return Program(init, chunk, config.num_evals)
+
+def _skip(loop: _Loop, state: TrainState, hp: Any, key: chex.PRNGKey, i: chex.Array):
+  del hp, key, i
+  zeros = {k: jnp.float32(0.0) for k in loop.agent.info}
+  return state.learner, state.updates, state.diverged_at, zeros
+
+
+def _step(loop: _Loop, state: TrainState, hp: Any, i: chex.Array):
+  """Act (uniform during the warm-up), store, maybe learn: one vectorised step."""
+  config, spec, n = loop.config, loop.spec, loop.config.num_envs
+  key, k_act, k_rand, k_env, k_learn = jax.random.split(state.key, 5)
+  x = _normalized(config, state.obs_stats, state.obs)
+  warm = i * n < config.learning_starts      # i: the loop index, the same in every run
+  u = jnp.where(warm, jax.random.uniform(k_rand, (n, spec.action_dim), minval=-1.0,
+                                         maxval=1.0),
+                loop.agent.explore(state.learner, x, k_act, hp))
+  out = loop.venv.step(k_env, state.env_state, to_bounds(spec, u), loop.params)
+  tr = Transition(state.obs, u, out.reward, out.info["final_obs"], out.terminated)
+  stats = (envs.update_stats(state.obs_stats, out.obs, 1) if config.normalize_obs
+           else state.obs_stats)
+  state = state._replace(buffer=replay.add(state.buffer, tr), env_state=out.state,
+                         obs=out.obs, obs_stats=stats, key=key, t=state.t + n)
+  do_learn = (i >= first_learning_step(config)) & (i % config.train_every == 0)
+  learner, updates, diverged_at, info = jax.lax.cond(
+      do_learn, functools.partial(_learn, loop), functools.partial(_skip, loop), state,
+      hp, k_learn, i)
+  state = state._replace(learner=learner, updates=updates, diverged_at=diverged_at)
+  return state, (info, do_learn, out.info["episode_return"].sum(),
+                 out.info["episode_done"].sum())
+
+
+def _chunk(loop: _Loop, evaluate: Callable, state: TrainState, hp: Any, c: chex.Array):
+  state, (info, learned, ret, done) = jax.lax.scan(
+      lambda s, i: _step(loop, s, hp, i), state, c * loop.iters + jnp.arange(loop.iters))
+  state, k_eval = take_eval_key(state)
+  count = jnp.maximum(learned.sum(), 1)
+  episodes = done.sum()
+  return state, {"step": state.t, "eval_return": evaluate(k_eval, state),
+                 "train_return": mean_episode_return(ret.sum(), episodes),
+                 "episodes": episodes, "updates": state.updates,
+                 "diverged_at": state.diverged_at,
+                 **{k: v.sum() / count for k, v in info.items()}}
 
 
 def act(config: Any, spec: BoxSpec, agent: Agent, state: TrainState,

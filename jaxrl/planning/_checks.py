@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs import TabularMDP, checks
-from envs.mdp import check_probabilities
+from envs.mdp_checks import check_probabilities
 
 
 def mdp(m: Any, *, discounted: bool) -> TabularMDP:

@@ -120,46 +120,50 @@ def _iterate(backup, x0, tol, max_iters, check_every=1):
   Returns (iterations, x, residual, converged); converged implies x is finite.
   """
   k = check_every
-
-  def threshold(x):
-    return jnp.maximum(tol, rounding_floor(x))
-
-  def fast(carry):
-    i, x, _, _ = carry
-    start = x
-    # A rolled loop: unrolled, XLA:CPU ran chained sparse sweeps (gathers) 2-4
-    # orders of magnitude slower (8-sweep blocks: 2k MDP-sweeps/s against 530k).
-    x = jax.lax.fori_loop(0, k - 1, lambda _, x: backup(x), x)
-    x_new = backup(x)
-    # `~(change > ...)`: an overflow (inf or NaN change) also hands over.
-    near = ~(jnp.max(jnp.abs(x_new - x)) > NEAR * threshold(x_new)) | (i + k >= max_iters)
-    return i + k, x_new, start, near
-
-  def exact(carry):
-    i, x, _, _ = carry
-    def sweep(x, _):
-      x_new = backup(x)
-      return x_new, x_new
-    _, xs = jax.lax.scan(sweep, x, None, length=k, unroll=True)
-    X = jnp.concatenate([x[None], xs])                 # [k + 1, ...]
-    axes = tuple(range(1, X.ndim))
-    change = jnp.max(jnp.abs(X[1:] - X[:-1]), axis=axes)                 # [k]
-    floor = 4 * jnp.finfo(X.dtype).eps * jnp.max(jnp.abs(X[1:]), axis=axes)
-    count = i + jnp.arange(1, k + 1, dtype=i.dtype)  # sweeps done after each
-    # `~(change > ...)`: an overflow (inf or NaN change) also stops.
-    ends = (count <= max_iters) & (~(change > jnp.maximum(tol, floor))
-                                   | (count == max_iters))
-    n = jnp.where(jnp.any(ends), jnp.argmax(ends) + 1, k)
-    return i + n, X[n], change[n - 1], jnp.any(ends)
-
+  fast = functools.partial(_fast_block, backup, k, tol, max_iters)
+  exact = functools.partial(_exact_block, backup, k, tol, max_iters)
   inf = jnp.asarray(jnp.inf, x0.dtype)
   i, _, start, _ = jax.lax.while_loop(lambda carry: ~carry[3], fast,
                                       (jnp.int32(0), x0, x0, jnp.bool_(False)))
   i, x, res, _ = jax.lax.while_loop(lambda carry: ~carry[3], exact,
                                     (i - k, start, inf, jnp.bool_(False)))
   # An overflow to inf also stops the loop (its floor is inf): not convergence.
-  ok = (res <= threshold(x)) & jnp.all(jnp.isfinite(x))
+  ok = (res <= jnp.maximum(tol, rounding_floor(x))) & jnp.all(jnp.isfinite(x))
   return i, x, res, ok
+
+
+def _fast_block(backup, k, tol, max_iters, carry):
+  """`_iterate`'s fast phase: k sweeps, testing only the last one's change."""
+  i, x, _, _ = carry
+  start = x
+  # A rolled loop: unrolled, XLA:CPU ran chained sparse sweeps (gathers) 2-4
+  # orders of magnitude slower (8-sweep blocks: 2k MDP-sweeps/s against 530k).
+  x = jax.lax.fori_loop(0, k - 1, lambda _, x: backup(x), x)
+  x_new = backup(x)
+  # `~(change > ...)`: an overflow (inf or NaN change) also hands over.
+  near = (~(jnp.max(jnp.abs(x_new - x)) > NEAR * jnp.maximum(tol, rounding_floor(x_new)))
+          | (i + k >= max_iters))
+  return i + k, x_new, start, near
+
+
+def _exact_block(backup, k, tol, max_iters, carry):
+  """`_iterate`'s exact phase: k sweeps kept, the first within the threshold ends."""
+  i, x, _, _ = carry
+
+  def sweep(x, _):
+    x_new = backup(x)
+    return x_new, x_new
+  _, xs = jax.lax.scan(sweep, x, None, length=k, unroll=True)
+  X = jnp.concatenate([x[None], xs])                 # [k + 1, ...]
+  axes = tuple(range(1, X.ndim))
+  change = jnp.max(jnp.abs(X[1:] - X[:-1]), axis=axes)                 # [k]
+  floor = 4 * jnp.finfo(X.dtype).eps * jnp.max(jnp.abs(X[1:]), axis=axes)
+  count = i + jnp.arange(1, k + 1, dtype=i.dtype)  # sweeps done after each
+  # `~(change > ...)`: an overflow (inf or NaN change) also stops.
+  ends = (count <= max_iters) & (~(change > jnp.maximum(tol, floor))
+                                 | (count == max_iters))
+  n = jnp.where(jnp.any(ends), jnp.argmax(ends) + 1, k)
+  return i + n, X[n], change[n - 1], jnp.any(ends)
 
 
 @functools.partial(jax.jit, static_argnames=("chunk", "mesh", "episodic",
