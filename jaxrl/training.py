@@ -321,15 +321,20 @@ def train(algo: str, env: Union[str, tuple], *, seed: Optional[int] = None,
   seed = _check_seed(0 if seed is None else seed, num_seeds)
   env_name, env_obj, params, env_key, env_kwargs = _environment(spec, env, env_kwargs)
   config, hparams = _settings(spec, env_name, total_steps, settings, env_obj, params)
-  listener = listen(f"{algo} on {env_name}", config, num_seeds, 0)
+  state, metrics = _listened(listen(f"{algo} on {env_name}", config, num_seeds, 0), run,
+                             spec, config, as_leaves(hparams), env_obj, params, seed,
+                             num_seeds, env_key)
+  return _checked(TrainResult(algo, env_name, config, hparams, state, metrics, num_seeds,
+                              env_obj, params, spec, env_key, env_kwargs))
+
+
+def _listened(listener, fn: Callable, *args: Any):
+  """fn(*args, listener), the listener (progress, callback) closed however it ends."""
   try:
-    state, metrics = run(spec, config, as_leaves(hparams), env_obj, params, seed,
-                         num_seeds, env_key, listener)
+    return fn(*args, listener)
   finally:
     if listener is not None:
       listener.close()
-  return _checked(TrainResult(algo, env_name, config, hparams, state, metrics, num_seeds,
-                              env_obj, params, spec, env_key, env_kwargs))
 
 
 def _environment(spec: AlgoSpec, env: Union[str, tuple], env_kwargs: Optional[dict]):
@@ -364,14 +369,10 @@ def _train_on(spec: AlgoSpec, env, init, seed, num_seeds, total_steps, env_kwarg
                                              params)
   state = continuation.fit_state(spec, config, hparams, env_obj, params, init.state,
                                  init.num_seeds, init.config)
-  listener = listen(f"{spec.name} on {env_name}, trained on", config, init.num_seeds,
-                    start)
-  try:
-    state, metrics = run_on(spec, config, as_leaves(hparams), env_obj, params, state,
-                            start, init.num_seeds, env_key, listener)
-  finally:
-    if listener is not None:
-      listener.close()
+  state, metrics = _listened(
+      listen(f"{spec.name} on {env_name}, trained on", config, init.num_seeds, start),
+      run_on, spec, config, as_leaves(hparams), env_obj, params, state, start,
+      init.num_seeds, env_key)
   return _checked(TrainResult(spec.name, env_name, config, hparams, state,
                               continuation.joined(init.metrics, metrics), init.num_seeds, env_obj,
                               params, spec, env_key, env_kwargs), stacklevel=4)

@@ -83,22 +83,17 @@ def sweep(algo: Union[str, Plan], env: Union[str, tuple, None] = None,
       of project/entity/group/tags/notes/mode/dir. See `jaxrl.sweeps.wandb_log`.
     **fixed: settings shared by every config.
   """
+  made = dict(seeds=seeds, total_steps=total_steps, num_samples=num_samples,
+              sample_seed=sample_seed, env_kwargs=env_kwargs, **fixed)
   if isinstance(algo, Plan):
-    _no_plan_arguments(env=env, space=space, seeds=seeds, total_steps=total_steps,
-                       num_samples=num_samples, sample_seed=sample_seed,
-                       env_kwargs=env_kwargs, **fixed)
-    plan = algo
-  else:
-    plan = make_plan(algo, env, space, seeds=seeds, total_steps=total_steps,
-                     num_samples=num_samples, sample_seed=sample_seed,
-                     env_kwargs=env_kwargs, **fixed)
+    _no_plan_arguments(env=env, space=space, **made)
+  plan = algo if isinstance(algo, Plan) else make_plan(algo, env, space, **made)
   opts = run_options(out, resume, max_parallel, checkpoint_every, tensorboard,
-                      progress, metrics_via)._replace(wandb=wandb_log.options(wandb))
-  sched = schedulers.make(scheduler, plan)
-  if sched is not None and metrics_via == "callback":
+                     progress, metrics_via)._replace(wandb=wandb_log.options(wandb))
+  opts = opts._replace(scheduler=schedulers.make(scheduler, plan))
+  if opts.scheduler is not None and metrics_via == "callback":
     raise ValueError("a scheduler decides on each learning-curve point's returns on "
                      "the host: use metrics_via='return'")
-  opts = opts._replace(scheduler=sched)
   devs = select_devices(devices)
   compile_cache_mod.enable(compile_cache)
   return _run(plan, opts, devs)
