@@ -364,14 +364,21 @@ def episode_limit(env: Environment, params: Any, default: int = 1000) -> int:
   return int(limit) if limit is not None and checks.is_concrete(limit) else default
 
 
-# The normalisers live in envs.normalization; their names stay reachable here.
-from envs.normalization import (PRIOR_COUNT, NormalizeObservation,  # noqa: E402
-                                NormalizeReward, NormalizeRewardState, NormalizeState,
-                                RunningStats, init_stats, normalize, update_stats)
+# The normalisers live in envs.normalization (which imports Wrapper from here);
+# their names stay reachable from this module, loaded on first use.
+_NORMALIZATION = ("PRIOR_COUNT", "NormalizeObservation", "NormalizeReward",
+                  "NormalizeRewardState", "NormalizeState", "RunningStats", "init_stats",
+                  "normalize", "update_stats")
+
+
+def __getattr__(name: str) -> Any:
+  if name in _NORMALIZATION:
+    from envs import normalization  # pylint: disable=import-outside-toplevel
+    return getattr(normalization, name)
+  raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = ["ActionRepeat", "AutoReset", "AutoResetState", "ClipAction", "EpisodeStats",
-           "EpisodeStatsState", "MaskObservation", "NormalizeObservation", "NormalizeReward",
-           "NormalizeRewardState", "NormalizeState", "PRIOR_COUNT", "RescaleAction",
-           "RunningStats", "TimeLimit", "TimeLimitState", "VecEnv", "Wrapper",
-           "cheap_reset", "episode_limit", "init_stats", "learner_env", "normalize",
-           "reset_mode", "update_stats"]
+           "EpisodeStatsState", "MaskObservation", "RescaleAction", "TimeLimit",
+           "TimeLimitState", "VecEnv", "Wrapper", "cheap_reset", "episode_limit",
+           "learner_env", "reset_mode"]

@@ -17,10 +17,13 @@ import numpy as np
 import pytest
 
 import envs
+from envs import catalog
 from envs.brax_env import BACKENDS
 from envs.registry import brax_backends
 
-BRAX_NAMES = [n.split("/", 1)[1] for n in envs.names("brax")]
+# (a masked variant steps its env: envs.catalog.MASKED, tests/test_wrappers.py)
+BRAX_NAMES = [n.split("/", 1)[1] for n in envs.names("brax")
+              if catalog.masked_base(n) is None]
 # The backend each env compiles quickest on (spring, where Brax offers it).
 CHEAPEST = {n: ("spring" if "spring" in brax_backends(n) else brax_backends(n)[0])
             for n in BRAX_NAMES}

@@ -420,7 +420,8 @@ def test_ppo_trains_reacher_with_action_repeat_unless_the_user_says_otherwise():
   assert algorithms.env_arguments(spec, pair, None) is None
   with pytest.raises(TypeError, match="env_kwargs must be a dict"):
     algorithms.env_arguments(spec, "brax/reacher", [("action_repeat", 2)])
-  assert set(ppo._BRAX_ENV_MAKE) <= set(ppo._BRAX_ENV)
+  from jaxrl.deep import tuned
+  assert set(tuned._table("ppo")["env_make"]) <= set(tuned._table("ppo")["env"])
   p = plan_mod.make_plan("ppo", "brax/reacher", seeds=1, env_kwargs={"backend": "spring"})
   assert p.env_kwargs == {"action_repeat": 4, "backend": "spring"}
   assert envs.wrappers.episode_limit(p.env, p.env_params) == 250

@@ -131,9 +131,12 @@ def train(setup: Setup, g: int, index: int, runs: list, exe, num_evals: int,
     start = setup.resumed.positions.get((g, index), 0)
     new_tag = lambda blk: _new_batch(sinks.batches, g, blk, exe.batch_size)
     pop = _start(setup, exe, runs, ck, start, new_tag)
-    if start:
+    if start and setup.opts.scheduler is None:
       setup.notice(report.progress, f"[jaxrl] batch {pop.tags[0]}: resumed at "
-                   f"learning-curve point {start}/{num_evals} ({len(pop.live)} runs)")
+                   f"learning-curve point {start}/{num_evals}")
+    elif start:
+      setup.notice(report.progress, f"[jaxrl] resumed at learning-curve point "
+                   f"{start}/{num_evals} ({len(pop.live)} runs)")
     report.progress.start(report.curves.steps_done())
     seconds, calls = _points(setup, pop, ck, start, num_evals, sinks)
   sinks.best.add(pop.live, pop.host(), report.curves.score)

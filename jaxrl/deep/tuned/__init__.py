@@ -8,7 +8,8 @@ A file holds up to four kinds of table:
     [env."brax/hopper"]       # one env: base = "locomotion", then its own settings
     [env_make."brax/reacher"] # envs.make arguments (AlgoSpec.env_defaults)
 
-An env's settings are its family's, updated by its `base` set, updated by its own.
+An env's settings are its family's, updated by its `base` set, updated by its own;
+a masked variant (`envs.catalog.MASKED`) trains with its env's.
 `source` (the sweep file or recipe that found a set) and `figure` (what it
 measured) are provenance, not settings: `provenance(algo, env)` returns them.
 TOML arrays become tuples (network widths).
@@ -19,6 +20,8 @@ from __future__ import annotations
 import functools
 import os
 import tomllib
+
+from envs import catalog
 
 _META = ("source", "figure", "base")
 _DIR = os.path.dirname(__file__)
@@ -39,7 +42,9 @@ def _settings(entry: dict) -> dict:
 
 
 def _entries(algo: str, env_name: str) -> list:
-  """The tables that make env_name's settings, lowest precedence first."""
+  """The tables that make env_name's settings, lowest precedence first (a masked
+  variant, "gymnax/CartPole-v1-masked", takes its env's)."""
+  env_name = catalog.masked_base(env_name) or env_name
   t = _table(algo)
   out = [v for prefix, v in t.get("family", {}).items() if env_name.startswith(prefix)]
   own = t.get("env", {}).get(env_name)
@@ -62,6 +67,7 @@ def defaults(algo: str, env_name: str) -> dict:
 def env_defaults(algo: str, env_name: str) -> dict:
   """The `envs.make` arguments the tuned settings train `env_name` with (a user's
   env_kwargs override them)."""
+  env_name = catalog.masked_base(env_name) or env_name
   return _settings(_table(algo).get("env_make", {}).get(env_name, {}))
 
 
