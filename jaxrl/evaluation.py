@@ -12,9 +12,11 @@ import envs
 
 
 def evaluate_policy(env: envs.Environment, params: Any, episodes: int,
-                    act: Callable[[chex.Array], chex.Array], key: chex.PRNGKey) -> chex.Array:
+                    act: Callable, key: chex.PRNGKey, carry: Any = None) -> chex.Array:
   """Mean undiscounted return of `act` (raw observations [episodes, ...] -> actions)
-  over `episodes` episodes, each run to its end or the env's episode limit.
+  over `episodes` episodes, each run to its end or the env's episode limit. With
+  `carry` (a recurrent policy's state for the `episodes` envs at their first
+  observation), act(carry, obs) -> (carry, actions).
 
   Jittable; the env must not auto-reset (rewards after an episode's end are
   masked out). The loop stops once every episode has ended (at the latest after
@@ -32,16 +34,20 @@ def evaluate_policy(env: envs.Environment, params: Any, episodes: int,
   obs, state = venv.reset(k_reset, params)
   keys = jax.random.split(key, horizon)
 
-  def running(carry):
-    t, _, _, alive, _ = carry
+  def running(loop):
+    t, _, _, alive, _, _ = loop
     return (t < horizon) & alive.any()
 
-  def step(carry):
-    t, obs, state, alive, ret = carry
-    out = venv.step(keys[t], state, act(obs), params)
+  def step(loop):
+    t, obs, state, alive, ret, h = loop
+    if carry is None:
+      a = act(obs)
+    else:
+      h, a = act(h, obs)
+    out = venv.step(keys[t], state, a, params)
     ret = ret + jnp.where(alive, out.reward, 0.0)
-    return t + 1, out.obs, out.state, alive & ~(out.terminated | out.truncated), ret
+    return t + 1, out.obs, out.state, alive & ~(out.terminated | out.truncated), ret, h
 
-  init = (jnp.int32(0), obs, state, jnp.ones(episodes, bool), jnp.zeros(episodes))
-  *_, ret = jax.lax.while_loop(running, step, init)
+  init = (jnp.int32(0), obs, state, jnp.ones(episodes, bool), jnp.zeros(episodes), carry)
+  _, _, _, _, ret, _ = jax.lax.while_loop(running, step, init)
   return ret.mean()

@@ -51,6 +51,8 @@ class Config:
   # -> a module mapping observations [B, ...] to the actor-critic's output
   # (`jaxrl.deep.policy.check_network`); None: the MLPs of hidden and activation.
   network: Any = None
+  core: str = "none"            # memory: "gru" or "lstm" (flax's cells) after the torso
+  core_size: int = 128          # the recurrent core's hidden width
 
 
 @struct.dataclass
@@ -82,7 +84,7 @@ def validate(config: Config, hp: HParams, env, params) -> None:
 def a2c_loss(ac: ro.ActorCritic, config: Config, p: Any, data: common.Batch,
              hp: HParams):
   """(total loss, (policy loss, value loss, entropy)) on the whole rollout."""
-  pi, v = ac.net.apply(p, data.obs)
+  pi, v, data = common.outputs(ac, p, data)
   adv = losses.normalized(data.advantage) if config.normalize_advantages \
       else data.advantage
   pg = losses.policy_gradient_loss(pol.log_prob(ac.spec, pi, data.action), adv)
@@ -97,7 +99,7 @@ def update(ac: ro.ActorCritic, config: Config, num_updates: int, hp: HParams,
   # The loss recomputes log-probabilities: the rollout's are not kept.
   carry, traj = common.rollout(ac, state, config.num_steps, drop=("log_prob",))
   adv, target = common.advantages(ac, state.params, traj, hp)
-  data = common.flatten(traj, adv, target)
+  data = common.batch(ac, traj, adv, target, state.core)
   return common.gradient_step(config, num_updates, hp, state, carry, traj,
                               lambda q: a2c_loss(ac, config, q, data, hp))
 

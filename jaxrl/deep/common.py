@@ -129,6 +129,8 @@ class TrainState(NamedTuple):
   key: chex.PRNGKey
   update: chex.Array        # updates done
   diverged_at: chex.Array   # env step of the first non-finite update, -1 if none
+  core: Any = None          # recurrent: the core's hidden state per env [N, ...]
+  first: Any = None         # recurrent: [N] bool, obs starts an episode
 
 
 def init_actor_critic(ac: ro.ActorCritic, opt: optax.GradientTransformation,
@@ -138,12 +140,19 @@ def init_actor_critic(ac: ro.ActorCritic, opt: optax.GradientTransformation,
   hp.log_std_init; a custom network without one keeps its own."""
   key, k_net, k_env = jax.random.split(key, 3)
   obs, env_state = ac.venv.reset(k_env, ac.params)
-  p = ac.net.init(k_net, obs)
+  core = first = None
+  if ac.recurrent:
+    core = nets.initial_core(ac.net.core, ac.net.core_size, obs.shape[:1])
+    first = jnp.ones(obs.shape[:1], bool)
+    p = ac.net.init(k_net, core, obs, first)
+  else:
+    p = ac.net.init(k_net, obs)
   if not ac.spec.discrete and "log_std" in p.get("params", {}):
     inner = dict(p["params"])
     inner["log_std"] = jnp.full_like(inner["log_std"], hp.log_std_init)
     p = {**p, "params": inner}
-  return TrainState(p, opt.init(p), env_state, obs, key, jnp.int32(0), jnp.int32(-1))
+  return TrainState(p, opt.init(p), env_state, obs, key, jnp.int32(0), jnp.int32(-1),
+                    core, first)
 
 
 def guarded(state: TrainState, loss: chex.Array, params: Any, opt_state: Any,
@@ -154,14 +163,15 @@ def guarded(state: TrainState, loss: chex.Array, params: Any, opt_state: Any,
                                      (state.params, state.opt_state),
                                      (state.update + 1) * batch, state.diverged_at)
   return TrainState(p, o, carry.env_state, carry.obs, carry.key, state.update + 1,
-                    diverged_at)
+                    diverged_at, carry.core, carry.first)
 
 
 def rollout(ac: ro.ActorCritic, state: TrainState, num_steps: int,
             drop: tuple = ()) -> tuple[ro.Carry, ro.Transition]:
   """The rollout of `num_steps` from where `state`'s envs are, under its policy
   (`drop`: fields not read, see `rollout.rollout`)."""
-  return ro.rollout(ac, state.params, ro.Carry(state.obs, state.env_state, state.key),
+  return ro.rollout(ac, state.params, ro.Carry(state.obs, state.env_state, state.key,
+                                                state.core, state.first),
                     num_steps, drop)
 
 
@@ -180,13 +190,17 @@ def gradient_step(config: Any, num_updates: int, hp: Any, state: TrainState,
 
 
 class Batch(NamedTuple):
-  """A flattened rollout [B = N T] with its advantages and value targets."""
+  """A flattened rollout [B = N T] with its advantages and value targets; with a
+  recurrent core, its segments [T, N] unflattened, with each env's first flags and
+  the core it started from (the loss replays them: `outputs`)."""
   obs: chex.Array
   action: chex.Array
   log_prob: chex.Array
   value: chex.Array
   advantage: chex.Array
   target: chex.Array
+  first: Any = None         # recurrent: [T, N] bool
+  core0: Any = None         # recurrent: the core before the rollout [N, ...]
 
 
 def advantages(ac: ro.ActorCritic, p: Any, traj: ro.Transition,
@@ -201,6 +215,30 @@ def flatten(traj: ro.Transition, adv: chex.Array, target: chex.Array) -> Batch:
   """The rollout [T, N, ...] with its advantages as one Batch [T N, ...]."""
   data = Batch(traj.obs, traj.action, traj.log_prob, traj.value, adv, target)
   return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), data)
+
+
+def batch(ac: ro.ActorCritic, traj: ro.Transition, adv: chex.Array, target: chex.Array,
+          core0: Any) -> Batch:
+  """The rollout as the loss reads it: `flatten`ed, or (recurrent) its segments
+  [T, N] with their first flags and initial core (`core0`, the state's before the
+  rollout)."""
+  if not ac.recurrent:
+    return flatten(traj, adv, target)
+  return Batch(traj.obs, traj.action, traj.log_prob, traj.value, adv, target,
+               traj.first, core0)
+
+
+def outputs(ac: ro.ActorCritic, p: Any, data: Batch) -> tuple[Any, chex.Array, Batch]:
+  """(pi, value, data) on a Batch: one pass of the network over its transitions,
+  or (recurrent) its segments replayed from their initial cores (`rollout.replay`)
+  and every [T, B] leaf flattened to [T B], so the losses read both alike."""
+  if data.core0 is None:
+    pi, v = ac.net.apply(p, data.obs)
+    return pi, v, data
+  pi, v = ro.replay(ac, p, data.core0, data.obs, data.first)
+  flat = lambda x: x.reshape((-1,) + x.shape[2:])
+  return (jax.tree.map(flat, pi), flat(v),
+          jax.tree.map(flat, data._replace(core0=None)))
 
 
 def rollout_stats(traj: ro.Transition) -> dict:
@@ -252,11 +290,33 @@ def act(spec: pol.PolicySpec, net: nets.ActorCritic, net_params: Any,
   return pol.deterministic(spec, net.apply(net_params, x)[0])
 
 
+def act_recurrent(spec: pol.PolicySpec, net: nets.RecurrentActorCritic, net_params: Any,
+                  stats: Optional[envs.RunningStats], carry: tuple,
+                  obs: chex.Array) -> tuple[tuple, chex.Array]:
+  """((core, first), deterministic action) of a recurrent policy for raw
+  observations; carry = (core, first): its hidden state and whether obs starts an
+  episode (`initial_carry`)."""
+  core, first = carry
+  x = obs.astype(jnp.float32) if stats is None else envs.normalize(obs, stats)
+  core, (pi, _) = net.apply(net_params, core, x, first)
+  return (core, jnp.zeros_like(first)), pol.deterministic(spec, pi)
+
+
+def initial_carry(net: nets.RecurrentActorCritic, batch_shape: tuple) -> tuple:
+  """A recurrent policy's carry at the first observation of `batch_shape` episodes."""
+  return (nets.initial_core(net.core, net.core_size, batch_shape),
+          jnp.ones(batch_shape, bool))
+
+
 def make_evaluate(env: envs.Environment, params: Any, episodes: int,
                   spec: pol.PolicySpec, net: nets.ActorCritic) -> Callable:
   """evaluate(key, net_params, obs_stats) -> mean return of the deterministic
-  policy over `episodes` fresh episodes."""
+  policy over `episodes` fresh episodes (a recurrent one carrying its core)."""
   def evaluate(key, p, stats):
+    if isinstance(net, nets.RecurrentActorCritic):
+      return evaluate_policy(env, params, episodes,
+                             lambda c, o: act_recurrent(spec, net, p, stats, c, o), key,
+                             carry=initial_carry(net, (episodes,)))
     return evaluate_policy(env, params, episodes, lambda o: act(spec, net, p, stats, o),
                            key)
   return evaluate

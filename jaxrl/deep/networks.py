@@ -56,6 +56,53 @@ class ActorCritic(nn.Module):
     return (pi, jnp.broadcast_to(log_std, pi.shape)), value
 
 
+# ------------------------------------------------------------- recurrent cores
+CORES = ("none", "gru", "lstm")
+
+
+def initial_core(core: str, size: int, batch_shape: tuple) -> Any:
+  """The zero hidden state of a recurrent core for `batch_shape` envs: GRU h, LSTM
+  (c, h), each float32 [*batch_shape, size] (flax's cells start from zeros)."""
+  z = jnp.zeros(tuple(batch_shape) + (size,), jnp.float32)
+  return (z, z) if core == "lstm" else z
+
+
+class RecurrentActorCritic(nn.Module):
+  """An actor-critic with memory: observation -> MLP torso (`hidden`) -> a GRU or
+  LSTM core (`core_size`, flax's cells) -> linear policy and value heads, the core
+  shared by both (as PureJaxRL's ppo_rnn).
+
+  __call__(core, obs, first) -> (core, (pi, value)): obs [B, ...], first [B] bool
+  marks an episode's first observation, where the core starts from zeros again
+  (inside the rollout's scan, after the auto-reset); pi and value as ActorCritic's.
+  """
+  action_dim: int
+  discrete: bool
+  hidden: Sequence[int] = (64, 64)
+  activation: str = "tanh"
+  core: str = "gru"
+  core_size: int = 128
+
+  @nn.compact
+  def __call__(self, core, obs, first):
+    act = ACTIVATIONS[self.activation]
+    x = obs.astype(jnp.float32)
+    for width in self.hidden:
+      x = act(nn.Dense(width, kernel_init=nn.initializers.orthogonal(np.sqrt(2)))(x))
+    zero = initial_core(self.core, self.core_size, first.shape)
+    core = jax.tree.map(lambda z, h: jnp.where(first[..., None], z, h), zero, core)
+    cell = (nn.GRUCell(self.core_size, name="core") if self.core == "gru" else
+            nn.OptimizedLSTMCell(self.core_size, name="core"))
+    core, y = cell(core, x)
+    pi = nn.Dense(self.action_dim, kernel_init=nn.initializers.orthogonal(0.01),
+                  name="policy")(y)
+    value = nn.Dense(1, kernel_init=nn.initializers.orthogonal(1.0), name="value")(y)
+    if self.discrete:
+      return core, (pi, value[..., 0])
+    log_std = self.param("log_std", nn.initializers.zeros, (self.action_dim,))
+    return core, ((pi, jnp.broadcast_to(log_std, pi.shape)), value[..., 0])
+
+
 class QNetwork(nn.Module):
   """Q_theta(x, .): one output per discrete action."""
   num_actions: int

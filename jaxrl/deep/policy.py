@@ -10,6 +10,7 @@ import jax
 import jax.numpy as jnp
 
 import envs
+from envs import checks
 from jaxrl.deep import networks as nets
 
 
@@ -33,12 +34,21 @@ def policy_spec(env, params) -> PolicySpec:
 
 def make_network(spec: PolicySpec, config: Any) -> nn.Module:
   """The actor-critic of a policy-gradient Config: the module its `network` factory
-  builds, `network(action_dim, discrete)`, else `nets.ActorCritic` of hidden,
-  value_hidden and activation."""
+  builds, `network(action_dim, discrete)`; with a recurrent `core`,
+  `nets.RecurrentActorCritic` of hidden, activation, core and core_size; else
+  `nets.ActorCritic` of hidden, value_hidden and activation."""
   if config.network is not None:
     return config.network(spec.action_dim, spec.discrete)
+  if recurrent(config):
+    return nets.RecurrentActorCritic(spec.action_dim, spec.discrete, tuple(config.hidden),
+                                     config.activation, config.core, config.core_size)
   return nets.ActorCritic(spec.action_dim, spec.discrete, tuple(config.hidden),
                           config.activation, tuple(config.value_hidden))
+
+
+def recurrent(config: Any) -> bool:
+  """Whether a policy-gradient Config acts with a recurrent core (core "gru"/"lstm")."""
+  return getattr(config, "core", "none") != "none"
 
 
 def check_network(spec: PolicySpec, config: Any, env: envs.Environment,
@@ -46,7 +56,15 @@ def check_network(spec: PolicySpec, config: Any, env: envs.Environment,
   """A custom `network` factory builds a flax module whose output on observations
   [B, ...] is the actor-critic's: (logits [B, A], value [B]) for Discrete actions,
   ((mean [B, D], log_std [B, D]), value [B]) for a Box (checked abstractly, before
-  anything compiles)."""
+  anything compiles). A recurrent `core` is checked here too: one of
+  `nets.CORES`, core_size >= 1, and no custom network beside it."""
+  core = getattr(config, "core", "none")
+  checks.one_of(core, "core", nets.CORES)
+  if core != "none":
+    checks.int_at_least(config.core_size, "core_size", 1)
+    if config.network is not None:
+      raise ValueError(f"core={core!r} builds jaxrl's recurrent actor-critic; a custom "
+                       "network is feed-forward here: give one or the other")
   if config.network is None:
     return
   net = nets.custom(config.network, (spec.action_dim, spec.discrete),

@@ -16,6 +16,7 @@ import dataclasses
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 from flax import struct
 
 from jaxrl.deep import common
@@ -55,6 +56,8 @@ class Config:
   # -> a module mapping observations [B, ...] to the actor-critic's output
   # (`jaxrl.deep.policy.check_network`); None: the MLPs of hidden and activation.
   network: Any = None
+  core: str = "none"            # memory: "gru" or "lstm" (flax's cells) after the torso
+  core_size: int = 128          # the recurrent core's hidden width
 
 
 @struct.dataclass
@@ -88,6 +91,10 @@ def validate(config: Config, hp: HParams, env, params) -> None:
   common.validate(config, hp, ("total_steps", "num_envs", "num_steps", "update_epochs",
                                "num_minibatches", "num_evals", "eval_episodes"))
   batch = config.num_envs * config.num_steps
+  if pol.recurrent(config) and config.num_envs % config.num_minibatches:
+    raise ValueError(f"num_minibatches={config.num_minibatches} must divide num_envs="
+                     f"{config.num_envs}: a recurrent core's minibatches are whole "
+                     "envs' rollout segments")
   if batch % config.num_minibatches:
     raise ValueError(f"num_minibatches={config.num_minibatches} must divide "
                      f"num_envs * num_steps = {batch}")
@@ -99,7 +106,7 @@ def validate(config: Config, hp: HParams, env, params) -> None:
 def ppo_loss(ac: ro.ActorCritic, config: Config, p: Any, mb: common.Batch,
              hp: HParams):
   """(total loss, (policy loss, value loss, entropy)) on one minibatch."""
-  pi, v = ac.net.apply(p, mb.obs)
+  pi, v, mb = common.outputs(ac, p, mb)
   adv = losses.normalized(mb.advantage) if config.normalize_advantages else mb.advantage
   pg = losses.clipped_surrogate(pol.log_prob(ac.spec, pi, mb.action), mb.log_prob, adv,
                                 hp.clip_eps)
@@ -117,14 +124,24 @@ def minibatch_step(ac, config, opt, hp, lr, carry, mb: common.Batch):
 
 
 def update_epochs(ac, config, opt, hp, lr, p, opt_state, data: common.Batch, key):
-  """`update_epochs` passes over `data` in `num_minibatches` shuffled minibatches."""
-  batch = data.obs.shape[0]
-  mb_size = batch // config.num_minibatches
+  """`update_epochs` passes over `data` in `num_minibatches` shuffled minibatches
+  (of transitions; with a recurrent core, of whole envs' segments, never split in
+  time)."""
+  M = config.num_minibatches
 
   def epoch(carry, k):
-    perm = _xla.permutation(k, batch)
-    mbs = jax.tree.map(lambda x: x[perm].reshape((config.num_minibatches, mb_size)
-                                                 + x.shape[1:]), data)
+    if data.core0 is None:
+      batch = data.obs.shape[0]
+      perm = _xla.permutation(k, batch)
+      mbs = jax.tree.map(lambda x: x[perm].reshape((M, batch // M) + x.shape[1:]), data)
+    else:   # envs shuffled: [T, N, ...] -> [M, T, N / M, ...], core0 [M, N / M, ...]
+      n = data.obs.shape[1]
+      perm = _xla.permutation(k, n)
+      seq = lambda x: jnp.moveaxis(x[:, perm].reshape((x.shape[0], M, n // M)
+                                                      + x.shape[2:]), 1, 0)
+      mbs = jax.tree.map(seq, data._replace(core0=None))._replace(
+          core0=jax.tree.map(lambda x: x[perm].reshape((M, n // M) + x.shape[1:]),
+                             data.core0))
     return jax.lax.scan(lambda c, mb: minibatch_step(ac, config, opt, hp, lr, c, mb),
                         carry, mbs)
 
@@ -141,7 +158,7 @@ def update(ac: ro.ActorCritic, config: Config, num_updates: int, hp: HParams,
   lr = common.annealed_lr(hp, config.anneal_lr, state.update, num_updates)
   (p, opt_state), per_step = update_epochs(
       ac, config, common.optimizer(hp, step=False, eps=1e-5), hp, lr, state.params,
-      state.opt_state, common.flatten(traj, adv, target), k_epochs)
+      state.opt_state, common.batch(ac, traj, adv, target, state.core), k_epochs)
   loss, pg, vl, ent = (x.mean() for x in per_step)
   batch = config.num_envs * config.num_steps
   new = common.guarded(state, loss, p, opt_state, carry._replace(key=key), batch)

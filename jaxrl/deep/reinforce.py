@@ -71,6 +71,8 @@ class Config:
   # -> a module mapping observations [B, ...] to the actor-critic's output
   # (`jaxrl.deep.policy.check_network`); None: the MLPs of hidden and activation.
   network: Any = None
+  core: str = "none"            # memory: "gru" or "lstm" (flax's cells) after the torso
+  core_size: int = 128          # the recurrent core's hidden width
 
 
 @struct.dataclass
@@ -146,9 +148,11 @@ def weights(config: Config, traj: ro.Transition, g: chex.Array,
 
 
 def loss_fn(ac: ro.ActorCritic, config: Config, p: Any, traj: ro.Transition,
-            g: chex.Array, hp: HParams):
+            g: chex.Array, hp: HParams, core0: Any = None):
   """(total loss, (policy loss, value loss, entropy)) on one rollout."""
-  pi, v = ac.net.apply(p, traj.obs)
+  # [T, N]: one pass, or (recurrent) the envs' segments replayed from core0
+  pi, v = (ro.replay(ac, p, core0, traj.obs, traj.first) if ac.recurrent else
+           ac.net.apply(p, traj.obs))
   w, b = weights(config, traj, g, jax.lax.stop_gradient(v))
   adv = (w - b).reshape(-1)
   adv = losses.normalized(adv) if config.normalize_advantages else adv
@@ -166,7 +170,7 @@ def update(ac: ro.ActorCritic, config: Config, num_updates: int, hp: HParams,
   carry, traj = common.rollout(ac, state, config.num_steps, drop=("log_prob", "value"))
   g = returns(traj, ro.next_values(ac, state.params, traj), hp.gamma)
   return common.gradient_step(config, num_updates, hp, state, carry, traj,
-                              lambda q: loss_fn(ac, config, q, traj, g, hp))
+                              lambda q: loss_fn(ac, config, q, traj, g, hp, state.core))
 
 
 def make_program(config: Config, env, params) -> Program:

@@ -20,6 +20,7 @@ from typing import Any, NamedTuple, Optional
 
 import chex
 import jax
+import jax.numpy as jnp
 
 import envs
 from jaxrl.deep import _xla
@@ -30,16 +31,21 @@ from jaxrl.deep import policy as pol
 class ActorCritic(NamedTuple):
   """Static facts a policy-gradient learner acts with (closed over, not traced)."""
   spec: pol.PolicySpec
-  net: nets.ActorCritic
+  net: nets.ActorCritic    # or nets.RecurrentActorCritic (`recurrent`)
   venv: envs.Environment   # the wrapped training env (N copies)
   params: Any              # env params
+  recurrent: bool = False  # net(core, obs, first) -> (core, out), not net(obs) -> out
 
 
 class Carry(NamedTuple):
-  """What a rollout advances: the current observations, env state and PRNG key."""
+  """What a rollout advances: the current observations, env state and PRNG key
+  (and, with a recurrent core, its hidden state per env and which envs start an
+  episode at the current observation)."""
   obs: chex.Array          # [N, ...] (normalised when the env normalises)
   env_state: Any
   key: chex.PRNGKey
+  core: Any = None         # [N, core_size] (LSTM: (c, h)); None: feed-forward
+  first: Any = None        # [N] bool: obs is its episode's first (the core restarts)
 
 
 class Transition(NamedTuple):
@@ -54,6 +60,8 @@ class Transition(NamedTuple):
   final_obs: chex.Array    # x'_t: the observation step t reached (before any reset)
   episode_return: chex.Array   # undiscounted return of an episode ending at t, else 0
   episode_done: chex.Array
+  first: Any = None        # recurrent: x_t starts an episode (the loss replays it)
+  core: Any = None         # recurrent: the core after step t (V(x'_t) reads it)
 
 
 def training_env(env: envs.Environment, num_envs: int, normalize_obs: bool,
@@ -83,19 +91,41 @@ def make_actor_critic(env: envs.Environment, params: Any, config: Any) -> ActorC
   net = pol.make_network(spec, config)
   venv = training_env(env, config.num_envs, config.normalize_obs,
                       config.normalize_reward)
-  return ActorCritic(spec, net, venv, params)
+  return ActorCritic(spec, net, venv, params, pol.recurrent(config))
 
 
 def env_step(ac: ActorCritic, net_params: Any, carry: Carry, _=None):
   """One step of every env under the current (stochastic) policy."""
   key, k_act, k_env = jax.random.split(carry.key, 3)
-  pi, value = ac.net.apply(net_params, carry.obs)
+  core, (pi, value) = apply(ac, net_params, carry.core, carry.obs, carry.first)
   a, logp = pol.sample(ac.spec, k_act, pi)
   out = ac.venv.step(k_env, carry.env_state, pol.env_action(ac.spec, a), ac.params)
   tr = Transition(carry.obs, a, logp, value, out.reward, out.terminated, out.truncated,
                   out.info["final_obs"], out.info["episode_return"],
-                  out.info["episode_done"])
-  return Carry(out.obs, out.state, key), tr
+                  out.info["episode_done"], carry.first, core)
+  # After the auto-reset an ended episode's env holds the next one's first obs.
+  first = (out.terminated | out.truncated) if ac.recurrent else None
+  return Carry(out.obs, out.state, key, core, first), tr
+
+
+def apply(ac: ActorCritic, net_params: Any, core: Any, obs: chex.Array,
+          first: Any) -> tuple[Any, Any]:
+  """(core, (pi, value)) of the network on obs [B, ...] (feed-forward: core None)."""
+  if ac.recurrent:
+    return ac.net.apply(net_params, core, obs, first)
+  return None, ac.net.apply(net_params, obs)
+
+
+def replay(ac: ActorCritic, net_params: Any, core0: Any, obs: chex.Array,
+           first: chex.Array) -> tuple[Any, chex.Array]:
+  """(pi, value) [T, B, ...] of rollout segments replayed through a recurrent core
+  from their initial state core0 [B, ...] (obs [T, B, ...], first [T, B]): the same
+  hidden states as the rollout's, gradients through all T steps (truncated
+  backpropagation through time over the segment)."""
+  def step(core, x):
+    core, out = ac.net.apply(net_params, core, *x)
+    return core, out
+  return jax.lax.scan(step, core0, (obs, first))[1]
 
 
 def rollout(ac: ActorCritic, net_params: Any, carry: Carry, num_steps: int,
@@ -116,5 +146,9 @@ def rollout(ac: ActorCritic, net_params: Any, carry: Carry, num_steps: int,
 
 
 def next_values(ac: ActorCritic, net_params: Any, traj: Transition) -> chex.Array:
-  """V(x'_t) [T, N] of the observation each step really reached, in one batched pass."""
+  """V(x'_t) [T, N] of the observation each step really reached, in one batched pass
+  (recurrent: from the core after step t, x'_t continuing its episode)."""
+  if ac.recurrent:
+    return ac.net.apply(net_params, traj.core, traj.final_obs,
+                        jnp.zeros(traj.reward.shape, bool))[1][1]
   return ac.net.apply(net_params, traj.final_obs)[1]
