@@ -72,14 +72,19 @@ def export_policy(result: Any, path: str | os.PathLike, *, seed_index: int = 0,
   obs_space = space_to_json(result.env.observation_space(result.env_params))
   act_space = space_to_json(result.env.action_space(result.env_params))
   state = _one_seed(result.state, seed_index, result.num_seeds)
-  exported = _export(result.spec.make_policy(result.config, result.env,
-                                             result.env_params),
-                     state, obs_space, platforms)
+  policy = result.spec.make_policy(result.config, result.env, result.env_params)
+  recurrent = None
+  if getattr(result, "recurrent", False):
+    recurrent = {"core": result.config.core, "core_size": int(result.config.core_size)}
+    exported = _export_recurrent(policy, state, obs_space, platforms, **recurrent)
+  else:
+    exported = _export(policy, state, obs_space, platforms)
   header = {"format": "jaxrl-policy", "version": FORMAT_VERSION,
             "algo": result.algo, "env": result.env_name, "seed_index": seed_index,
             "num_seeds": int(result.num_seeds),
             "observation_space": obs_space, "action_space": act_space,
-            "platforms": list(exported.platforms), "jax_version": jax.__version__}
+            "platforms": list(exported.platforms), "jax_version": jax.__version__,
+            "recurrent": recurrent}
   _write(path, header, bytes(exported.serialize()))
   return path
 
@@ -90,6 +95,28 @@ def _export(policy, state: Any, obs_space: dict, platforms) -> Any:
   arg = jax.ShapeDtypeStruct((b, *obs_space["shape"]), np.dtype(obs_space["dtype"]))
   fn = jax.jit(lambda obs: policy(state, obs))
   return jax.export.export(fn, platforms=platforms)(arg)
+
+
+def _export_recurrent(policy, state: Any, obs_space: dict, platforms, core: str,
+                      core_size: int) -> Any:
+  """policy(state, obs, (core, first)) -> (action, (core, first)) with `state` baked
+  in, exported for any batch b as (obs, *core leaves, first) -> (action, *core
+  leaves, first): the core [b, core_size] (an LSTM's c and h), first [b] bool."""
+  (b,) = jax.export.symbolic_shape("b")
+  obs = jax.ShapeDtypeStruct((b, *obs_space["shape"]), np.dtype(obs_space["dtype"]))
+  h = jax.ShapeDtypeStruct((b, core_size), np.float32)
+  first = jax.ShapeDtypeStruct((b,), np.bool_)
+  lstm = core == "lstm"
+
+  def flat(out):
+    a, (c, f) = out
+    return (a, *jax.tree.leaves(c), f)
+
+  if lstm:
+    fn = jax.jit(lambda o, c, hh, f: flat(policy(state, o, ((c, hh), f))))
+    return jax.export.export(fn, platforms=platforms)(obs, h, h, first)
+  fn = jax.jit(lambda o, hh, f: flat(policy(state, o, (hh, f))))
+  return jax.export.export(fn, platforms=platforms)(obs, h, first)
 
 
 def _one_seed(state: Any, seed_index: int, num_seeds: int) -> Any:
@@ -185,14 +212,18 @@ class LoadedPolicy:
     self._obs_dtype = np.dtype(self._obs["dtype"])
     self._exported = exported
     self._call = jax.jit(exported.call)   # built once: later calls only dispatch
+    # {"core": "gru" | "lstm", "core_size": n} of a recurrent policy, else None
+    self.recurrent = header.get("recurrent")
 
   def __repr__(self):
     m = self.metadata
     return (f"LoadedPolicy({m.get('algo')} on {m.get('env')}, observations "
             f"{self._obs['type']}{self._obs_shape})")
 
-  def __call__(self, obs: Any) -> np.ndarray:
-    """Actions for one observation [*obs_shape] or a batch [B, *obs_shape]."""
+  def __call__(self, obs: Any, carry: Any = None) -> Any:
+    """Actions for one observation [*obs_shape] or a batch [B, *obs_shape]; a
+    recurrent policy (`recurrent` set) returns (actions, carry): pass the carry back
+    with the next observations (None: the observations start their episodes)."""
     x = np.asarray(obs)
     single = x.shape == self._obs_shape
     if not single and x.shape[1:] != self._obs_shape:
@@ -204,8 +235,43 @@ class LoadedPolicy:
         raise ValueError(f"observations are state indices in [0, {n}), got {x.dtype} "
                          f"values {x.ravel()[:5]}")
     x = x.astype(self._obs_dtype)
+    if self.recurrent is not None:
+      return self._recurrent_call(x, single, carry)
+    if carry is not None:
+      raise ValueError("carry is for a recurrent policy; this one is feed-forward")
     out = np.asarray(self._call(x[None] if single else x))
     return out[0] if single else out
+
+  def initial_carry(self, batch_shape: Any = ()) -> tuple:
+    """A recurrent policy's carry for `batch_shape` episodes at their first
+    observation: (core, first), the core zeros [*batch_shape, core_size] (an
+    LSTM's: (c, h)), first all True."""
+    if self.recurrent is None:
+      raise ValueError("this policy is feed-forward: it has no carry")
+    batch_shape = (batch_shape,) if isinstance(batch_shape, int) else tuple(batch_shape)
+    z = np.zeros(batch_shape + (self.recurrent["core_size"],), np.float32)
+    core = (z, z.copy()) if self.recurrent["core"] == "lstm" else z
+    return core, np.ones(batch_shape, bool)
+
+  def _recurrent_call(self, x: np.ndarray, single: bool, carry: Any) -> tuple:
+    if carry is None:
+      carry = self.initial_carry(() if single else x.shape[:1])
+    core, first = carry
+    leaves = list(core) if self.recurrent["core"] == "lstm" else [core]
+    leaves = [np.asarray(c, np.float32) for c in leaves] + [np.asarray(first, bool)]
+    batch = () if single else x.shape[:1]
+    for leaf in leaves:
+      if leaf.shape[:len(batch)] != batch or leaf.ndim != len(batch) + (leaf.dtype != bool):
+        raise ValueError(f"carry must be (core, first) as initial_carry({batch}) makes "
+                         f"it; got shapes {[l.shape for l in leaves]}")
+    if single:
+      x, leaves = x[None], [leaf[None] for leaf in leaves]
+    out = [np.asarray(o) for o in self._call(x, *leaves)]
+    if single:
+      out = [o[0] for o in out]
+    a, *core_out, f = out
+    core = tuple(core_out) if self.recurrent["core"] == "lstm" else core_out[0]
+    return a, (core, f)
 
 
 def load_policy(path: str | os.PathLike) -> LoadedPolicy:

@@ -113,8 +113,31 @@ class TrainResult:
       raise AttributeError(f"{self.algo} learns no Q table")
     return np.asarray(self.state.q)
 
+  @property
+  def recurrent(self) -> bool:
+    """Whether the policy carries a recurrent core's state (core "gru" or "lstm"):
+    then `policy` takes and returns a carry (see `jaxrl.deep.memory`)."""
+    return getattr(self.config, "core", "none") != "none"
+
+  def initial_carry(self, batch_shape: Any = ()) -> tuple:
+    """A recurrent policy's carry for `batch_shape` episodes at their first
+    observation: (core, first), numpy (see `jaxrl.deep.memory`)."""
+    if not self.recurrent:
+      raise ValueError(f"this {self.algo} policy is feed-forward (core='none'): it has "
+                       "no carry")
+    from jaxrl.deep import memory
+    return memory.initial_carry(self, batch_shape)
+
+  def policy_episode(self, obs: Any) -> np.ndarray:
+    """A recurrent policy's deterministic actions [T, ...] for one episode's
+    observations [T, ...] (or [T, B, ...]), from its first step: no carry to keep."""
+    if not self.recurrent:
+      raise ValueError(f"this {self.algo} policy is feed-forward: use policy(obs)")
+    from jaxrl.deep import memory
+    return memory.policy_episode(self, obs)
+
   def policy(self, obs: Any, deterministic: bool = True,
-             key: Optional[Any] = None) -> np.ndarray:
+             key: Optional[Any] = None, carry: Any = None) -> Any:
     """Actions for raw observations as the env emits them.
 
     deterministic=True (the default): the greedy action of a Q table or Q-network,
@@ -129,12 +152,25 @@ class TrainResult:
 
     numpy in, numpy out; any leading batch axes. With num_seeds > 1 the result
     gains a leading seed axis: every seed's policy acts on the same observations.
+    A recurrent policy (`recurrent`) returns (actions, carry): pass the carry back
+    with the next observations (carry=None: the observations start their episodes;
+    see `initial_carry`, `policy_episode` and `jaxrl.deep.memory`).
     The jitted policy is built once per result and shared by results of the same
     static setting (`jaxrl.compiled`): a call is one dispatch, traced again only
     for a new observation shape.
     """
     if not isinstance(deterministic, (bool, np.bool_)):
       raise TypeError(f"deterministic must be True or False, got {deterministic!r}")
+    if self.recurrent:
+      from jaxrl.deep import memory
+      if deterministic and key is not None:
+        raise ValueError("key is for policy(obs, deterministic=False): the "
+                         "deterministic policy draws nothing")
+      return memory.policy(self, obs, bool(deterministic),
+                           None if deterministic else _check_key(key), carry)
+    if carry is not None:
+      raise ValueError(f"carry is for a recurrent policy (core 'gru' or 'lstm'); this "
+                       f"{self.algo} policy is feed-forward")
     if not deterministic:
       key = _check_key(key)
       return self._sample(self._checked_obs(obs), key)
@@ -227,6 +263,10 @@ class TrainResult:
     env, config, spec, num_seeds = self.env, self.config, self.spec, self.num_seeds
 
     def build(env_params):
+      if self.recurrent:
+        from jaxrl.deep import memory
+        run = memory.evaluate_fn(spec, config, env, env_params, episodes)
+        return jax.vmap(run, in_axes=(0, None)) if num_seeds > 1 else run
       policy = spec.make_policy(config, env, env_params)
 
       def run(state, seed):

@@ -46,25 +46,40 @@ def rollout_episodes(result: Any, episodes: int = 1, seed: int = 0,
   env, params = result.env, result.env_params
   policy = result.spec.make_policy(result.config, env, params)
   state = _one_seed(result.state, seed_index, result.num_seeds)
-  run = jax.jit(lambda key: _rollout(env, params, lambda o: policy(state, o[None])[0],
-                                     envs.episode_limit(env, params), key))
+  horizon = envs.episode_limit(env, params)
+  if getattr(result, "recurrent", False):   # the core carried through the episode
+    carry = jax.tree.map(lambda x: x[0] if result.num_seeds > 1 else x,
+                         result.initial_carry((1,)))
+
+    def act(c, o):
+      a, c = policy(state, o[None], c)
+      return c, a[0]
+    run = jax.jit(lambda key: _rollout(env, params, act, horizon, key, carry))
+  else:
+    run = jax.jit(lambda key: _rollout(env, params, lambda o: policy(state, o[None])[0],
+                                       horizon, key))
   key = jax.random.PRNGKey(seed)
   return [_host_episode(*jax.device_get(run(jax.random.fold_in(key, i))))
           for i in range(episodes)]
 
 
-def _rollout(env, params, act, horizon: int, key):
-  """x_0 and `horizon` steps of one episode, with the step where it ended."""
+def _rollout(env, params, act, horizon: int, key, carry=None):
+  """x_0 and `horizon` steps of one episode, with the step where it ended (with
+  `carry`, a recurrent policy's: act(carry, obs) -> (carry, action))."""
   k_reset, key = jax.random.split(key)
   obs0, s0 = env.reset(k_reset, params)
 
-  def step(carry, k):
-    obs, s = carry
-    out = env.step(k, s, act(obs), params)
-    return (out.obs, out.state), (out.obs, out.state, out.reward,
-                                  out.terminated | out.truncated)
+  def step(loop, k):
+    obs, s, h = loop
+    if carry is None:
+      a = act(obs)
+    else:
+      h, a = act(h, obs)
+    out = env.step(k, s, a, params)
+    return (out.obs, out.state, h), (out.obs, out.state, out.reward,
+                                     out.terminated | out.truncated)
 
-  _, (obs, states, rewards, done) = jax.lax.scan(step, (obs0, s0),
+  _, (obs, states, rewards, done) = jax.lax.scan(step, (obs0, s0, carry),
                                                  jax.random.split(key, horizon))
   # Episode length: up to and including the first done step (the horizon if none).
   length = jnp.where(done.any(), jnp.argmax(done) + 1, horizon)

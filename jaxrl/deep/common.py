@@ -323,20 +323,28 @@ def make_evaluate(env: envs.Environment, params: Any, episodes: int,
 
 
 def make_policy(config: Any, env: envs.Environment, params: Any) -> Callable:
-  """policy(train_state, raw_obs) -> deterministic action (normalisation included)."""
+  """policy(train_state, raw_obs) -> deterministic action (normalisation included);
+  with a recurrent core, policy(train_state, raw_obs, carry) -> (action, carry),
+  carry = (core, first) as `initial_carry` makes it at an episode's start."""
   spec = pol.policy_spec(env, params)
   net = pol.make_network(spec, config)
 
   def policy(state: TrainState, obs):
     return act(spec, net, state.params, ro.observation_stats(state.env_state,
                                                              config.normalize_obs), obs)
-  return policy
+
+  def recurrent_policy(state: TrainState, obs, carry):
+    stats = ro.observation_stats(state.env_state, config.normalize_obs)
+    carry, a = act_recurrent(spec, net, state.params, stats, carry, obs)
+    return a, carry
+  return recurrent_policy if pol.recurrent(config) else policy
 
 
 def make_sample_policy(config: Any, env: envs.Environment, params: Any) -> Callable:
   """policy(train_state, hparams, raw_obs, key) -> an action drawn from the policy the
   learner acts with (a categorical draw, or a Gaussian one mapped onto the Box's
-  bounds as the rollout does; normalisation included)."""
+  bounds as the rollout does; normalisation included); with a recurrent core,
+  policy(train_state, hparams, raw_obs, key, carry) -> (action, carry)."""
   spec = pol.policy_spec(env, params)
   net = pol.make_network(spec, config)
 
@@ -346,7 +354,16 @@ def make_sample_policy(config: Any, env: envs.Environment, params: Any) -> Calla
     x = obs.astype(jnp.float32) if stats is None else envs.normalize(obs, stats)
     a, _ = pol.sample(spec, key, net.apply(state.params, x)[0])
     return pol.env_action(spec, a)
-  return policy
+
+  def recurrent_policy(state: TrainState, hp, obs, key, carry):
+    del hp
+    stats = ro.observation_stats(state.env_state, config.normalize_obs)
+    x = obs.astype(jnp.float32) if stats is None else envs.normalize(obs, stats)
+    core, first = carry
+    core, (pi, _) = net.apply(state.params, core, x, first)
+    a, _ = pol.sample(spec, key, pi)
+    return pol.env_action(spec, a), (core, jnp.zeros_like(first))
+  return recurrent_policy if pol.recurrent(config) else policy
 
 
 def learned(state: Any) -> Any:

@@ -1,0 +1,136 @@
+"""Recurrent policies (core "gru" / "lstm" for PPO, A2C and REINFORCE): the core's
+reset at episode starts, the loss's replay equal to the rollout, the carry in
+policy / evaluate / export."""
+
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+import jaxrl
+from jaxrl import algorithms
+from jaxrl.deep import common
+from jaxrl.deep import networks as nets
+from jaxrl.deep import policy as pol
+from jaxrl.deep import rollout as ro
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TINY = dict(total_steps=512, num_envs=4, num_steps=16, num_minibatches=2,
+            update_epochs=1, num_evals=2, eval_episodes=2, core_size=8, hidden=(16,))
+
+
+def _rollout(core: str, env_name: str = "gymnax/CartPole-v1", steps: int = 64):
+  """A rollout of a freshly initialised recurrent PPO: (ac, state, traj)."""
+  spec = jaxrl.ALGORITHMS["ppo"]
+  config, hp = algorithms.split_settings(spec, {**TINY, "core": core, "num_steps": steps})
+  env, params = envs.make(env_name)
+  ac = ro.make_actor_critic(env, params, config)
+  state = common.init_actor_critic(ac, common.optimizer(hp, step=False, eps=1e-5),
+                                   jax.random.PRNGKey(0), hp)
+  _, traj = jax.jit(lambda s: common.rollout(ac, s, steps))(state)
+  return ac, state, traj
+
+
+@pytest.mark.parametrize("core", ["gru", "lstm"])
+def test_the_core_restarts_exactly_where_an_episode_starts(core):
+  ac, state, traj = _rollout(core)
+  done = np.asarray(traj.terminated | traj.truncated)
+  first = np.asarray(traj.first)
+  assert first[0].all()                              # the first observation of each env
+  np.testing.assert_array_equal(first[1:], done[:-1])   # after every end, and only there
+  assert done.any() and not first[1:].all()
+  # Each step's core: from zeros on a first observation, else from the previous step's.
+  zero = nets.initial_core(core, 8, (4,))
+  prev = jax.tree.map(lambda z, c: jnp.concatenate([z[None], c[:-1]]), zero, traj.core)
+  # step by step, each on the rollout's [N] batch (as the rollout applied it)
+  step = jax.jit(lambda c, o, f: jax.lax.map(
+      lambda x: ac.net.apply(state.params, *x)[0], (c, o, f)))
+  again = step(prev, traj.obs, traj.first)
+  for a, b in zip(jax.tree.leaves(again), jax.tree.leaves(traj.core)):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+  fresh = step(jax.tree.map(jnp.ones_like, prev), traj.obs, traj.first)  # garbage in
+  for a, b in zip(jax.tree.leaves(fresh), jax.tree.leaves(traj.core)):
+    np.testing.assert_array_equal(np.asarray(a)[first], np.asarray(b)[first])
+
+
+@pytest.mark.parametrize("core", ["gru", "lstm"])
+def test_the_loss_replays_the_rollouts_hidden_states_bit_for_bit(core):
+  ac, state, traj = _rollout(core)
+  pi, v = jax.jit(lambda: ro.replay(ac, state.params, state.core, traj.obs,
+                                    traj.first))()
+  logp = pol.log_prob(ac.spec, pi, traj.action)
+  np.testing.assert_array_equal(np.asarray(v), np.asarray(traj.value))
+  np.testing.assert_array_equal(np.asarray(logp), np.asarray(traj.log_prob))
+
+
+def test_recurrent_ppo_trains_evaluates_and_acts_with_a_carry():
+  res = jaxrl.train("ppo", "gymnax/CartPole-v1-masked", core="gru", **TINY)
+  assert res.recurrent and res.state.core.shape == (4, 8)
+  assert np.isfinite(res.metrics["eval_return"]).all()
+  env, params = envs.make("gymnax/CartPole-v1-masked")
+  obs = np.stack([np.asarray(env.reset(jax.random.PRNGKey(i), params)[0]) for i in range(3)])
+  a, carry = res.policy(obs)                       # first observations
+  assert a.shape == (3,) and carry[0].shape == (3, 8) and not carry[1].any()
+  a2, _ = res.policy(obs, carry=carry)             # the same obs, later in the episode
+  a3, _ = res.policy(obs, carry=res.initial_carry((3,)))
+  np.testing.assert_array_equal(a, a3)
+  seq = np.stack([obs, obs])                       # [T=2, B=3]
+  np.testing.assert_array_equal(res.policy_episode(seq), np.stack([a, a2]))
+  assert np.isfinite(res.evaluate(2))
+  with pytest.raises(ValueError, match="carry must be"):
+    res.policy(obs, carry=res.initial_carry((2,)))
+  ff = jaxrl.train("ppo", "gymnax/CartPole-v1", **{k: v for k, v in TINY.items()
+                                                    if k != "core_size"})
+  with pytest.raises(ValueError, match="carry is for a recurrent policy"):
+    ff.policy(obs, carry=carry)
+
+
+@pytest.mark.parametrize("algo", ["a2c", "reinforce"])
+def test_a2c_and_reinforce_train_with_a_core(algo):
+  kw = {k: v for k, v in TINY.items() if k not in ("num_minibatches", "update_epochs")}
+  res = jaxrl.train(algo, "gymnax/CartPole-v1-masked", core="lstm", **kw)
+  assert res.recurrent and len(res.state.core) == 2          # LSTM: (c, h)
+  assert np.isfinite(res.metrics["loss"]).all()
+
+
+def test_bad_cores_are_refused_before_anything_compiles():
+  with pytest.raises(ValueError, match="unknown core 'rnn'"):
+    jaxrl.train("ppo", "gymnax/CartPole-v1", core="rnn")
+  with pytest.raises(ValueError, match="core_size"):
+    jaxrl.train("ppo", "gymnax/CartPole-v1", core="gru", core_size=0)
+  with pytest.raises(ValueError, match="must divide num_envs"):
+    jaxrl.train("ppo", "gymnax/CartPole-v1", core="gru", num_envs=4, num_minibatches=8,
+                num_steps=16)
+
+
+def test_an_exported_recurrent_policy_acts_as_the_result_over_an_episode(tmp_path):
+  res = jaxrl.train("ppo", "gymnax/CartPole-v1-masked", core="gru", **TINY)
+  env, params = envs.make("gymnax/CartPole-v1-masked")
+  obs, s = env.reset(jax.random.PRNGKey(5), params)
+  seq = [np.asarray(obs)]
+  for t in range(20):      # an episode's observations under some actions
+    out = env.step(jax.random.PRNGKey(t), s, t % 2, params)
+    s = out.state
+    seq.append(np.asarray(out.obs))
+  seq = np.stack(seq)
+  want = res.policy_episode(seq)
+  path = res.export(str(tmp_path / "gru.jaxpolicy"))
+  np.save(tmp_path / "seq.npy", seq)
+  exporter = os.path.join(ROOT, "jaxrl", "export.py")
+  code = (f"import importlib.util, numpy as np\n"
+          f"spec = importlib.util.spec_from_file_location('x', {exporter!r})\n"
+          "m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m)\n"
+          f"p = m.load_policy({path!r}); seq = np.load({str(tmp_path / 'seq.npy')!r})\n"
+          "carry, out = None, []\n"
+          "for o in seq:\n"
+          "  a, carry = p(o, carry)\n"
+          "  out.append(int(a))\n"
+          "print(out, p.recurrent)\n")
+  got = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       check=True).stdout
+  assert got.strip() == f"{[int(a) for a in want]} {{'core': 'gru', 'core_size': 8}}"
