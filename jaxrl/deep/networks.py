@@ -69,8 +69,9 @@ def initial_core(core: str, size: int, batch_shape: tuple) -> Any:
 
 class RecurrentActorCritic(nn.Module):
   """An actor-critic with memory: observation -> MLP torso (`hidden`) -> a GRU or
-  LSTM core (`core_size`, flax's cells) -> linear policy and value heads, the core
-  shared by both (as PureJaxRL's ppo_rnn).
+  LSTM core (`core_size`, flax's cells) -> policy and value heads (MLPs of
+  `head_hidden`; linear when empty), the core shared by both (as PureJaxRL's
+  ppo_rnn: hidden (128,), relu, core_size 128, head_hidden (128,)).
 
   __call__(core, obs, first) -> (core, (pi, value)): obs [B, ...], first [B] bool
   marks an episode's first observation, where the core starts from zeros again
@@ -82,6 +83,7 @@ class RecurrentActorCritic(nn.Module):
   activation: str = "tanh"
   core: str = "gru"
   core_size: int = 128
+  head_hidden: Sequence[int] = ()    # the heads' hidden widths (empty: linear heads)
 
   @nn.compact
   def __call__(self, core, obs, first):
@@ -94,9 +96,9 @@ class RecurrentActorCritic(nn.Module):
     cell = (nn.GRUCell(self.core_size, name="core") if self.core == "gru" else
             nn.OptimizedLSTMCell(self.core_size, name="core"))
     core, y = cell(core, x)
-    pi = nn.Dense(self.action_dim, kernel_init=nn.initializers.orthogonal(0.01),
-                  name="policy")(y)
-    value = nn.Dense(1, kernel_init=nn.initializers.orthogonal(1.0), name="value")(y)
+    heads = tuple(self.head_hidden)
+    pi = MLP(heads, self.action_dim, self.activation, 0.01, name="policy")(y)
+    value = MLP(heads, 1, self.activation, 1.0, name="value")(y)
     if self.discrete:
       return core, (pi, value[..., 0])
     log_std = self.param("log_std", nn.initializers.zeros, (self.action_dim,))

@@ -41,7 +41,8 @@ def make_network(spec: PolicySpec, config: Any) -> nn.Module:
     return config.network(spec.action_dim, spec.discrete)
   if recurrent(config):
     return nets.RecurrentActorCritic(spec.action_dim, spec.discrete, tuple(config.hidden),
-                                     config.activation, config.core, config.core_size)
+                                     config.activation, config.core, config.core_size,
+                                     tuple(config.head_hidden))
   return nets.ActorCritic(spec.action_dim, spec.discrete, tuple(config.hidden),
                           config.activation, tuple(config.value_hidden))
 
@@ -62,6 +63,9 @@ def check_network(spec: PolicySpec, config: Any, env: envs.Environment,
   checks.one_of(core, "core", nets.CORES)
   if core != "none":
     checks.int_at_least(config.core_size, "core_size", 1)
+    if any(isinstance(h, bool) or int(h) < 1 for h in config.head_hidden):
+      raise ValueError(f"head_hidden must be a list of layer widths >= 1 (empty: linear "
+                       f"heads), got {config.head_hidden}")
     if config.network is not None:
       raise ValueError(f"core={core!r} builds jaxrl's recurrent actor-critic; a custom "
                        "network is feed-forward here: give one or the other")

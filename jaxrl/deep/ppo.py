@@ -58,6 +58,7 @@ class Config:
   network: Any = None
   core: str = "none"            # memory: "gru" or "lstm" (flax's cells) after the torso
   core_size: int = 128          # the recurrent core's hidden width
+  head_hidden: tuple = ()       # with a core: its policy and value heads' widths
 
 
 @struct.dataclass
