@@ -31,6 +31,8 @@ SUITES = {
     "dp": "exact DP: batched value iteration vs pymdptoolbox, memory-bound sweeps",
     "envs": "environments: wrapped vs raw Brax stepping, tabular Q-learning",
     "learners": "deep learners: PPO vs PureJaxRL reference, Brax time to 950, curves",
+    "memory": "recurrent PPO on partially observed tasks: masked CartPole, MemoryChain, "
+              "masked Brax pendulum",
     "robots": "Brax robots: jaxrl PPO/SAC vs Brax's trainers under the fixed race "
               "rules of benchmarks/race.py",
     "sweeps": "sweeps: K configs in one program vs K sequential runs",

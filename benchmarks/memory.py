@@ -1,0 +1,141 @@
+"""Memory suite (issue 39): recurrent PPO on partially observed tasks.
+
+    python -m benchmarks.memory [--quick] [--out DIR]
+
+Every task runs its seeds vmapped in one `jaxrl.train` call; each seed's final
+policy is scored with `evaluate(16)` (deterministic, fresh episodes), apart from
+training. Settings are fixed here, the same for both sides of a comparison:
+
+- masked-velocity CartPole (`gymnax/CartPole-v1-masked`: x and theta only):
+  recurrent PPO (GRU) against the same PPO feed-forward, the same budget and
+  settings but the core. Target: recurrent >= 475 on every seed, feed-forward
+  < 200 on every seed.
+- MemoryChain (gymnax bsuite, memory length 16: the context bit is seen at the
+  first step only; +1 for recalling it at the end, -1 else): recurrent PPO.
+  Target: solved on every seed (evaluate return 1.0).
+- masked-velocity Brax inverted_pendulum (positions only): recurrent PPO.
+  Target: >= 900 on every seed.
+- cost: recurrent PPO's env steps/s beside feed-forward PPO's on masked CartPole
+  (the same settings, measured in the runs above: compile excluded).
+
+Where a target is missed the report says so with the figures. Quick mode: masked
+CartPole only, 2 seeds, a quarter of the budget (a first look, not the targets).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from benchmarks import common
+
+SEEDS = 5
+EVAL_EPISODES = 16
+# PureJaxRL's ppo_rnn settings (purejaxrl/ppo_rnn.py: 4 envs x 128 steps, 4 epochs x
+# 4 minibatches, lr 2.5e-4 annealed, entropy 0.01, a 128-relu embedding, GRU 128,
+# 128-relu heads), with 16 envs for throughput.
+RNN = dict(num_envs=16, num_steps=128, update_epochs=4, num_minibatches=4,
+           hidden=(128,), activation="relu", core="gru", core_size=128,
+           head_hidden=(128,), lr=2.5e-4, ent_coef=0.01, gamma=0.99, gae_lambda=0.95,
+           clip_eps=0.2, max_grad_norm=0.5, num_evals=10, eval_episodes=8)
+FEED_FORWARD = {**{k: v for k, v in RNN.items()
+                   if k not in ("core", "core_size", "head_hidden")},
+                "hidden": (128, 128)}
+
+TASKS = {
+    "cartpole_masked": dict(env="gymnax/CartPole-v1-masked", total_steps=1_000_000,
+                            threshold=475.0, ff_below=200.0),
+    "memory_chain_16": dict(env="gymnax/MemoryChain-bsuite", total_steps=500_000,
+                            threshold=1.0, memory_length=16),
+    "inverted_pendulum_masked": dict(env="brax/inverted_pendulum-masked",
+                                     total_steps=1_000_000, threshold=900.0,
+                                     env_kwargs={"backend": "generalized"}),
+}
+
+
+def _env(task: dict):
+  """The registry name, or an (env, params) pair where the task sets env params."""
+  if "memory_length" not in task:
+    return task["env"]
+  import envs  # pylint: disable=import-outside-toplevel
+  env, params = envs.make(task["env"])
+  return env, params.replace(memory_length=task["memory_length"])
+
+
+def train_task(name: str, settings: dict, seeds: int, total_steps: int) -> dict:
+  """One vmapped run of `seeds` seeds: per-seed evaluate(16), train and eval seconds,
+  env steps/s of the run (compile excluded: the second call of the same program)."""
+  import jaxrl  # pylint: disable=import-outside-toplevel
+  task = TASKS[name]
+  kw = dict(settings, total_steps=total_steps, num_seeds=seeds, seed=0,
+            env_kwargs=task.get("env_kwargs"))
+  env = _env(task)
+  t0 = time.perf_counter()
+  res = jaxrl.train("ppo", env, **kw)
+  first_s = time.perf_counter() - t0
+  t0 = time.perf_counter()
+  res = jaxrl.train("ppo", env, **kw)     # the kept program: the run alone
+  run_s = time.perf_counter() - t0
+  t0 = time.perf_counter()
+  finals = np.atleast_1d(res.evaluate(EVAL_EPISODES))
+  eval_s = time.perf_counter() - t0
+  steps = int(np.max(res.metrics["step"]))
+  return {"task": name, "env": task["env"], "recurrent": res.recurrent, "seeds": seeds,
+          "total_steps": steps, "finals": [float(x) for x in finals],
+          "compile_s": max(first_s - run_s, 0.0), "run_s": run_s, "eval_s": eval_s,
+          "steps_per_s": steps * seeds / run_s,
+          "curve": np.asarray(res.metrics["eval_return"]).tolist()}
+
+
+def run(quick: bool = False, out: str = ".") -> dict:
+  del out
+  seeds = 2 if quick else SEEDS
+  share = 4 if quick else 1
+  rows = []
+  names = ["cartpole_masked"] if quick else list(TASKS)
+  for name in names:
+    steps = TASKS[name]["total_steps"] // share
+    rows.append(train_task(name, RNN, seeds, steps))
+    if name == "cartpole_masked":
+      rows.append(train_task(name, FEED_FORWARD, seeds, steps))
+  return {"rows": rows, "settings": {"recurrent": RNN, "feed_forward": FEED_FORWARD},
+          "tasks": TASKS, "eval_episodes": EVAL_EPISODES, "seeds": seeds}
+
+
+def _verdict(row: dict) -> str:
+  task = TASKS[row["task"]]
+  finals = row["finals"]
+  if not row["recurrent"]:
+    ok = all(f < task["ff_below"] for f in finals)
+    return f"{'met' if ok else 'MISSED'} (feed-forward < {task['ff_below']:g} every seed)"
+  ok = all(f >= task["threshold"] for f in finals)
+  return f"{'met' if ok else 'MISSED'} (>= {task['threshold']:g} every seed)"
+
+
+def report(res: dict) -> str:
+  rows = [{"task": r["task"], "policy": "GRU" if r["recurrent"] else "feed-forward",
+           "steps": f"{r['total_steps']:,}",
+           "evaluate(16) per seed": " / ".join(f"{x:.1f}" for x in r["finals"]),
+           "env steps/s": f"{r['steps_per_s']:,.0f}", "compile s": f"{r['compile_s']:.0f}",
+           "target": _verdict(r)} for r in res["rows"]]
+  cost = [r for r in res["rows"] if r["task"] == "cartpole_masked"]
+  lines = ["Recurrent PPO (PureJaxRL's ppo_rnn settings, 16 envs) on partially observed "
+           f"tasks, {res['seeds']} seeds vmapped per run, each seed's final policy "
+           f"scored with evaluate({res['eval_episodes']}).", "",
+           common.table(rows, ["task", "policy", "steps", "evaluate(16) per seed",
+                               "env steps/s", "compile s", "target"])]
+  if len(cost) == 2:
+    rnn, ff = sorted(cost, key=lambda r: not r["recurrent"])
+    lines += ["", f"Cost of the core on masked CartPole: {rnn['steps_per_s']:,.0f} env "
+              f"steps/s recurrent against {ff['steps_per_s']:,.0f} feed-forward "
+              f"({rnn['steps_per_s'] / ff['steps_per_s']:.2f}x), the same settings."]
+  return "\n".join(lines)
+
+
+def main() -> None:
+  common.main("memory", __doc__, run, report)
+
+
+if __name__ == "__main__":
+  main()
