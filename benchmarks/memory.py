@@ -7,16 +7,18 @@ policy is scored with `evaluate(16)` (deterministic, fresh episodes), apart from
 training. Settings are fixed here, the same for both sides of a comparison:
 
 - masked-velocity CartPole (`gymnax/CartPole-v1-masked`: x and theta only):
-  recurrent PPO (GRU) against the same PPO feed-forward, the same budget and
-  settings but the core. Target: recurrent >= 475 on every seed, feed-forward
-  < 200 on every seed.
+  recurrent PPO (GRU) against PPO feed-forward: the same budget and settings, the
+  feed-forward net's two 128-wide layers in place of the recurrent one's 128-wide
+  torso, GRU and 128-wide heads. Target: recurrent >= 475 on every seed,
+  feed-forward < 200 on every seed.
 - MemoryChain (gymnax bsuite, memory length 16: the context bit is seen at the
   first step only; +1 for recalling it at the end, -1 else): recurrent PPO.
   Target: solved on every seed (evaluate return 1.0).
 - masked-velocity Brax inverted_pendulum (positions only): recurrent PPO.
   Target: >= 900 on every seed.
 - cost: recurrent PPO's env steps/s beside feed-forward PPO's on masked CartPole
-  (the same settings, measured in the runs above: compile excluded).
+  (measured in the runs above between the first and the last learning-curve
+  point, so compile is excluded).
 
 Where a target is missed the report says so with the figures. Quick mode: masked
 CartPole only, 2 seeds, a quarter of the budget (a first look, not the targets).
@@ -64,27 +66,28 @@ def _env(task: dict):
 
 
 def train_task(name: str, settings: dict, seeds: int, total_steps: int) -> dict:
-  """One vmapped run of `seeds` seeds: per-seed evaluate(16), train and eval seconds,
-  env steps/s of the run (compile excluded: the second call of the same program)."""
+  """One vmapped run of `seeds` seeds: per-seed evaluate(16), train seconds (compile
+  included) and eval seconds apart, env steps/s between the first and last points."""
   import jaxrl  # pylint: disable=import-outside-toplevel
   task = TASKS[name]
   kw = dict(settings, total_steps=total_steps, num_seeds=seeds, seed=0,
             env_kwargs=task.get("env_kwargs"))
   env = _env(task)
+  stamps = []    # (wall time, env steps) at each learning-curve point, on the host
   t0 = time.perf_counter()
-  res = jaxrl.train("ppo", env, **kw)
-  first_s = time.perf_counter() - t0
-  t0 = time.perf_counter()
-  res = jaxrl.train("ppo", env, **kw)     # the kept program: the run alone
-  run_s = time.perf_counter() - t0
+  res = jaxrl.train("ppo", env, callback=lambda c, m: stamps.append(
+      (time.perf_counter(), int(np.max(m["step"])))), **kw)
+  train_s = time.perf_counter() - t0
   t0 = time.perf_counter()
   finals = np.atleast_1d(res.evaluate(EVAL_EPISODES))
   eval_s = time.perf_counter() - t0
   steps = int(np.max(res.metrics["step"]))
+  (ta, sa), (tb, sb) = stamps[0], stamps[-1]
   return {"task": name, "env": task["env"], "recurrent": res.recurrent, "seeds": seeds,
           "total_steps": steps, "finals": [float(x) for x in finals],
-          "compile_s": max(first_s - run_s, 0.0), "run_s": run_s, "eval_s": eval_s,
-          "steps_per_s": steps * seeds / run_s,
+          "train_s": train_s, "eval_s": eval_s,
+          # between the first and the last point: the program's steps alone
+          "steps_per_s": (sb - sa) * seeds / (tb - ta) if tb > ta else None,
           "curve": np.asarray(res.metrics["eval_return"]).tolist()}
 
 
@@ -117,14 +120,14 @@ def report(res: dict) -> str:
   rows = [{"task": r["task"], "policy": "GRU" if r["recurrent"] else "feed-forward",
            "steps": f"{r['total_steps']:,}",
            "evaluate(16) per seed": " / ".join(f"{x:.1f}" for x in r["finals"]),
-           "env steps/s": f"{r['steps_per_s']:,.0f}", "compile s": f"{r['compile_s']:.0f}",
+           "env steps/s": f"{r['steps_per_s'] or 0:,.0f}", "train s": f"{r['train_s']:.0f}",
            "target": _verdict(r)} for r in res["rows"]]
   cost = [r for r in res["rows"] if r["task"] == "cartpole_masked"]
   lines = ["Recurrent PPO (PureJaxRL's ppo_rnn settings, 16 envs) on partially observed "
            f"tasks, {res['seeds']} seeds vmapped per run, each seed's final policy "
            f"scored with evaluate({res['eval_episodes']}).", "",
            common.table(rows, ["task", "policy", "steps", "evaluate(16) per seed",
-                               "env steps/s", "compile s", "target"])]
+                               "env steps/s", "train s", "target"])]
   if len(cost) == 2:
     rnn, ff = sorted(cost, key=lambda r: not r["recurrent"])
     lines += ["", f"Cost of the core on masked CartPole: {rnn['steps_per_s']:,.0f} env "

@@ -8,11 +8,17 @@
     policy.observation_space, policy.action_space   # Gymnasium spaces, or dicts
     policy.metadata
 
+    # a recurrent policy (core "gru"/"lstm"; policy.recurrent set) carries its state:
+    actions, carry = policy(obs_batch)               # the episodes' first observations
+    actions, carry = policy(next_obs_batch, carry)   # and so on; policy.initial_carry(B)
+
 The file holds the deterministic policy (the greedy action of a Q table or
 Q-network, the argmax or mean action of an actor-critic, the observation
 normaliser's statistics included) serialised with `jax.export` as StableHLO, its
 batch dimension symbolic, after a JSON header with the observation and action
-spaces. Layout (all integers little-endian):
+spaces (format version 1; version 2: a recurrent policy, exported as (obs, *core,
+first) -> (action, *core, first) with the core [b, core_size], an LSTM's c and h).
+Layout (all integers little-endian):
 
     b"JAXRLPOL"  uint32 header_bytes  header (UTF-8 JSON)  the jax.export bytes
 
@@ -36,7 +42,8 @@ import jax
 import numpy as np
 
 MAGIC = b"JAXRLPOL"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2     # 2: a recurrent policy (the carry in and out); 1 otherwise
+READS = (1, 2)
 _DTYPES = {"discrete": "int32", "box": "float32"}   # what the envs spaces emit
 
 
@@ -79,7 +86,7 @@ def export_policy(result: Any, path: str | os.PathLike, *, seed_index: int = 0,
     exported = _export_recurrent(policy, state, obs_space, platforms, **recurrent)
   else:
     exported = _export(policy, state, obs_space, platforms)
-  header = {"format": "jaxrl-policy", "version": FORMAT_VERSION,
+  header = {"format": "jaxrl-policy", "version": 2 if recurrent else 1,
             "algo": result.algo, "env": result.env_name, "seed_index": seed_index,
             "num_seeds": int(result.num_seeds),
             "observation_space": obs_space, "action_space": act_space,
@@ -199,8 +206,10 @@ class LoadedPolicy:
       where Gymnasium is installed (as `envs.to_gymnasium` builds them), else a
       dict (type, shape, dtype, n or low/high).
     action_space: what it returns, in the same form.
-    metadata: the whole header (algo, env, seed_index, platforms, jax_version and
-      the spaces as JSON dicts).
+    metadata: the whole header (algo, env, seed_index, platforms, jax_version,
+      recurrent and the spaces as JSON dicts).
+    recurrent: {"core": "gru" or "lstm", "core_size": n} for a recurrent policy,
+      which takes and returns a carry (`initial_carry`), else None.
   """
 
   def __init__(self, header: dict, exported: Any):
@@ -248,25 +257,37 @@ class LoadedPolicy:
     LSTM's: (c, h)), first all True."""
     if self.recurrent is None:
       raise ValueError("this policy is feed-forward: it has no carry")
-    batch_shape = (batch_shape,) if isinstance(batch_shape, int) else tuple(batch_shape)
+    if isinstance(batch_shape, (int, np.integer)) and not isinstance(batch_shape, bool):
+      batch_shape = (batch_shape,)
+    try:
+      batch_shape = tuple(int(b) for b in batch_shape)
+    except (TypeError, ValueError):
+      raise TypeError(f"batch_shape must be a tuple of ints, got {batch_shape!r}") from None
+    if any(b < 0 for b in batch_shape):
+      raise ValueError(f"batch_shape must not be negative, got {batch_shape}")
     z = np.zeros(batch_shape + (self.recurrent["core_size"],), np.float32)
     core = (z, z.copy()) if self.recurrent["core"] == "lstm" else z
     return core, np.ones(batch_shape, bool)
 
   def _recurrent_call(self, x: np.ndarray, single: bool, carry: Any) -> tuple:
-    if carry is None:
-      carry = self.initial_carry(() if single else x.shape[:1])
-    core, first = carry
-    leaves = list(core) if self.recurrent["core"] == "lstm" else [core]
-    leaves = [np.asarray(c, np.float32) for c in leaves] + [np.asarray(first, bool)]
     batch = () if single else x.shape[:1]
-    for leaf in leaves:
-      if leaf.shape[:len(batch)] != batch or leaf.ndim != len(batch) + (leaf.dtype != bool):
-        raise ValueError(f"carry must be (core, first) as initial_carry({batch}) makes "
-                         f"it; got shapes {[l.shape for l in leaves]}")
+    if carry is None:
+      carry = self.initial_carry(batch)
+    lstm, size = self.recurrent["core"] == "lstm", self.recurrent["core_size"]
+    want = [batch + (size,)] * (2 if lstm else 1) + [batch]
+    try:
+      core, first = carry
+      leaves = list(core) if lstm else [core]
+      leaves = [np.asarray(c, np.float32) for c in leaves] + [np.asarray(first, bool)]
+    except (TypeError, ValueError):
+      leaves = None
+    if leaves is None or [leaf.shape for leaf in leaves] != want:
+      raise ValueError(f"carry must be (core, first) as initial_carry({batch}) makes it "
+                       f"(shapes {want[:-1]} and {want[-1]}); got "
+                       f"{[l.shape for l in leaves] if leaves else repr(carry)[:200]}")
     if single:
       x, leaves = x[None], [leaf[None] for leaf in leaves]
-    out = [np.asarray(o) for o in self._call(x, *leaves)]
+    out = [np.array(o) for o in self._call(x, *leaves)]   # writable copies
     if single:
       out = [o[0] for o in out]
     a, *core_out, f = out
@@ -315,9 +336,9 @@ def _split(data: bytes, path: str) -> tuple[dict, bytes]:
     raise PolicyFileError(f"{path!r}: corrupt header ({e})") from None
   if not isinstance(header, dict) or header.get("format") != "jaxrl-policy":
     raise PolicyFileError(f"{path!r}: header is not a jaxrl-policy header")
-  if header.get("version") != FORMAT_VERSION:
+  if header.get("version") not in READS:
     raise PolicyFileError(f"{path!r}: format version {header.get('version')}, this "
-                          f"loader reads version {FORMAT_VERSION}")
+                          f"loader reads versions {', '.join(map(str, READS))}")
   return header, data[start + size:]
 
 

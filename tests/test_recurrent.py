@@ -25,20 +25,25 @@ TINY = dict(total_steps=512, num_envs=4, num_steps=16, num_minibatches=2,
 
 
 def _rollout(core: str, env_name: str = "gymnax/CartPole-v1", steps: int = 64):
-  """A rollout of a freshly initialised recurrent PPO: (ac, state, traj)."""
+  """A freshly initialised recurrent PPO and two rollouts, one after the other (the
+  second's segments start mid-episode, from the cores the first left): (ac, state
+  before the first, first rollout, state before the second, second rollout)."""
   spec = jaxrl.ALGORITHMS["ppo"]
   config, hp = algorithms.split_settings(spec, {**TINY, "core": core, "num_steps": steps})
   env, params = envs.make(env_name)
   ac = ro.make_actor_critic(env, params, config)
   state = common.init_actor_critic(ac, common.optimizer(hp, step=False, eps=1e-5),
                                    jax.random.PRNGKey(0), hp)
-  _, traj = jax.jit(lambda s: common.rollout(ac, s, steps))(state)
-  return ac, state, traj
+  roll = jax.jit(lambda s: common.rollout(ac, s, steps))
+  carry, traj = roll(state)
+  state2 = state._replace(obs=carry.obs, env_state=carry.env_state, key=carry.key,
+                          core=carry.core, first=carry.first)
+  return ac, state, traj, state2, roll(state2)[1]
 
 
 @pytest.mark.parametrize("core", ["gru", "lstm"])
 def test_the_core_restarts_exactly_where_an_episode_starts(core):
-  ac, state, traj = _rollout(core)
+  ac, state, traj, _, _ = _rollout(core)
   done = np.asarray(traj.terminated | traj.truncated)
   first = np.asarray(traj.first)
   assert first[0].all()                              # the first observation of each env
@@ -60,12 +65,22 @@ def test_the_core_restarts_exactly_where_an_episode_starts(core):
 
 @pytest.mark.parametrize("core", ["gru", "lstm"])
 def test_the_loss_replays_the_rollouts_hidden_states_bit_for_bit(core):
-  ac, state, traj = _rollout(core)
-  pi, v = jax.jit(lambda: ro.replay(ac, state.params, state.core, traj.obs,
-                                    traj.first))()
+  ac, _, _, state, traj = _rollout(core)     # the second rollout: mid-episode starts
+  mid = ~np.asarray(traj.first[0])           # envs whose segment continues an episode
+  assert mid.any()
+  replay = jax.jit(lambda c0: ro.replay(ac, state.params, c0, traj.obs, traj.first))
+  pi, v = replay(state.core)                 # from the core the rollout started with
   logp = pol.log_prob(ac.spec, pi, traj.action)
   np.testing.assert_array_equal(np.asarray(v), np.asarray(traj.value))
   np.testing.assert_array_equal(np.asarray(logp), np.asarray(traj.log_prob))
+  _, v0 = replay(nets.initial_core(core, 8, (4,)))   # from zeros: not the rollout's
+  assert not np.allclose(np.asarray(v0)[0, mid], np.asarray(traj.value)[0, mid])
+  # V(x'_t), from the core after step t, is step t+1's value where t did not end
+  # its episode (x'_t = x_{t+1} then)
+  nv = np.asarray(jax.jit(lambda: ro.next_values(ac, state.params, traj))())
+  going = ~np.asarray(traj.terminated | traj.truncated)[:-1]
+  np.testing.assert_allclose(nv[:-1][going], np.asarray(traj.value)[1:][going],
+                             rtol=1e-5, atol=1e-6)
 
 
 def test_recurrent_ppo_trains_evaluates_and_acts_with_a_carry():
@@ -77,8 +92,6 @@ def test_recurrent_ppo_trains_evaluates_and_acts_with_a_carry():
   a, carry = res.policy(obs)                       # first observations
   assert a.shape == (3,) and carry[0].shape == (3, 8) and not carry[1].any()
   a2, _ = res.policy(obs, carry=carry)             # the same obs, later in the episode
-  a3, _ = res.policy(obs, carry=res.initial_carry((3,)))
-  np.testing.assert_array_equal(a, a3)
   seq = np.stack([obs, obs])                       # [T=2, B=3]
   np.testing.assert_array_equal(res.policy_episode(seq), np.stack([a, a2]))
   assert np.isfinite(res.evaluate(2))

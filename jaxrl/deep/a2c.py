@@ -49,7 +49,8 @@ class Config:
   eval_episodes: int = 8        # deterministic-policy episodes per point (0: none)
   # Your own flax module, as Brax's network_factory: network(action_dim, discrete)
   # -> a module mapping observations [B, ...] to the actor-critic's output
-  # (`jaxrl.deep.policy.check_network`); None: the MLPs of hidden and activation.
+  # (`jaxrl.deep.policy.check_network`); None: jaxrl's networks of hidden,
+  # activation and (with a core) core, core_size and head_hidden.
   network: Any = None
   core: str = "none"            # memory: "gru" or "lstm" (flax's cells) after the torso
   core_size: int = 128          # the recurrent core's hidden width

@@ -7,9 +7,11 @@
 
 A carry is (core, first): the core's hidden state per episode ([*batch, core_size];
 an LSTM's is (c, h)) and whether the next observation starts its episode, where the
-core starts from zeros again (numpy arrays; a leading seed axis with num_seeds > 1).
-`res.policy(obs)` without a carry acts on first observations. `evaluate`, `render`
-and `export` carry it themselves.
+core starts from zeros again (writable numpy arrays; a leading seed axis with
+num_seeds > 1). `res.policy(obs)` without a carry acts on first observations; where
+some of a batch's episodes end and restart, set their flags:
+`carry = (carry[0], done)`. `evaluate` and `render` carry it themselves; an
+exported policy takes and returns it (`load_policy(path)(obs, carry)`).
 """
 
 from __future__ import annotations
@@ -26,18 +28,27 @@ from jaxrl.algorithms import as_leaves
 from jaxrl.deep import networks as nets
 
 
-def initial_carry(result: Any, batch_shape: Any = ()) -> tuple:
-  """The carry of `batch_shape` episodes at their first observation (numpy)."""
+def _shape(batch_shape: Any) -> tuple:
   if isinstance(batch_shape, (int, np.integer)) and not isinstance(batch_shape, bool):
     batch_shape = (batch_shape,)
   try:
-    batch_shape = tuple(checks.int_at_least(b, "batch_shape entry", 0) for b in batch_shape)
+    return tuple(checks.int_at_least(b, "batch_shape entry", 0) for b in batch_shape)
   except TypeError:
     raise TypeError(f"batch_shape must be a tuple of ints, got {batch_shape!r}") from None
-  if result.num_seeds > 1:
-    batch_shape = (result.num_seeds,) + batch_shape
-  core = nets.initial_core(result.config.core, result.config.core_size, batch_shape)
-  return jax.tree.map(np.asarray, (core, jnp.ones(batch_shape, bool)))
+
+
+def _carry_shapes(result: Any, batch: tuple) -> tuple:
+  """(core shapes (a tuple of one, or of c and h), first's shape) for `batch`."""
+  seeds = (result.num_seeds,) if result.num_seeds > 1 else ()
+  core = seeds + tuple(batch) + (result.config.core_size,)
+  return ((core, core) if result.config.core == "lstm" else (core,)), seeds + tuple(batch)
+
+
+def initial_carry(result: Any, batch_shape: Any = ()) -> tuple:
+  """The carry of `batch_shape` episodes at their first observation (numpy)."""
+  cores, first = _carry_shapes(result, _shape(batch_shape))
+  zeros = [np.zeros(c, np.float32) for c in cores]
+  return (tuple(zeros) if len(zeros) == 2 else zeros[0]), np.ones(first, bool)
 
 
 def _batch_shape(result: Any, obs: np.ndarray) -> tuple:
@@ -46,18 +57,18 @@ def _batch_shape(result: Any, obs: np.ndarray) -> tuple:
 
 
 def _checked_carry(result: Any, carry: Any, batch: tuple) -> Any:
-  want = initial_carry(result, batch)
+  cores, first = _carry_shapes(result, batch)
   try:
-    got = jax.tree.map(np.asarray, carry)
-    same = jax.tree.structure(got) == jax.tree.structure(want) and all(
-        a.shape == b.shape for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want)))
+    core, flags = carry
+    leaves = list(core) if len(cores) == 2 else [core]
+    leaves = [np.asarray(c, np.float32) for c in leaves] + [np.asarray(flags, bool)]
   except (TypeError, ValueError):
-    same = False
-  if not same:
-    shapes = jax.tree.map(lambda x: x.shape, want)
+    leaves = None
+  if leaves is None or [x.shape for x in leaves] != list(cores) + [first]:
     raise ValueError(f"carry must be (core, first) as initial_carry({batch}) makes it for "
-                     f"these observations, shapes {shapes}; got {carry!r:.200}")
-  return got
+                     f"these observations, shapes {cores} and {first}; got "
+                     f"{[x.shape for x in leaves] if leaves else repr(carry)[:200]}")
+  return (tuple(leaves[:2]) if len(cores) == 2 else leaves[0]), leaves[-1]
 
 
 def policy(result: Any, obs: Any, deterministic: bool, key: Any, carry: Any) -> tuple:
@@ -67,13 +78,15 @@ def policy(result: Any, obs: Any, deterministic: bool, key: Any, carry: Any) -> 
   carry = initial_carry(result, batch) if carry is None else _checked_carry(result,
                                                                             carry, batch)
   spec, config, env, num_seeds = result.spec, result.config, result.env, result.num_seeds
+  # pylint: disable=protected-access  (the result's kept programs, built once)
   if deterministic:
     def build(env_params):
       fn = spec.make_policy(config, env, env_params)
       return jax.vmap(fn, in_axes=(0, None, 0)) if num_seeds > 1 else fn
-    fn = compiled.Bound("recurrent_policy", result._static_key(), build,   # noqa
-                        result.env_params)
-    a, carry = fn(result.state, obs, carry)
+    if result._policy_fn is None:
+      result._policy_fn = compiled.Bound("recurrent_policy", result._static_key(), build,
+                                         result.env_params)
+    a, carry = result._policy_fn(result.state, obs, carry)
   else:
     def build(env_params):
       fn = spec.make_sample_policy(config, env, env_params)
@@ -82,17 +95,20 @@ def policy(result: Any, obs: Any, deterministic: bool, key: Any, carry: Any) -> 
       return lambda state, hp, obs, key, carry: jax.vmap(
           fn, in_axes=(0, None, None, 0, 0))(state, hp, obs,
                                              jax.random.split(key, num_seeds), carry)
-    fn = compiled.Bound("recurrent_sample_policy", result._static_key(), build,  # noqa
-                        result.env_params)
-    a, carry = fn(result.state, as_leaves(result.hparams), obs, key, carry)
-  return np.asarray(a), jax.tree.map(np.asarray, carry)
+    if result._sample_fn is None:
+      result._sample_fn = (compiled.Bound("recurrent_sample_policy", result._static_key(),
+                                          build, result.env_params),
+                           as_leaves(result.hparams))
+    fn, hp = result._sample_fn
+    a, carry = fn(result.state, hp, obs, key, carry)
+  return np.array(a), jax.tree.map(np.array, carry)     # writable copies
 
 
 def policy_episode(result: Any, obs: Any) -> np.ndarray:
   """The deterministic actions [T, ...] for one episode's observations [T, ...] (or
   [T, B, ...]: B episodes), from its first step: the carry stays inside."""
   obs = result._checked_obs(obs)   # pylint: disable=protected-access
-  if obs.ndim == 0 or obs.shape[0] == 0:
+  if obs.ndim == 0 or obs.shape[0] == 0 or not _batch_shape(result, obs):
     raise ValueError(f"policy_episode takes one episode's observations [T, ...], T >= 1; "
                      f"got shape {obs.shape}")
   batch = _batch_shape(result, obs)[1:]

@@ -35,7 +35,8 @@ def policy_spec(env, params) -> PolicySpec:
 def make_network(spec: PolicySpec, config: Any) -> nn.Module:
   """The actor-critic of a policy-gradient Config: the module its `network` factory
   builds, `network(action_dim, discrete)`; with a recurrent `core`,
-  `nets.RecurrentActorCritic` of hidden, activation, core and core_size; else
+  `nets.RecurrentActorCritic` of hidden, activation, core, core_size and
+  head_hidden; else
   `nets.ActorCritic` of hidden, value_hidden and activation."""
   if config.network is not None:
     return config.network(spec.action_dim, spec.discrete)
@@ -61,11 +62,18 @@ def check_network(spec: PolicySpec, config: Any, env: envs.Environment,
   `nets.CORES`, core_size >= 1, and no custom network beside it."""
   core = getattr(config, "core", "none")
   checks.one_of(core, "core", nets.CORES)
+  if core == "none" and tuple(getattr(config, "head_hidden", ())):
+    raise ValueError(f"head_hidden={config.head_hidden} shapes a recurrent core's heads; "
+                     "core='none' here (feed-forward: hidden and value_hidden)")
   if core != "none":
     checks.int_at_least(config.core_size, "core_size", 1)
     if any(isinstance(h, bool) or int(h) < 1 for h in config.head_hidden):
       raise ValueError(f"head_hidden must be a list of layer widths >= 1 (empty: linear "
                        f"heads), got {config.head_hidden}")
+    if tuple(getattr(config, "value_hidden", ())):
+      raise ValueError(f"value_hidden={config.value_hidden} is for the feed-forward "
+                       "network's separate value MLP; with a core both heads share it: "
+                       "give head_hidden")
     if config.network is not None:
       raise ValueError(f"core={core!r} builds jaxrl's recurrent actor-critic; a custom "
                        "network is feed-forward here: give one or the other")

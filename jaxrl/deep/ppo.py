@@ -54,7 +54,8 @@ class Config:
   eval_episodes: int = 8        # deterministic-policy episodes per point (0: none)
   # Your own flax module, as Brax's network_factory: network(action_dim, discrete)
   # -> a module mapping observations [B, ...] to the actor-critic's output
-  # (`jaxrl.deep.policy.check_network`); None: the MLPs of hidden and activation.
+  # (`jaxrl.deep.policy.check_network`); None: jaxrl's networks of hidden,
+  # activation and (with a core) core, core_size and head_hidden.
   network: Any = None
   core: str = "none"            # memory: "gru" or "lstm" (flax's cells) after the torso
   core_size: int = 128          # the recurrent core's hidden width
@@ -91,6 +92,7 @@ def env_defaults(env_name: str) -> dict:
 def validate(config: Config, hp: HParams, env, params) -> None:
   common.validate(config, hp, ("total_steps", "num_envs", "num_steps", "update_epochs",
                                "num_minibatches", "num_evals", "eval_episodes"))
+  pol.check_network(pol.policy_spec(env, params), config, env, params)
   batch = config.num_envs * config.num_steps
   if pol.recurrent(config) and config.num_envs % config.num_minibatches:
     raise ValueError(f"num_minibatches={config.num_minibatches} must divide num_envs="
@@ -100,7 +102,6 @@ def validate(config: Config, hp: HParams, env, params) -> None:
     raise ValueError(f"num_minibatches={config.num_minibatches} must divide "
                      f"num_envs * num_steps = {batch}")
   common.validate_rollout_budget(config)
-  pol.check_network(pol.policy_spec(env, params), config, env, params)
 
 
 # ------------------------------------------------------------------ the steps
