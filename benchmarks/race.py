@@ -169,10 +169,13 @@ def brax_ppo_kwargs(s: dict, share: float = 1.0) -> tuple[dict, list]:
       value_network_kernel_init_kwargs={"scale": float(np.sqrt(2))})
   env_kwargs = s.get("env_kwargs") or {}
   steps, k = share_of(s["total_steps"], s["num_evals"], share)
+  repeat = env_kwargs.get("action_repeat", 1)
   kwargs = dict(
-      num_timesteps=steps, num_evals=k + 1,   # + Brax's untrained step-0 point
+      # Brax counts env steps in physics steps (actions x action_repeat); jaxrl's
+      # total_steps counts actions: the same number of actions.
+      num_timesteps=steps * repeat, num_evals=k + 1,   # + Brax's untrained point
       episode_length=1000,
-      action_repeat=env_kwargs.get("action_repeat", 1), num_envs=n,
+      action_repeat=repeat, num_envs=n,
       unroll_length=s["num_steps"], batch_size=n // mb, num_minibatches=mb,
       num_updates_per_batch=s["update_epochs"], learning_rate=s["lr"],
       discounting=s["gamma"], gae_lambda=s["gae_lambda"],
@@ -218,10 +221,12 @@ def jaxrl_ppo_settings(h: dict, share: float = 1.0) -> tuple[dict, list]:
     raise ValueError(f"batch_size x num_minibatches = {trajectories} is not a "
                      f"multiple of num_envs = {n}")
   unroll = h.get("unroll_length", 10)
-  # Brax rounds each curve point up to whole updates of `batch` env steps.
+  # Brax rounds each curve point up to whole updates of `batch` actions; its
+  # num_timesteps counts physics steps (actions x action_repeat), jaxrl's actions.
   batch, evals = unroll * trajectories, max(h.get("num_evals", 1) - 1, 1)
-  per_point = math.ceil(h["num_timesteps"] / (evals * batch)) * batch
-  _, k = share_of(h["num_timesteps"], evals, share)
+  actions = h["num_timesteps"] // h.get("action_repeat", 1)
+  per_point = math.ceil(actions / (evals * batch)) * batch
+  _, k = share_of(actions, evals, share)
   s = {"total_steps": per_point * k, "num_evals": k, "num_envs": n,
        "num_steps": batch // n, "num_minibatches": h.get("num_minibatches", 16),
        "update_epochs": h.get("num_updates_per_batch", 2),
@@ -269,10 +274,11 @@ def brax_sac_kwargs(s: dict, share: float = 1.0) -> tuple[dict, list]:
                               q_network_layer_norm=bool(s.get("critic_layer_norm")))
   env_kwargs = s.get("env_kwargs") or {}
   steps, k = share_of(s["total_steps"], s["num_evals"], share)
+  repeat = env_kwargs.get("action_repeat", 1)
   kwargs = dict(
-      num_timesteps=steps, num_evals=k + 1,   # + Brax's untrained step-0 point
+      num_timesteps=steps * repeat, num_evals=k + 1,   # physics steps, as Brax counts
       episode_length=1000,
-      action_repeat=env_kwargs.get("action_repeat", 1), num_envs=s["num_envs"],
+      action_repeat=repeat, num_envs=s["num_envs"],
       batch_size=s["batch_size"],
       grad_updates_per_step=s["updates_per_step"] // s["train_every"],
       learning_rate=s["lr"], discounting=s["gamma"], tau=s["tau"],
@@ -294,7 +300,8 @@ def brax_sac_kwargs(s: dict, share: float = 1.0) -> tuple[dict, list]:
 
 def jaxrl_sac_settings(h: dict, share: float = 1.0) -> tuple[dict, list]:
   """(jaxrl SAC settings, what cannot be mapped) for Brax's SAC set `h`."""
-  steps, k = share_of(h["num_timesteps"], max(h.get("num_evals", 1) - 1, 1), share)
+  steps, k = share_of(h["num_timesteps"] // h.get("action_repeat", 1),
+                      max(h.get("num_evals", 1) - 1, 1), share)   # actions
   s = {"total_steps": steps, "num_evals": k, "num_envs": h.get("num_envs", 1), "batch_size": h.get("batch_size", 256),
        "train_every": 1, "updates_per_step": h.get("grad_updates_per_step", 1),
        "learning_starts": h.get("min_replay_size", 0),

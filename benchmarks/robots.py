@@ -340,8 +340,8 @@ class _BraxRun:
   """The clock of one Brax run: training seconds are wall seconds since t0 less
   the race evaluator's."""
 
-  def __init__(self, evaluator: Evaluator, cap_s: Optional[float]):
-    self.evaluator, self.cap_s = evaluator, cap_s
+  def __init__(self, evaluator: Evaluator, cap_s: Optional[float], repeat: int = 1):
+    self.evaluator, self.cap_s, self.repeat = evaluator, cap_s, repeat
     self.t0, self.eval0, self.curve = time.perf_counter(), evaluator.seconds, _curve()
 
   def train_seconds(self) -> float:
@@ -351,7 +351,9 @@ class _BraxRun:
     ret = metrics.get("eval/episode_reward", float("nan"))
     if step == 0 or not np.isfinite(ret):
       return
-    _point(self.curve, step, ret, self.train_seconds())
+    # Brax counts physics steps (actions x action_repeat); the curve counts actions,
+    # as jaxrl's does.
+    _point(self.curve, step // self.repeat, ret, self.train_seconds())
     # Brax rounds its epochs up to whole updates, so its last point may lie past
     # num_timesteps: the cap holds until then too.
     if self.curve["seconds"][-1] > (self.cap_s or np.inf):
@@ -366,7 +368,7 @@ def brax_run(env: str, backend: str, seed: int, hyper: dict, cap_s: Optional[flo
   import importlib
   from brax import envs as brax_envs
   trainer = importlib.import_module(ALGOS[algo].trainer)
-  run = _BraxRun(evaluator, cap_s)
+  run = _BraxRun(evaluator, cap_s, hyper.get("action_repeat", 1))
   kwargs = {k: v for k, v in hyper.items() if k != race.CLIP_ACTIONS}
   stopped = None
   with warnings.catch_warnings(record=True) as caught, _race_evaluator(run):
@@ -413,11 +415,11 @@ def _jsonable(settings: dict) -> dict:
 
 
 def brax_update_to_data(hyper: dict) -> Optional[float]:
-  """Brax SAC's gradient steps per env step past its prefill (None for PPO)."""
+  """Brax SAC's gradient steps per action past its prefill (None for PPO): the
+  curve counts actions, one per env per step."""
   if "grad_updates_per_step" not in hyper:
     return None
-  return hyper["grad_updates_per_step"] / (hyper["num_envs"] * hyper.get(
-      "action_repeat", 1))
+  return hyper["grad_updates_per_step"] / hyper["num_envs"]
 
 
 def jaxrl_update_to_data(settings: dict) -> Optional[float]:

@@ -146,6 +146,29 @@ def test_brax_ppo_gets_jaxrls_settings_field_by_field():
     race.brax_ppo_kwargs({**s, "num_envs": 6, "num_minibatches": 4})
 
 
+def test_both_trainers_count_actions_where_brax_repeats_them():
+  # Brax counts env steps in physics steps (actions x action_repeat; its
+  # env_step_per_training_step): the same settings give it the same actions, a
+  # Brax set maps to its actions, and Brax's curve is read in actions.
+  s = {**_ppo_settings(), "env_kwargs": {"action_repeat": 4}}
+  kw, _ = race.brax_ppo_kwargs(s)
+  assert kw["action_repeat"] == 4 and kw["num_timesteps"] == 4 * s["total_steps"]
+  hyper = robots.BRAX_PPO["reacher"][1]
+  mine, _ = race.jaxrl_ppo_settings(hyper)
+  batch = hyper["unroll_length"] * hyper["batch_size"] * hyper["num_minibatches"]
+  assert mine["env_kwargs"] == {"action_repeat": 4}
+  assert hyper["num_timesteps"] / 4 <= mine["total_steps"] < hyper["num_timesteps"] / 4 + \
+      batch * mine["num_evals"]
+  sac = {**robots.jaxrl_settings("halfcheetah", "spring", {}, "sac"),
+         "env_kwargs": {"action_repeat": 2}}
+  assert race.brax_sac_kwargs(sac)[0]["num_timesteps"] == 2 * sac["total_steps"]
+  class Clock:          # what _BraxRun reads of its evaluator
+    seconds = 0.0
+  run = robots._BraxRun(Clock(), None, repeat=4)
+  run.progress(4096, {"eval/episode_reward": 1.0})
+  assert run.curve["step"] == [1024]
+
+
 def test_jaxrl_gets_brax_ppos_published_set_as_a_valid_config():
   hyper = robots.BRAX_PPO["inverted_pendulum"][1]
   s, unmapped = race.jaxrl_ppo_settings(hyper)
