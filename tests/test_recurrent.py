@@ -83,8 +83,13 @@ def test_the_loss_replays_the_rollouts_hidden_states_bit_for_bit(core):
                              rtol=1e-5, atol=1e-6)
 
 
-def test_recurrent_ppo_trains_evaluates_and_acts_with_a_carry():
-  res = jaxrl.train("ppo", "gymnax/CartPole-v1-masked", core="gru", **TINY)
+@pytest.fixture(scope="module")
+def gru_ppo():
+  return jaxrl.train("ppo", "gymnax/CartPole-v1-masked", core="gru", **TINY)
+
+
+def test_recurrent_ppo_trains_evaluates_and_acts_with_a_carry(gru_ppo):
+  res = gru_ppo
   assert res.recurrent and res.state.core.shape == (4, 8)
   assert np.isfinite(res.metrics["eval_return"]).all()
   env, params = envs.make("gymnax/CartPole-v1-masked")
@@ -121,8 +126,9 @@ def test_bad_cores_are_refused_before_anything_compiles():
                 num_steps=16)
 
 
-def test_an_exported_recurrent_policy_acts_as_the_result_over_an_episode(tmp_path):
-  res = jaxrl.train("ppo", "gymnax/CartPole-v1-masked", core="gru", **TINY)
+def test_an_exported_recurrent_policy_acts_as_the_result_over_an_episode(gru_ppo,
+                                                                         tmp_path):
+  res = gru_ppo
   env, params = envs.make("gymnax/CartPole-v1-masked")
   obs, s = env.reset(jax.random.PRNGKey(5), params)
   seq = [np.asarray(obs)]
