@@ -207,6 +207,10 @@ def _report(rungs: dict, algo: Optional[str], smoke: bool) -> str:
   lines += [f"- {r['env']}: jaxrl: {r['jaxrl_source']}; Brax: {r['brax_source']}. "
             f"Cap {secs(r['cap_s'])} training seconds per run." for r in recs]
   lines += ["", "#### Where each rung ran", ""] + [f"- {_provenance(r)}" for r in recs]
+  fixes = [r for r in recs if r.get("units_fix")]
+  if fixes:
+    lines += ["", "#### Corrections", ""] + [f"- {r['env']}: {r['units_fix']}"
+                                              for r in fixes]
   lines += [f"\nPlot: {os.path.basename(r['plot'])}" for r in recs if r.get("plot")]
   return "\n".join(lines)
 

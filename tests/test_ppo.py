@@ -37,9 +37,10 @@ def test_policy_numpy_in_numpy_out(cartpole):
 
 def test_ppo_brax_inverted_pendulum_defaults_learn():
   # Tuned defaults (128 envs x 8 steps, obs normalisation, lr 1e-3): 1000 from
-  # 100k steps on 10 of 10 seeds in the tuning sweep; the test allows 300k of 500k.
-  res = jaxrl.train("ppo", "brax/inverted_pendulum", seed=0, total_steps=300_000,
-                    num_evals=3)
+  # 100k steps on 10 of 10 seeds in the tuning sweep; the test allows 200k of 500k
+  # (points at 100k and 200k; the lr anneals over the shorter run).
+  res = jaxrl.train("ppo", "brax/inverted_pendulum", seed=0, total_steps=200_000,
+                    num_evals=2)
   assert res.metrics["eval_return"].max() >= 950, res.metrics["eval_return"]
   a = res.policy(np.zeros(4, np.float32))
   assert a.shape == (1,) and -3.0 <= float(a[0]) <= 3.0

@@ -79,7 +79,7 @@ def test_save_load_train_on_and_make_train_surface():
   assert inspect.signature(jaxrl.train).parameters["init"].kind is \
       inspect.Parameter.KEYWORD_ONLY
   assert list(inspect.signature(jaxrl.TrainResult.policy).parameters) == [
-      "self", "obs", "deterministic", "key"]
+      "self", "obs", "deterministic", "key", "carry"]   # carry: recurrent policies
   assert callable(jaxrl.TrainResult.save) and callable(saving.load)
   assert functional.make_train("q_learning", "tabular/chain").num_evals >= 1
   for algo, spec in jaxrl.ALGORITHMS.items():

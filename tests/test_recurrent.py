@@ -2,6 +2,7 @@
 reset at episode starts, the loss's replay equal to the rollout, the carry in
 policy / evaluate / export."""
 
+import functools
 import os
 import subprocess
 import sys
@@ -24,6 +25,7 @@ TINY = dict(total_steps=512, num_envs=4, num_steps=16, num_minibatches=2,
             update_epochs=1, num_evals=2, eval_episodes=2, core_size=8, hidden=(16,))
 
 
+@functools.lru_cache(maxsize=None)     # one compile per core for the tests below
 def _rollout(core: str, env_name: str = "gymnax/CartPole-v1", steps: int = 64):
   """A freshly initialised recurrent PPO and two rollouts, one after the other (the
   second's segments start mid-episode, from the cores the first left): (ac, state
@@ -39,6 +41,17 @@ def _rollout(core: str, env_name: str = "gymnax/CartPole-v1", steps: int = 64):
   state2 = state._replace(obs=carry.obs, env_state=carry.env_state, key=carry.key,
                           core=carry.core, first=carry.first)
   return ac, state, traj, state2, roll(state2)[1]
+
+
+def _same(a, b, core: str) -> None:
+  """Bit for bit for the LSTM; the GRU's within a few float32 ulps: XLA:CPU fuses
+  its gate arithmetic differently inside the rollout's scan (with the env step)
+  than in a scan of the cell alone (measured: at most 6e-8 apart)."""
+  a, b = np.asarray(a), np.asarray(b)
+  if core == "lstm":
+    np.testing.assert_array_equal(a, b)
+  else:
+    np.testing.assert_allclose(a, b, rtol=1e-5, atol=2e-7)
 
 
 @pytest.mark.parametrize("core", ["gru", "lstm"])
@@ -57,22 +70,22 @@ def test_the_core_restarts_exactly_where_an_episode_starts(core):
       lambda x: ac.net.apply(state.params, *x)[0], (c, o, f)))
   again = step(prev, traj.obs, traj.first)
   for a, b in zip(jax.tree.leaves(again), jax.tree.leaves(traj.core)):
-    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    _same(a, b, core)
   fresh = step(jax.tree.map(jnp.ones_like, prev), traj.obs, traj.first)  # garbage in
   for a, b in zip(jax.tree.leaves(fresh), jax.tree.leaves(traj.core)):
-    np.testing.assert_array_equal(np.asarray(a)[first], np.asarray(b)[first])
+    _same(np.asarray(a)[first], np.asarray(b)[first], core)
 
 
 @pytest.mark.parametrize("core", ["gru", "lstm"])
-def test_the_loss_replays_the_rollouts_hidden_states_bit_for_bit(core):
+def test_the_loss_replays_the_rollouts_hidden_states(core):
   ac, _, _, state, traj = _rollout(core)     # the second rollout: mid-episode starts
   mid = ~np.asarray(traj.first[0])           # envs whose segment continues an episode
   assert mid.any()
   replay = jax.jit(lambda c0: ro.replay(ac, state.params, c0, traj.obs, traj.first))
   pi, v = replay(state.core)                 # from the core the rollout started with
   logp = pol.log_prob(ac.spec, pi, traj.action)
-  np.testing.assert_array_equal(np.asarray(v), np.asarray(traj.value))
-  np.testing.assert_array_equal(np.asarray(logp), np.asarray(traj.log_prob))
+  _same(v, traj.value, core)
+  _same(logp, traj.log_prob, core)
   _, v0 = replay(nets.initial_core(core, 8, (4,)))   # from zeros: not the rollout's
   assert not np.allclose(np.asarray(v0)[0, mid], np.asarray(traj.value)[0, mid])
   # V(x'_t), from the core after step t, is step t+1's value where t did not end

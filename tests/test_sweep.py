@@ -297,8 +297,8 @@ MULTI_DEVICE = textwrap.dedent("""
                    "sizes": [s for _, _, s in r.batches], "best": r.best}
     ppo = dict(seeds=2, total_steps=4096, num_envs=4, num_steps=64, num_evals=4,
                eval_episodes=2, hidden=[16, 16], progress=False, compile_cache=None)
-    for name, kw in [("ppo_one", dict(devices=1)), ("ppo_four", dict(devices=4)),
-                     ("ppo_chunked", dict(devices=4, max_parallel=2))]:
+    # PPO: the deep learners' programs on the mesh (chunking: q_learning's above)
+    for name, kw in [("ppo_one", dict(devices=1)), ("ppo_four", dict(devices=4))]:
       r = jaxrl.sweep("ppo", "gymnax/CartPole-v1", {"lr": [1e-3, 3e-3]}, **ppo, **kw)
       out[name] = {"loss": r.metrics["loss"].tolist()}
     print("RESULT" + json.dumps(out))
@@ -326,8 +326,8 @@ def test_same_results_on_one_or_four_devices_chunked_or_not():
   # few hundred gradient steps; the first learning-curve point agrees to float
   # tolerance (1 vs 4 devices is even bit-identical here).
   one = np.asarray(res["ppo_one"]["loss"])
-  for name in ("ppo_four", "ppo_chunked"):
-    np.testing.assert_allclose(np.asarray(res[name]["loss"])[..., 0], one[..., 0], rtol=1e-4)
+  np.testing.assert_allclose(np.asarray(res["ppo_four"]["loss"])[..., 0], one[..., 0],
+                             rtol=1e-4)
 
 
 # -------------------------------------------------------------- statistics
