@@ -180,9 +180,12 @@ def test_box_actions_and_bad_input():
 
 def test_reinforce_brax_inverted_pendulum_defaults_learn():
   # The tuned Brax defaults (64 envs x 64-step rollouts, lr 3e-3, log_std_init -1,
-  # normalised observations and advantages), the whole 600k-step default budget:
-  # 5 of 5 seeds evaluated at 1000 after it (seed 0 passed 900 at ~430k steps).
-  res = jaxrl.train("reinforce", "brax/inverted_pendulum", seed=0, num_evals=4)
+  # normalised observations and advantages, a constant lr): 5 of 5 seeds at 1000
+  # after the 600k-step default budget, seed 0 past 900 at ~430k steps. With a
+  # constant lr a shorter run is the longer one's prefix: 450k steps, points at
+  # 150k, 300k and 450k (those of the 600k run's first three).
+  res = jaxrl.train("reinforce", "brax/inverted_pendulum", seed=0, total_steps=450_000,
+                    num_evals=3)
   assert res.metrics["eval_return"].max() >= 900, res.metrics["eval_return"]
 
 

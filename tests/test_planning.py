@@ -325,11 +325,12 @@ MULTI_DEVICE = textwrap.dedent("""
           "pe": lambda **k: jaxrl.policy_evaluation(mdp, pol, method="iterative", **k),
           "pi": lambda **k: jaxrl.policy_iteration(mdp, **k),
           "fh": lambda **k: jaxrl.finite_horizon(mdp, 6, **k)}
-      # Every solver on one, all four and three devices (padded); an explicit device
-      # list ([2, 0]: its order) is one code path for all of them, `bellman.spread`,
-      # run below for value and policy iteration, dense and sparse.
+      # Every solver on one and all four devices (padded); three devices (another
+      # padding) and an explicit list ([2, 0]: its order) are code paths all of them
+      # share, `bellman.spread`: run for value and policy iteration, dense and sparse.
       for name, f in solvers.items():
-        for devices in (None, "all", 3):
+        # three devices (the padded split, `bellman.spread`): VI and PI below too
+        for devices in ((None, "all", 3) if name in ("vi", "pi") else (None, "all")):
           r = f(devices=devices)
           out[f"{mdp_name}/{name}/{devices}"] = {
               "V": np.asarray(r.V).tolist(), "policy": np.asarray(r.policy).tolist(),
@@ -372,8 +373,9 @@ MULTI_DEVICE = textwrap.dedent("""
 
 
 def test_batched_solvers_spread_over_devices_give_the_same_answers():
-  # 7 MDPs over 4 and 3 devices (padded to 8 and 9): every solver, dense and
-  # sparse, agrees with the one-device solve; 8 over 4, 3 and the list [2, 0]
+  # 7 MDPs over 4 devices (padded to 8): every solver, dense and sparse, agrees
+  # with the one-device solve (over 3, padded to 9: VI and PI); 8 over 4, 3 and
+  # the list [2, 0]
   # (placed on the mesh before the solve where they divide evenly, also as a 2 x 4
   # batch), value and policy iteration, dense and sparse; the work was placed on
   # the mesh.
