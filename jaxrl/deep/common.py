@@ -302,8 +302,9 @@ def act_recurrent(spec: pol.PolicySpec, net: nets.RecurrentActorCritic, net_para
   return (core, jnp.zeros_like(first)), pol.deterministic(spec, pi)
 
 
-def initial_carry(net: nets.RecurrentActorCritic, batch_shape: tuple) -> tuple:
-  """A recurrent policy's carry at the first observation of `batch_shape` episodes."""
+def initial_carry(net: Any, batch_shape: tuple) -> tuple:
+  """A recurrent policy's carry at the first observation of `batch_shape` episodes;
+  `net`: anything with core and core_size (the RecurrentActorCritic or its Config)."""
   return (nets.initial_core(net.core, net.core_size, batch_shape),
           jnp.ones(batch_shape, bool))
 

@@ -19,13 +19,12 @@ from __future__ import annotations
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from envs import checks
 from jaxrl import compiled
 from jaxrl.algorithms import as_leaves
-from jaxrl.deep import networks as nets
+from jaxrl.deep import common
 
 
 def _shape(batch_shape: Any) -> tuple:
@@ -133,11 +132,10 @@ def evaluate_fn(spec: Any, config: Any, env: Any, env_params: Any, episodes: int
   `episodes` fresh episodes (`TrainResult.evaluate`)."""
   from jaxrl.evaluation import evaluate_policy  # pylint: disable=import-outside-toplevel
   policy_fn = spec.make_policy(config, env, env_params)
-  zero = nets.initial_core(config.core, config.core_size, (episodes,))
 
   def run(state, seed):
     return evaluate_policy(env, env_params, episodes,
                            lambda c, o: policy_fn(state, o, c)[::-1],
                            jax.random.PRNGKey(seed),
-                           carry=(zero, jnp.ones(episodes, bool)))
+                           carry=common.initial_carry(config, (episodes,)))
   return run
