@@ -21,7 +21,7 @@ training. Settings are fixed here, the same for both sides of a comparison:
   point, so compile is excluded).
 
 Where a target is missed the report says so with the figures. Quick mode: masked
-CartPole only, 2 seeds, a quarter of the budget (a first look, not the targets).
+CartPole only, 2 seeds, a tenth of the budget (a first look, not the targets).
 """
 
 from __future__ import annotations
@@ -94,7 +94,7 @@ def train_task(name: str, settings: dict, seeds: int, total_steps: int) -> dict:
 def run(quick: bool = False, out: str = ".") -> dict:
   del out
   seeds = 2 if quick else SEEDS
-  share = 4 if quick else 1
+  share = 10 if quick else 1   # quick: a tenth of the budget (a first look)
   rows = []
   names = ["cartpole_masked"] if quick else list(TASKS)
   for name in names:

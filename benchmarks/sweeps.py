@@ -177,7 +177,7 @@ def run(quick: bool = False, out: str = ".") -> dict:
         r["sequential_s"] = seq4 * r["K"] / 4
         r["speedup"] = r["sequential_s"] / r["sweep_s"]
         r["sequential_estimated"] = True
-  race_steps, reps = (16_384, 2) if quick else (32_768, 5)
+  race_steps, reps = (16_384, 1) if quick else (32_768, 5)
   race = schedulers_race(race_steps, reps)
   return {"rows": rows, "total_steps": steps,
           "plot": plot(rows, os.path.join(out, "sweep_time.png")),

@@ -104,6 +104,11 @@ class BraxEnv(Environment):
 
 def _as_arrays(state):
   """Some Brax envs return Python floats for reward/done: make them float32 arrays
-  so reset and step states have one type (a scan carry needs that)."""
-  return state.replace(reward=jnp.asarray(state.reward, jnp.float32),
-                       done=jnp.asarray(state.done, jnp.float32))
+  so reset and step states have one type (a scan carry needs that). Leaves are
+  made strongly typed: hopper's and walker2d's `reward_healthy` metric is a weakly
+  typed Python float after a step and not after reset, which compiled a jitted
+  step twice in a host loop (its first call on reset's state, then on its own)."""
+  state = state.replace(reward=jnp.asarray(state.reward, jnp.float32),
+                        done=jnp.asarray(state.done, jnp.float32))
+  return jax.tree.map(lambda x: jax.lax.convert_element_type(x, jnp.result_type(x)),
+                      state)

@@ -18,6 +18,7 @@ when it is first imported; when that was left unset on a machine without
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import sys
@@ -123,17 +124,36 @@ class Renderer:
 
 # ------------------------------------------------------------------- MuJoCo
 class _MujocoFrames:
-  """A Brax state's q, qd set into MjData, drawn by one kept mujoco.Renderer."""
+  """A Brax state's q, qd set into MjData, drawn by one kept mujoco.Renderer.
+
+  The model's first camera where it has one (Brax's locomotion models: a
+  tracking camera over a checkered floor and a sky); a model without one (the
+  pendulums, reacher) gets a camera that tracks its first body, and, where it has
+  no floor or sky of its own, a lit grey floor under its lowest geom and a sky
+  painted where nothing was drawn (MuJoCo's background is black there)."""
 
   def __init__(self, base: BraxEnv, width: int, height: int):
     import mujoco  # pylint: disable=import-outside-toplevel
     self._mujoco = mujoco
     self.model = base.brax_env.sys.mj_model
     self.data = mujoco.MjData(self.model)
-    # The model's first camera (Brax's tracking camera where it has one), else
-    # MuJoCo's free camera.
-    self.camera = 0 if self.model.ncam > 0 else -1
+    mujoco.mj_forward(self.model, self.data)
+    planes = self.model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE
+    self._floor = None if planes.any() or self.model.ngeom == 0 else \
+        float(self.data.geom_xpos[:, 2].min() - 0.25 * self.model.stat.extent)
+    if self._floor is not None:   # a brighter headlight, on a copy of the model
+      self.model = copy.copy(self.model)
+      self.model.vis.headlight.ambient[:] = 0.35
+      self.model.vis.headlight.diffuse[:] = 0.65
     self.renderer = _mujoco_renderer(self.model, width, height)
+    # from above where the model has a floor of its own (reacher's arena), else
+    # nearly side on (a pendulum on its rail)
+    self.camera = 0 if self.model.ncam > 0 else _tracking_camera(
+        mujoco, self.model, -45.0 if planes.any() else -12.0)
+    skybox = (self.model.tex_type == mujoco.mjtTexture.mjTEXTURE_SKYBOX).any()
+    h, w = self.renderer.height, self.renderer.width
+    self._sky = None if skybox else np.broadcast_to(np.linspace(
+        (150, 178, 205), (222, 230, 238), h).astype(np.uint8)[:, None], (h, w, 3))
 
   def __call__(self, state: Any) -> np.ndarray:
     ps = state.pipeline_state
@@ -143,10 +163,39 @@ class _MujocoFrames:
         getattr(self.data, name)[:] = np.asarray(getattr(ps, name))
     self._mujoco.mj_forward(self.model, self.data)
     self.renderer.update_scene(self.data, camera=self.camera)
-    return np.array(self.renderer.render(), dtype=np.uint8)
+    if self._floor is not None:
+      self._add_floor(self.renderer.scene)
+    frame = np.array(self.renderer.render(), dtype=np.uint8)
+    if self._sky is not None:   # background pixels are exactly black (no fog, no sky)
+      empty = ~frame.any(-1)
+      frame[empty] = self._sky[empty]
+    return frame
+
+  def _add_floor(self, scene: Any) -> None:
+    mujoco = self._mujoco
+    if scene.ngeom >= scene.maxgeom:
+      return
+    at = self.data.xpos[1] if self.model.nbody > 1 else np.zeros(3)
+    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_PLANE,
+                        np.array([2.0, 2.0, 0.05]) * self.model.stat.extent,
+                        np.array([at[0], at[1], self._floor]), np.eye(3).ravel(),
+                        np.array([0.8, 0.82, 0.8, 1.0], np.float32))
+    scene.ngeom += 1
 
   def close(self) -> None:
     self.renderer.close()
+
+
+def _tracking_camera(mujoco: Any, model: Any, elevation: float) -> Any:
+  """MuJoCo's free camera framing the model, made to track its first body, side
+  on, `elevation` degrees."""
+  cam = mujoco.MjvCamera()
+  mujoco.mjv_defaultFreeCamera(model, cam)
+  if model.nbody > 1:
+    cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+    cam.trackbodyid = 1
+  cam.azimuth, cam.elevation = 90.0, elevation
+  return cam
 
 
 def _mujoco_renderer(model: Any, width: int, height: int) -> Any:

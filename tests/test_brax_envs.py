@@ -65,6 +65,9 @@ def test_brax_env_steps(name, backend):
     assert np.isfinite(np.asarray(out.obs)).all()
     assert np.isfinite(np.asarray(out.reward)).all()
     assert out.terminated.dtype == jnp.bool_ and not np.asarray(out.truncated).any()
+  # reset's state and step's have one type (no weakly typed leaf on one side only):
+  # a host loop compiles step once
+  assert step._cache_size() == 1
 
 
 def test_brax_import_noise_is_silenced_and_nothing_else():

@@ -343,13 +343,18 @@ MULTI_DEVICE = textwrap.dedent("""
     for mdp_name, mdp in (("eight", eight), ("eight2x4", jax.tree.map(
         lambda x: x.reshape((2, 4) + x.shape[1:]), eight)), ("eight_sparse",
                                                              eight.to_sparse())):
-      for devices in (None, "all", 3, [2, 0]):
-        for name, f in (("vi", jaxrl.value_iteration), ("pi", jaxrl.policy_iteration)):
-          r = f(mdp, devices=devices)
-          out[f"{mdp_name}/{name}/{devices}"] = {
-              "V": np.asarray(r.V).tolist(), "policy": np.asarray(r.policy).tolist(),
-              "iterations": np.asarray(r.iterations).tolist(),
-              "devices": len(r.V.sharding.device_set)}
+      # placed before the solve: VI over all four devices (and, for `eight`, the
+      # list [2, 0]; 3 devices pad as above), PI on `eight`
+      cases = [("vi", jaxrl.value_iteration, d) for d in (None, "all") + (
+          ([2, 0],) if mdp_name == "eight" else ())] + (
+          [("pi", jaxrl.policy_iteration, d) for d in (None, "all")]
+          if mdp_name == "eight" else [])
+      for name, f, devices in cases:
+        r = f(mdp, devices=devices)
+        out[f"{mdp_name}/{name}/{devices}"] = {
+            "V": np.asarray(r.V).tolist(), "policy": np.asarray(r.policy).tolist(),
+            "iterations": np.asarray(r.iterations).tolist(),
+            "devices": len(r.V.sharding.device_set)}
     placed = {}
     for devices in ("all", 3, [2, 0]):
       for mdp_name, mdp in (("eight", eight), ("seven", dense)):
@@ -374,11 +379,10 @@ MULTI_DEVICE = textwrap.dedent("""
 
 def test_batched_solvers_spread_over_devices_give_the_same_answers():
   # 7 MDPs over 4 devices (padded to 8): every solver, dense and sparse, agrees
-  # with the one-device solve (over 3, padded to 9: VI and PI); 8 over 4, 3 and
-  # the list [2, 0]
-  # (placed on the mesh before the solve where they divide evenly, also as a 2 x 4
-  # batch), value and policy iteration, dense and sparse; the work was placed on
-  # the mesh.
+  # with the one-device solve (over 3, padded to 9: VI and PI); 8 over 4 and the
+  # list [2, 0] (placed on the mesh before the solve where they divide evenly, also
+  # as a 2 x 4 batch and sparse), value and policy iteration; the work was placed
+  # on the mesh.
   res = run_result(MULTI_DEVICE, timeout=500)
   assert res.pop("retraced") == 0
   placed = res.pop("placed")

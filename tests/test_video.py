@@ -111,3 +111,48 @@ def test_kept_figure_draws_what_a_fresh_one_does(env_name, actions, env_kwargs):
   # Without captions too (the caption alone would differ between steps).
   bare = [draw(s) for s in states]
   assert all(not np.array_equal(a, b) for a, b in zip(bare[:-1], bare[1:]))
+
+
+def _brax_frame(draw, q):
+  """A frame of a Brax model at positions q (velocities zero): the renderer reads
+  only the pipeline state's q and qd."""
+  from types import SimpleNamespace
+  ps = SimpleNamespace(q=np.asarray(q, np.float32), qd=np.zeros(len(q), np.float32))
+  return draw(SimpleNamespace(pipeline_state=ps))
+
+
+def test_a_brax_model_without_floor_or_sky_gets_both_and_a_tracking_camera():
+  # inverted_pendulum's model has no floor, no sky and no camera: MuJoCo alone
+  # draws it on black. The frame has a sky (blue over red, not black) above and
+  # a lit floor below, and the camera follows the cart along its rail.
+  env, params = envs.make("brax/inverted_pendulum", backend="spring")
+  base = envs.rendering.base_env(env)
+  draw = envs.rendering.Renderer(base, params)
+  try:
+    still, moved = _brax_frame(draw, [0.0, 0.0]), _brax_frame(draw, [0.8, 0.0])
+  finally:
+    draw.close()
+  assert still.shape == (240, 320, 3)
+  assert not (~still.any(-1)).any()          # no black background left
+  top, bottom = still[:10].reshape(-1, 3).mean(0), still[-10:].reshape(-1, 3).mean(0)
+  assert top[2] > top[0] + 20 and top.mean() > 150, top          # sky
+  assert bottom.mean() > 100 and abs(bottom[2] - bottom[0]) < 20, bottom   # grey floor
+  # The pole (the darkest columns) stays at the same place in the image while the
+  # cart moves 0.8 along the rail: the camera tracked it (the floor and rail move).
+  dark = lambda f: np.argmax((f[:100].astype(int).sum(-1) < 200).sum(0))
+  assert abs(dark(still) - dark(moved)) <= 2
+  assert not np.array_equal(still, moved)
+
+
+def test_a_brax_locomotion_model_keeps_its_own_camera_floor_and_sky():
+  env, params = envs.make("brax/hopper", backend="spring")
+  base = envs.rendering.base_env(env)
+  draw = envs.rendering.Renderer(base, params)
+  try:
+    mj = draw._mujoco
+    assert mj.camera == 0 and mj._floor is None and mj._sky is None
+    assert mj.model is base.brax_env.sys.mj_model   # not copied: nothing changed
+    frame = _brax_frame(draw, np.asarray(mj.model.qpos0))
+  finally:
+    draw.close()
+  assert frame.std() > 20 and frame.mean() > 60
