@@ -44,14 +44,12 @@ def _rollout(core: str, env_name: str = "gymnax/CartPole-v1", steps: int = 64):
 
 
 def _same(a, b, core: str) -> None:
-  """Bit for bit for the LSTM; the GRU's within a few float32 ulps: XLA:CPU fuses
-  its gate arithmetic differently inside the rollout's scan (with the env step)
-  than in a scan of the cell alone (measured: at most 6e-8 apart)."""
-  a, b = np.asarray(a), np.asarray(b)
-  if core == "lstm":
-    np.testing.assert_array_equal(a, b)
-  else:
-    np.testing.assert_allclose(a, b, rtol=1e-5, atol=2e-7)
+  """The rollout's and the replay's figures agree to float32 rounding, not bit for
+  bit: the replay runs the torso and heads (and a GRU's input projections) on all
+  T x B steps at once, the rollout on N envs a step, and XLA:CPU's matmuls round by
+  shape (measured: at most 6e-8 apart)."""
+  del core
+  np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=2e-7)
 
 
 @pytest.mark.parametrize("core", ["gru", "lstm"])

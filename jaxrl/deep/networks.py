@@ -86,23 +86,34 @@ class RecurrentActorCritic(nn.Module):
   head_hidden: Sequence[int] = ()    # the heads' hidden widths (empty: linear heads)
 
   @nn.compact
-  def __call__(self, core, obs, first):
+  def __call__(self, core, obs, first, part: str = "all"):
+    """part "all": one step as above. The loss's replay runs the parts apart, the
+    sequential core alone inside its scan (`rollout.replay`): "torso" (obs -> x,
+    core and first unused), "core" ((core, x, first) -> (core, y)) and "heads"
+    (y -> (pi, value), core and first unused); the parameters are the same."""
     act = ACTIVATIONS[self.activation]
     x = obs.astype(jnp.float32)
-    for width in self.hidden:
-      x = act(nn.Dense(width, kernel_init=nn.initializers.orthogonal(np.sqrt(2)))(x))
-    zero = initial_core(self.core, self.core_size, first.shape)
-    core = jax.tree.map(lambda z, h: jnp.where(first[..., None], z, h), zero, core)
-    cell = (nn.GRUCell(self.core_size, name="core") if self.core == "gru" else
-            nn.OptimizedLSTMCell(self.core_size, name="core"))
-    core, y = cell(core, x)
+    if part in ("all", "torso"):
+      for width in self.hidden:
+        x = act(nn.Dense(width, kernel_init=nn.initializers.orthogonal(np.sqrt(2)))(x))
+      if part == "torso":
+        return x
+    y = x
+    if part in ("all", "core"):
+      zero = initial_core(self.core, self.core_size, first.shape)
+      core = jax.tree.map(lambda z, h: jnp.where(first[..., None], z, h), zero, core)
+      cell = (nn.GRUCell(self.core_size, name="core") if self.core == "gru" else
+              nn.OptimizedLSTMCell(self.core_size, name="core"))
+      core, y = cell(core, x)
+      if part == "core":
+        return core, y
     heads = tuple(self.head_hidden)
     pi = MLP(heads, self.action_dim, self.activation, 0.01, name="policy")(y)
     value = MLP(heads, 1, self.activation, 1.0, name="value")(y)
-    if self.discrete:
-      return core, (pi, value[..., 0])
-    log_std = self.param("log_std", nn.initializers.zeros, (self.action_dim,))
-    return core, ((pi, jnp.broadcast_to(log_std, pi.shape)), value[..., 0])
+    if not self.discrete:
+      log_std = self.param("log_std", nn.initializers.zeros, (self.action_dim,))
+      pi = (pi, jnp.broadcast_to(log_std, pi.shape))
+    return (pi, value[..., 0]) if part == "heads" else (core, (pi, value[..., 0]))
 
 
 class QNetwork(nn.Module):

@@ -119,13 +119,43 @@ def apply(ac: ActorCritic, net_params: Any, core: Any, obs: chex.Array,
 def replay(ac: ActorCritic, net_params: Any, core0: Any, obs: chex.Array,
            first: chex.Array) -> tuple[Any, chex.Array]:
   """(pi, value) [T, B, ...] of rollout segments replayed through a recurrent core
-  from their initial state core0 [B, ...] (obs [T, B, ...], first [T, B]): the same
-  hidden states as the rollout's, gradients through all T steps (truncated
-  backpropagation through time over the segment)."""
-  def step(core, x):
-    core, out = ac.net.apply(net_params, core, *x)
-    return core, out
-  return jax.lax.scan(step, core0, (obs, first))[1]
+  from their initial state core0 [B, ...] (obs [T, B, ...], first [T, B]): the
+  rollout's hidden states (to float32 rounding: the torso and heads run on all
+  T x B at once here, on N envs a step there), gradients through all T steps
+  (truncated backpropagation through time over the segment). As PureJaxRL's
+  ppo_rnn, only the core is sequential (measured on masked CartPole, PureJaxRL's
+  ppo_rnn settings, 131k steps: the whole run 17.1 s with the network in the
+  scan, 13.9 s with the core alone, 11.3 s with a GRU's input half out too)."""
+  if not isinstance(ac.net, nets.RecurrentActorCritic):
+    return jax.lax.scan(lambda core, x: ac.net.apply(net_params, core, *x), core0,
+                        (obs, first))[1]
+  # The torso and the heads on all T x B at once; only the core steps in the scan
+  # (a GRU's input projections too: only its recurrent half is sequential).
+  x = ac.net.apply(net_params, None, obs, None, part="torso")
+  if ac.net.core == "gru":
+    y = _gru_replay(net_params["params"]["core"], core0, x, first)
+  else:
+    _, y = jax.lax.scan(lambda core, xs: ac.net.apply(net_params, core, *xs, part="core"),
+                        core0, (x, first))
+  return ac.net.apply(net_params, None, y, None, part="heads")
+
+
+def _gru_replay(p: Any, h0: chex.Array, x: chex.Array, first: chex.Array) -> chex.Array:
+  """flax.linen.GRUCell's outputs [T, B, H] over x [T, B, D] from h0 [B, H], reset
+  to zeros where `first`: its input projections (ir, iz, in) for all T at once,
+  its recurrent ones (hr, hz, hn) step by step, in the cell's own arithmetic."""
+  dense = lambda q, v: v @ q["kernel"] + q["bias"] if "bias" in q else v @ q["kernel"]
+  xr, xz, xn = (dense(p[k], x) for k in ("ir", "iz", "in"))
+
+  def step(h, xs):
+    r_in, z_in, n_in, f = xs
+    h = jnp.where(f[..., None], jnp.zeros_like(h), h)
+    r = jax.nn.sigmoid(r_in + dense(p["hr"], h))
+    z = jax.nn.sigmoid(z_in + dense(p["hz"], h))
+    n = jnp.tanh(n_in + r * dense(p["hn"], h))
+    h = (1.0 - z) * n + z * h
+    return h, h
+  return jax.lax.scan(step, h0, (xr, xz, xn, first))[1]
 
 
 def rollout(ac: ActorCritic, net_params: Any, carry: Carry, num_steps: int,
