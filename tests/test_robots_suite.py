@@ -413,9 +413,11 @@ def test_ppo_brax_defaults_are_per_env_over_the_family_set():
   assert idp["gae_lambda"] == family["gae_lambda"]  # inherited from the family set
   cheetah = ppo.defaults("brax/halfcheetah")
   assert cheetah["num_envs"] >= 2048 and cheetah["hidden"] == (256, 256)  # a tuple
-  hopper = ppo.defaults("brax/hopper")   # the locomotion set, then its own
-  assert hopper["hidden"] == (256, 256) and hopper["num_steps"] == 32
+  hopper = ppo.defaults("brax/hopper")   # the family set, then its own (no base)
+  assert hopper["hidden"] == (64, 64) and hopper["num_steps"] == 32
+  assert hopper["num_minibatches"] == 32 and hopper["num_envs"] == 128
   assert hopper["gamma"] == 0.99 != cheetah["gamma"]
+  assert hopper["normalize_obs"] is family["normalize_obs"] is True   # inherited
   assert ppo.defaults("gymnax/CartPole-v1") == {}
   assert ppo.env_defaults("brax/reacher") == {"action_repeat": 4}
   assert ppo.env_defaults("brax/hopper") == {}

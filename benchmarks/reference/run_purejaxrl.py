@@ -1,7 +1,9 @@
-"""PureJaxRL's PPO or DQN on CartPole-v1, timed as `benchmarks.learners` times jaxrl.
+"""PureJaxRL's PPO, recurrent PPO or DQN on CartPole-v1, timed as `benchmarks.learners`
+(and `benchmarks.memory`) time jaxrl.
 
-  python benchmarks/reference/run_purejaxrl.py SNAPSHOT [--algo ppo|dqn] [--site DIR]
-    [--seeds 1,16] [--total-steps 5e5] [--reps 3] [--out FILE]
+  python benchmarks/reference/run_purejaxrl.py SNAPSHOT [--algo ppo|ppo_rnn|dqn]
+    [--site DIR] [--seeds 1,16] [--total-steps 5e5] [--reps 3] [--out FILE]
+    [--seed N] [--views compiled_program,repeated_call] [--evaluate EPISODES]
 
 SNAPSHOT is PureJaxRL (github:luchris429/purejaxrl): a checkout holding
 purejaxrl/ppo.py, or a bare git directory (the files are read from --rev, HEAD by
@@ -9,6 +11,9 @@ default). Its `make_train(config)` runs unchanged, jitted, vmapped over seeds as
 in its README, with the settings of its own entry point:
 - ppo.py (`--algo ppo`, the default): its ``__main__`` (4 envs x 128 steps, 500k
   steps, 4 epochs x 4 minibatches, lr 2.5e-4 annealed), DEBUG off;
+- ppo_rnn.py (`--algo ppo_rnn`): its ``__main__`` (the same, a 128-relu embedding,
+  GRU 128 and 128-relu heads), DEBUG off; `--evaluate N` also scores the final
+  policy deterministically over N fresh episodes (`rnn_evaluate`);
 - dqn.py (`--algo dqn`): its ``main()`` (10 envs, 500k steps, buffer 10,000,
   batch 128, one gradient step per vectorised step after 10,000 steps, hard
   target copies every 500 steps, epsilon 1 -> 0.05 over 250k steps), wandb off.
@@ -77,7 +82,16 @@ DQN_CONFIG = {
   "TRAINING_INTERVAL": 10, "LR_LINEAR_DECAY": False, "GAMMA": 0.99, "TAU": 1.0,
   "ENV_NAME": "CartPole-v1", "WANDB_MODE": "disabled",
 }
-FILES = ("purejaxrl/ppo.py", "purejaxrl/dqn.py", "purejaxrl/wrappers.py")
+# PureJaxRL's ppo_rnn.py __main__ config (a GRU of 128 after a 128-relu embedding),
+# DEBUG off.
+RNN_CONFIG = {
+  "LR": 2.5e-4, "NUM_ENVS": 4, "NUM_STEPS": 128, "TOTAL_TIMESTEPS": 5e5,
+  "UPDATE_EPOCHS": 4, "NUM_MINIBATCHES": 4, "GAMMA": 0.99, "GAE_LAMBDA": 0.95,
+  "CLIP_EPS": 0.2, "ENT_COEF": 0.01, "VF_COEF": 0.5, "MAX_GRAD_NORM": 0.5,
+  "ENV_NAME": "CartPole-v1", "ANNEAL_LR": True, "DEBUG": False,
+}
+FILES = ("purejaxrl/ppo.py", "purejaxrl/dqn.py", "purejaxrl/ppo_rnn.py",
+         "purejaxrl/wrappers.py")
 
 
 def ppo_env_steps(config: dict, seeds: int) -> int:
@@ -87,7 +101,7 @@ def ppo_env_steps(config: dict, seeds: int) -> int:
 
 def ppo_final_return(out) -> float:
   """Mean return of the episodes that ended in the last update (all seeds)."""
-  info = out["metrics"]
+  info = out["metrics"] if "metrics" in out else out["metric"]   # ppo_rnn.py: "metric"
   done = jax.device_get(info["returned_episode"])[..., -1, :, :]
   ret = jax.device_get(info["returned_episode_returns"])[..., -1, :, :]
   return float(ret[done].mean()) if done.any() else float("nan")
@@ -119,7 +133,37 @@ ALGOS = {
     "dqn": Algo("dqn", DQN_CONFIG, dqn_env_steps, dqn_final_return,
                 "PureJaxRL dqn.py make_train, CartPole-v1, its main() settings, "
                 "wandb disabled"),
+    "ppo_rnn": Algo("ppo_rnn", RNN_CONFIG, ppo_env_steps, ppo_final_return,
+                    "PureJaxRL ppo_rnn.py make_train, CartPole-v1, its __main__ "
+                    "settings, DEBUG off"),
 }
+
+
+def rnn_evaluate(module, config: dict, out, episodes: int, seed: int) -> float:
+  """Mean return of ppo_rnn.py's final policy, deterministic (the logits' argmax),
+  over `episodes` fresh episodes of its env, the GRU carried from zeros: the
+  protocol of jaxrl's `evaluate` (each episode to its first end)."""
+  import jax.numpy as jnp  # pylint: disable=import-outside-toplevel
+  env, env_params = module.gymnax.make(config["ENV_NAME"])
+  env = module.FlattenObservationWrapper(env)
+  net = module.ActorCriticRNN(env.action_space(env_params).n, config=config)
+  params = out["runner_state"][0].params
+  key = jax.random.PRNGKey(seed)
+  obs, state = jax.vmap(env.reset, (0, None))(jax.random.split(key, episodes), env_params)
+  h = module.ScannedRNN.initialize_carry(episodes, 128)
+
+  def step(c, k):
+    obs, state, h, ended, ret = c
+    h, pi, _ = net.apply(params, h, (obs[None], jnp.zeros((1, episodes), bool)))
+    a = jnp.argmax(pi.logits[0], -1)
+    obs, state, r, done, _ = jax.vmap(env.step, (0, 0, 0, None))(
+        jax.random.split(k, episodes), state, a, env_params)
+    return (obs, state, h, ended | done, ret + r * (1.0 - ended)), None
+  init = (obs, state, h, jnp.zeros(episodes, bool), jnp.zeros(episodes))
+  steps = int(env_params.max_steps_in_episode)
+  (_, _, _, _, ret), _ = jax.jit(lambda c: jax.lax.scan(
+      step, c, jax.random.split(jax.random.fold_in(key, 1), steps)))(init)
+  return float(ret.mean())
 
 
 def source_dir(snapshot: str, rev: str) -> tuple[str, str]:
@@ -154,7 +198,8 @@ def _stand_in(name: str) -> None:
 
 def import_module(folder: str, algo: Algo):
   """PureJaxRL's `algo.module` (navix and wandb stood in for when not installed)."""
-  for needed in {"ppo": ("distrax",), "dqn": ("flashbax", "gymnax")}[algo.module]:
+  for needed in {"ppo": ("distrax",), "ppo_rnn": ("distrax",),
+                 "dqn": ("flashbax", "gymnax")}[algo.module]:
     try:
       importlib.import_module(needed)
     except ImportError as e:
@@ -175,23 +220,33 @@ def train_fn(module, algo: Algo, seeds: int, total_steps: float):
   return jax.jit(fn), config
 
 
+SEED = 0   # --seed: added to every PRNG seed below (0: the figures on file)
+
+
 def rngs(seeds: int, i: int):
-  keys = jax.random.split(jax.random.PRNGKey(30 + i), seeds)
+  keys = jax.random.split(jax.random.PRNGKey(30 + SEED + i), seeds)
   return keys if seeds > 1 else keys[0]
 
 
-def compiled_view(module, algo: Algo, seeds: int, total_steps: float, reps: int) -> dict:
+def compiled_view(module, algo: Algo, seeds: int, total_steps: float, reps: int,
+                  evaluate: int = 0) -> dict:
   jitted, config = train_fn(module, algo, seeds, total_steps)
   compiled, compile_s = common.compile_timed(jitted, rngs(seeds, 0))
   t = common.timeit(lambda: compiled(rngs(seeds, 0)), reps=reps)
   steps = algo.env_steps(config, seeds)
-  return {"seeds": seeds, "compile_s": compile_s, **t, "env_steps": steps,
-      "env_steps_per_s": steps / t["median_s"],
-      "final_train_return": algo.final_return(compiled(rngs(seeds, 0)))}
+  out = compiled(rngs(seeds, 0))
+  res = {"seeds": seeds, "compile_s": compile_s, **t, "env_steps": steps,
+         "env_steps_per_s": steps / t["median_s"],
+         "final_train_return": algo.final_return(out)}
+  if evaluate and seeds == 1:
+    res["evaluate"] = rnn_evaluate(module, config, out, evaluate, 10_000 + SEED)
+    res["evaluate_episodes"] = evaluate
+  return res
 
 
 def repeated_call_view(module, algo: Algo, seeds: int, total_steps: float,
-                       reps: int) -> dict:
+                       reps: int, evaluate: int = 0) -> dict:
+  del evaluate
   t0 = time.perf_counter()
   jitted, config = train_fn(module, algo, seeds, total_steps)
   out = jax.block_until_ready(jitted(rngs(seeds, 0)))
@@ -216,7 +271,16 @@ def main(argv=None) -> dict:
   p.add_argument("--total-steps", type=float, default=5e5)
   p.add_argument("--reps", type=int, default=3)
   p.add_argument("--out", help="write the figures to this JSON file")
+  p.add_argument("--seed", type=int, default=0,
+                 help="added to the PRNG seeds of every call (default 0)")
+  p.add_argument("--views", default="compiled_program,repeated_call",
+                 help="comma-separated: compiled_program, repeated_call")
+  p.add_argument("--evaluate", type=int, default=0,
+                 help="ppo_rnn: also score the compiled program's final policy over "
+                 "this many deterministic episodes")
   args = p.parse_args(argv)
+  global SEED  # pylint: disable=global-statement
+  SEED = args.seed
   if args.site:
     sys.path.insert(0, os.path.abspath(args.site))
   algo = ALGOS[args.algo]
@@ -234,7 +298,10 @@ def main(argv=None) -> dict:
   for seeds in (int(s) for s in args.seeds.split(",")):
     for view, fn in (("compiled_program", compiled_view),
                          ("repeated_call", repeated_call_view)):
-      r = fn(module, algo, seeds, args.total_steps, args.reps)
+      if view not in args.views.split(","):
+        continue
+      r = fn(module, algo, seeds, args.total_steps, args.reps,
+             evaluate=args.evaluate if args.algo == "ppo_rnn" else 0)
       res[view][f"seeds_{seeds}"] = r
       print(f"  PureJaxRL {view} {seeds} seed(s): {r['env_steps_per_s']:,.0f} "
          f"steps/s, final train return {r['final_train_return']:.1f}",
