@@ -113,15 +113,19 @@ def summary(rows: list[dict]) -> dict:
 
 def report(res: dict) -> str:
   rows = [{**r, "evaluate(16)": r["evaluate"], "env steps/s": r["env_steps_per_s"],
-           "run s (median)": r["median_s"], "compile s": r["compile_s"]}
-          for r in res["rows"]]
+           "run s (median)": r["median_s"], "compile s": r["compile_s"],
+           "train return": r["final_train_return"]} for r in res["rows"]]
   s = res["summary"]
   lines = [f"### Recurrent PPO against PureJaxRL's ppo_rnn.py (commit "
            f"{res['purejaxrl_commit'][:10]}), its settings, CartPole-v1, "
            f"{res['seeds']} seeds a side interleaved, median of {res['reps']} runs "
            "each (compile apart)",
            common.table(rows, ["side", "seed", "evaluate(16)", "env steps/s",
-                               "run s (median)", "compile s", "final_train_return"]),
+                               "run s (median)", "compile s", "train return"]),
+           "",
+           "train return: each side's own training figure, not one protocol (PureJaxRL: "
+           "the episodes that ended in its last update; jaxrl: every episode of the "
+           "run, its one learning-curve chunk); evaluate(16) is the compared return.",
            "",
            f"env steps/s, jaxrl / PureJaxRL (medians): {s['throughput_ratio']:.2f}x "
            f"(target {s['throughput_target']}: {'met' if s['throughput_met'] else 'MISSED'}); "

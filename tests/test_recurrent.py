@@ -164,3 +164,36 @@ def test_an_exported_recurrent_policy_acts_as_the_result_over_an_episode(gru_ppo
   got = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        check=True).stdout
   assert got.strip() == f"{[int(a) for a in want]} {{'core': 'gru', 'core_size': 8}}"
+
+
+def test_the_grus_hand_written_backward_pass_is_autodiffs():
+  # The replay's GRU (input projections batched, one recurrent matmul a step, a
+  # custom backward whose loop carries only dh) against flax's GRUCell stepped in a
+  # plain scan and differentiated by JAX: the same outputs and gradients (params,
+  # inputs, initial state), resets included.
+  import flax.linen as nn
+  T, B, D, H = 7, 3, 5, 6
+  ks = jax.random.split(jax.random.PRNGKey(3), 5)
+  cell = nn.GRUCell(H)
+  params = cell.init(ks[0], jnp.zeros((B, H)), jnp.zeros((B, D)))["params"]
+  x = jax.random.normal(ks[1], (T, B, D))
+  h0 = jax.random.normal(ks[2], (B, H))
+  first = jax.random.bernoulli(ks[3], 0.25, (T, B))
+  w = jax.random.normal(ks[4], (T, B, H))
+
+  def reference(params, x, h0):
+    def step(h, xs):
+      xt, f = xs
+      h = jnp.where(f[:, None], 0.0, h)
+      return cell.apply({"params": params}, h, xt)
+    return jax.lax.scan(step, h0, (x, first))[1]
+
+  fused = lambda params, x, h0: ro._gru_replay(params, h0, x, first)
+  loss = lambda f: lambda *a: (f(*a) * w).sum()
+  np.testing.assert_allclose(fused(params, x, h0), reference(params, x, h0),
+                             rtol=1e-5, atol=1e-6)
+  got = jax.grad(loss(fused), argnums=(0, 1, 2))(params, x, h0)
+  want = jax.grad(loss(reference), argnums=(0, 1, 2))(params, x, h0)
+  for g, r in zip(jax.tree.leaves(got), jax.tree.leaves(want)):
+    np.testing.assert_allclose(g, r, rtol=1e-4, atol=1e-5)
+  assert jax.tree.structure(got) == jax.tree.structure(want)

@@ -210,7 +210,28 @@ def import_module(folder: str, algo: Algo):
   if not hasattr(jax, "tree_map"):   # dqn.py calls it; jax 0.6 removed the alias
     jax.tree_map = jax.tree.map
   sys.path.insert(0, folder)
-  return importlib.import_module(algo.module)
+  module = importlib.import_module(algo.module)
+  if algo.module == "ppo_rnn":
+    _flax_cell_api(module)
+  return module
+
+
+def _flax_cell_api(module) -> None:
+  """ppo_rnn.py is written for flax before 0.7: `nn.GRUCell()` without its width and
+  `nn.GRUCell.initialize_carry(rng, (batch,), size)` as a static method. Flax 0.12's
+  cell takes `features` and makes its carry from an instance. Its module-level `nn`
+  is given a GRUCell of width 128 (the size the file hard-codes) and ScannedRNN an
+  initialize_carry of zeros [batch, size], what the old method returned; nothing
+  else of the file changes."""
+  import functools  # pylint: disable=import-outside-toplevel
+  import flax.linen as linen  # pylint: disable=import-outside-toplevel
+  import jax.numpy as jnp  # pylint: disable=import-outside-toplevel
+  shim = types.SimpleNamespace(**{k: getattr(linen, k) for k in dir(linen)
+                                  if not k.startswith("__")})
+  shim.GRUCell = functools.partial(linen.GRUCell, features=128)
+  module.nn = shim
+  module.ScannedRNN.initialize_carry = staticmethod(
+      lambda batch_size, hidden_size: jnp.zeros((batch_size, hidden_size)))
 
 
 def train_fn(module, algo: Algo, seeds: int, total_steps: float):

@@ -142,20 +142,66 @@ def replay(ac: ActorCritic, net_params: Any, core0: Any, obs: chex.Array,
 
 def _gru_replay(p: Any, h0: chex.Array, x: chex.Array, first: chex.Array) -> chex.Array:
   """flax.linen.GRUCell's outputs [T, B, H] over x [T, B, D] from h0 [B, H], reset
-  to zeros where `first`: its input projections (ir, iz, in) for all T at once,
-  its recurrent ones (hr, hz, hn) step by step, in the cell's own arithmetic."""
+  to zeros where `first`, in the cell's arithmetic: its input projections (ir, iz,
+  in) for all T at once, its recurrent ones (hr, hz, hn) as one matmul a step, and
+  a hand-written backward pass (`_gru_scan`) whose loop carries only dh: the
+  kernel's gradient is one matmul over all T x B after it, as cuDNN does."""
   dense = lambda q, v: v @ q["kernel"] + q["bias"] if "bias" in q else v @ q["kernel"]
   xr, xz, xn = (dense(p[k], x) for k in ("ir", "iz", "in"))
+  wh = jnp.concatenate([p["hr"]["kernel"], p["hz"]["kernel"], p["hn"]["kernel"]], -1)
+  return _gru_scan(wh, p["hn"]["bias"], xr, xz, xn, first, h0)
+
+
+def _gru_forward(wh, b_hn, xr, xz, xn, first, h0):
+  """The GRU's steps: (outputs [T, B, H], the per-step values the backward reads)."""
+  H = h0.shape[-1]
 
   def step(h, xs):
     r_in, z_in, n_in, f = xs
     h = jnp.where(f[..., None], jnp.zeros_like(h), h)
-    r = jax.nn.sigmoid(r_in + dense(p["hr"], h))
-    z = jax.nn.sigmoid(z_in + dense(p["hz"], h))
-    n = jnp.tanh(n_in + r * dense(p["hn"], h))
-    h = (1.0 - z) * n + z * h
-    return h, h
-  return jax.lax.scan(step, h0, (xr, xz, xn, first))[1]
+    g = h @ wh
+    r = jax.nn.sigmoid(r_in + g[..., :H])
+    z = jax.nn.sigmoid(z_in + g[..., H:2 * H])
+    hn = g[..., 2 * H:] + b_hn
+    n = jnp.tanh(n_in + r * hn)
+    new = (1.0 - z) * n + z * h
+    return new, (new, (h, r, z, n, hn))
+  _, (y, saved) = jax.lax.scan(step, h0, (xr, xz, xn, first))
+  return y, saved
+
+
+@jax.custom_vjp
+def _gru_scan(wh, b_hn, xr, xz, xn, first, h0):
+  return _gru_forward(wh, b_hn, xr, xz, xn, first, h0)[0]
+
+
+def _gru_scan_fwd(wh, b_hn, xr, xz, xn, first, h0):
+  y, saved = _gru_forward(wh, b_hn, xr, xz, xn, first, h0)
+  return y, (wh, first, saved)
+
+
+def _gru_scan_bwd(res, dy):
+  wh, first, (h, r, z, n, hn) = res
+
+  def step(dh_next, xs):
+    dy_t, f, h_t, r_t, z_t, n_t, hn_t = xs
+    d = dy_t + dh_next                          # into this step's output
+    dn = d * (1.0 - z_t) * (1.0 - n_t * n_t)    # through tanh
+    dz = d * (h_t - n_t) * z_t * (1.0 - z_t)
+    dhn = dn * r_t
+    dr = dn * hn_t * r_t * (1.0 - r_t)
+    dg = jnp.concatenate([dr, dz, dhn], -1)
+    dh = d * z_t + dg @ wh.T                     # into the (reset) previous state
+    dh = jnp.where(f[..., None], jnp.zeros_like(dh), dh)
+    return dh, (dr, dz, dn, dg)
+  dh0, (dxr, dxz, dxn, dg) = jax.lax.scan(
+      step, jnp.zeros_like(h[0]), (dy, first, h, r, z, n, hn), reverse=True)
+  dwh = jnp.einsum("tbh,tbk->hk", h, dg)
+  db_hn = dg[..., 2 * h.shape[-1]:].sum((0, 1))
+  return dwh, db_hn, dxr, dxz, dxn, None, dh0
+
+
+_gru_scan.defvjp(_gru_scan_fwd, _gru_scan_bwd)
 
 
 def rollout(ac: ActorCritic, net_params: Any, carry: Carry, num_steps: int,
