@@ -91,8 +91,18 @@ def train_task(name: str, settings: dict, seeds: int, total_steps: int) -> dict:
           "curve": np.asarray(res.metrics["eval_return"]).tolist()}
 
 
+def _race(out: str):
+  """The PureJaxRL ppo_rnn race (`benchmarks.memory_race`), run apart into `out`."""
+  import json  # pylint: disable=import-outside-toplevel
+  import os  # pylint: disable=import-outside-toplevel
+  path = os.path.join(out, "memory_race.json")
+  if not os.path.exists(path):
+    return None
+  with open(path, encoding="utf-8") as f:
+    return json.load(f)
+
+
 def run(quick: bool = False, out: str = ".") -> dict:
-  del out
   seeds = 2 if quick else SEEDS
   share = 10 if quick else 1   # quick: a tenth of the budget (a first look)
   rows = []
@@ -103,7 +113,8 @@ def run(quick: bool = False, out: str = ".") -> dict:
     if name == "cartpole_masked":
       rows.append(train_task(name, FEED_FORWARD, seeds, steps))
   return {"rows": rows, "settings": {"recurrent": RNN, "feed_forward": FEED_FORWARD},
-          "tasks": TASKS, "eval_episodes": EVAL_EPISODES, "seeds": seeds}
+          "tasks": TASKS, "eval_episodes": EVAL_EPISODES, "seeds": seeds,
+          "race": _race(out)}
 
 
 def _verdict(row: dict) -> str:
@@ -133,6 +144,14 @@ def report(res: dict) -> str:
     lines += ["", f"Cost of the core on masked CartPole: {rnn['steps_per_s']:,.0f} env "
               f"steps/s recurrent against {ff['steps_per_s']:,.0f} feed-forward "
               f"({rnn['steps_per_s'] / ff['steps_per_s']:.2f}x), the same settings."]
+  if res.get("race"):
+    from benchmarks import memory_race  # pylint: disable=import-outside-toplevel
+    lines += ["", memory_race.report(res["race"]),
+              f"(measured {res['race']['machine']['date']}, by `python -m "
+              "benchmarks.memory_race`, apart from this suite's runs)"]
+  else:
+    lines += ["", "PureJaxRL's ppo_rnn race: not run (`python -m benchmarks.memory_race "
+              "SNAPSHOT --site DIR --out <this folder>`, then this suite)."]
   return "\n".join(lines)
 
 

@@ -338,8 +338,10 @@ class MaskObservation(Wrapper):
 
   def observation_space(self, params):
     space = self.env.observation_space(params)
-    idx = list(self.keep)
-    return Box(space.low[idx], space.high[idx], (len(idx),))
+    idx = jnp.asarray(self.keep)
+    # a bound may be a scalar, and traced (gymnax's come from the env params)
+    bound = lambda b: jnp.broadcast_to(jnp.asarray(b), space.shape)[idx]
+    return Box(bound(space.low), bound(space.high), (len(idx),))
 
   def _reset(self, key, params):
     obs, state = self.env.reset(key, params)

@@ -32,7 +32,8 @@ _EXPORTS = {
     "jaxrl.tabular.q_learning": ("Transitions", "q_learning_from_samples",
                                  "q_learning_update", "sample_transitions"),
     "jaxrl.algorithms": ("ALGORITHMS",),
-    "jaxrl.training": ("DivergenceWarning", "TrainResult", "train"),
+    "jaxrl.result": ("DivergenceWarning", "TrainResult"),
+    "jaxrl.training": ("train",),
     "jaxrl.functional": ("TrainFunctions", "make_train"),
     "jaxrl.saving": ("load",),
     "jaxrl.sweeps": ("Choice", "LogUniform", "SweepResult", "Uniform", "sweep"),
@@ -51,7 +52,8 @@ if _typing.TYPE_CHECKING:  # the same names, for type checkers and the API docs
   from jaxrl.tabular.q_learning import (Transitions, q_learning_from_samples,
                                         q_learning_update, sample_transitions)
   from jaxrl.algorithms import ALGORITHMS
-  from jaxrl.training import DivergenceWarning, TrainResult, train
+  from jaxrl.result import DivergenceWarning, TrainResult
+  from jaxrl.training import train
   from jaxrl.functional import TrainFunctions, make_train
   from jaxrl.saving import load
   from jaxrl.sweeps import Choice, LogUniform, SweepResult, Uniform, sweep

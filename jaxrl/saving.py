@@ -33,7 +33,7 @@ from jaxrl import continuation
 from jaxrl.algorithms import ALGORITHMS, CODE_SETTINGS, resolve_env, split_settings
 from jaxrl.checkpoint import Checkpoints
 from jaxrl.runner import env_identity
-from jaxrl.training import TrainResult
+from jaxrl.result import TrainResult
 
 FORMAT = "jaxrl-train-result"
 VERSION = 1

@@ -61,3 +61,21 @@ def test_fewer_than_three_seeds_is_refused(capsys):
   with pytest.raises(SystemExit):
     memory_race.main(["snapshot", "--site", "x", "--seeds", "2"])
   assert "--seeds must be at least 3" in capsys.readouterr().err
+
+
+def test_the_memory_report_shows_the_race_file_when_its_folder_has_one(tmp_path):
+  from benchmarks import memory
+  row = {"task": "cartpole_masked", "recurrent": True, "total_steps": 1000,
+         "finals": [480.0, 490.0], "steps_per_s": 100.0, "train_s": 1.0}
+  res = {"rows": [row], "seeds": 2, "eval_episodes": 16, "race": memory._race(str(tmp_path))}
+  assert res["race"] is None and "race: not run" in memory.report(res)
+  rows = [_row("purejaxrl", s, 100.0, 500.0) for s in range(3)] + [
+      _row("jaxrl", s, 150.0, 500.0) for s in range(3)]
+  for r in rows:
+    r.update(median_s=1.0, compile_s=1.0, final_train_return=1.0)
+  race = {"rows": rows, "summary": memory_race.summary(rows), "seeds": 3, "reps": 2,
+          "purejaxrl_commit": "31756b197773", "machine": {"date": "2026-12-24"}}
+  import json
+  (tmp_path / "memory_race.json").write_text(json.dumps(race))
+  text = memory.report({**res, "race": memory._race(str(tmp_path))})
+  assert "1.50x (target >= 1.2x: met)" in text and "2026-12-24" in text

@@ -17,7 +17,7 @@ import pytest
 from jax._src import dispatch
 
 from jaxrl import algorithms, compiled
-from jaxrl.training import TrainResult
+from jaxrl.result import TrainResult
 
 _events = collections.Counter()
 jax.monitoring.register_event_duration_secs_listener(

@@ -317,6 +317,12 @@ def test_mask_observation_shows_only_the_kept_entries():
   assert "brax/inverted_pendulum-masked" in envs.names("brax")
   pend, pparams = envs.make("gymnax/Pendulum-v1-masked")
   assert pend.observation_space(pparams).shape == (2,)
+  # its space is the kept entries' bounds (CartPole's are arrays); behind observation
+  # normalisation, which reads that space, it resets
+  space, full = masked.observation_space(mparams), env.observation_space(params)
+  np.testing.assert_array_equal(space.high, np.asarray(full.high)[[0, 2]])
+  norm = envs.NormalizeObservation(envs.learner_env(envs.MaskObservation(env, (0, 2)), 3))
+  assert norm.reset(key, params)[0].shape == (3, 2)
 
 
 def test_mask_observation_refuses_bad_indices():
