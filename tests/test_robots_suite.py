@@ -412,11 +412,13 @@ def test_ppo_brax_defaults_are_per_env_over_the_family_set():
   assert idp["normalize_advantages"] is False
   assert idp["gae_lambda"] == family["gae_lambda"]  # inherited from the family set
   cheetah = ppo.defaults("brax/halfcheetah")
-  assert cheetah["num_envs"] >= 2048 and cheetah["hidden"] == (256, 256)  # a tuple
+  assert cheetah["num_envs"] == 128 and cheetah["hidden"] == (64, 64)  # a tuple
+  ant = ppo.defaults("brax/ant")          # the locomotion set
+  assert ant["num_envs"] >= 2048 and ant["hidden"] == (256, 256) and ant["gamma"] == 0.97
   hopper = ppo.defaults("brax/hopper")   # the family set, then its own (no base)
   assert hopper["hidden"] == (64, 64) and hopper["num_steps"] == 32
   assert hopper["num_minibatches"] == 32 and hopper["num_envs"] == 128
-  assert hopper["gamma"] == 0.99 != cheetah["gamma"]
+  assert hopper["gamma"] == 0.99 != ant["gamma"]
   assert hopper["normalize_obs"] is family["normalize_obs"] is True   # inherited
   assert ppo.defaults("gymnax/CartPole-v1") == {}
   assert ppo.env_defaults("brax/reacher") == {"action_repeat": 4}
@@ -426,8 +428,8 @@ def test_ppo_brax_defaults_are_per_env_over_the_family_set():
     assert set(ppo.defaults(env)) <= fields, env
     assert env[len("brax/"):] in robots.RUNGS, env
     assert tuned.provenance("ppo", env), env   # every set says where it came from
-  ppo.defaults("brax/halfcheetah")["lr"] = 1.0
-  assert ppo.defaults("brax/halfcheetah")["lr"] == 3e-4
+  ppo.defaults("brax/halfcheetah")["lr"] = 1.0      # a copy: the table is untouched
+  assert ppo.defaults("brax/halfcheetah")["lr"] == 1e-3
   assert np.isfinite(cheetah["lr"])
 
 
