@@ -125,7 +125,8 @@ def replay(ac: ActorCritic, net_params: Any, core0: Any, obs: chex.Array,
   (truncated backpropagation through time over the segment). As PureJaxRL's
   ppo_rnn, only the core is sequential (measured on masked CartPole, PureJaxRL's
   ppo_rnn settings, 131k steps: the whole run 17.1 s with the network in the
-  scan, 13.9 s with the core alone, 11.3 s with a GRU's input half out too)."""
+  scan, 13.9 s with the core alone, 11.3 s with a GRU's input half out too, 8.6 s
+  with its hand-written backward pass)."""
   if not isinstance(ac.net, nets.RecurrentActorCritic):
     return jax.lax.scan(lambda core, x: ac.net.apply(net_params, core, *x), core0,
                         (obs, first))[1]
@@ -193,12 +194,12 @@ def _gru_scan_bwd(res, dy):
     dg = jnp.concatenate([dr, dz, dhn], -1)
     dh = d * z_t + dg @ wh.T                     # into the (reset) previous state
     dh = jnp.where(f[..., None], jnp.zeros_like(dh), dh)
-    return dh, (dr, dz, dn, dg)
-  dh0, (dxr, dxz, dxn, dg) = jax.lax.scan(
+    return dh, (dn, dg)
+  dh0, (dxn, dg) = jax.lax.scan(
       step, jnp.zeros_like(h[0]), (dy, first, h, r, z, n, hn), reverse=True)
+  H = h.shape[-1]   # dg = [dr, dz, dhn]: the r and z gates' cotangents are their inputs'
   dwh = jnp.einsum("tbh,tbk->hk", h, dg)
-  db_hn = dg[..., 2 * h.shape[-1]:].sum((0, 1))
-  return dwh, db_hn, dxr, dxz, dxn, None, dh0
+  return dwh, dg[..., 2 * H:].sum((0, 1)), dg[..., :H], dg[..., H:2 * H], dxn, None, dh0
 
 
 _gru_scan.defvjp(_gru_scan_fwd, _gru_scan_bwd)
