@@ -52,7 +52,7 @@ nav:
       - jaxrl.planning: api/planning.md
       - jaxrl.sweeps: api/sweeps.md
       - jaxrl.sweeps.schedulers: api/schedulers.md
-      - jaxrl.export: api/export.md
-      - jaxrl.video: api/video.md
+      - jaxrl.policy_io.export: api/export.md
+      - jaxrl.policy_io.video: api/video.md
       - envs: api/envs.md
       - envs.gymnasium_env: api/gymnasium_env.md

@@ -31,7 +31,6 @@ from __future__ import annotations
 import functools
 import importlib
 import os
-import time
 
 # One XLA CPU device per core (at most 8), set before JAX starts, so batched VI can
 # also be timed spread over the cores (`devices="all"`); single-device rows run on
@@ -46,16 +45,11 @@ import numpy as np
 import envs
 import jaxrl
 from benchmarks import common
-
-GAMMA, TOL = 0.95, 1e-6
+from benchmarks.dp_peers import (GAMMA, TOL, _diff, _jaxdp, _mdpax_block, _mdpax_per_mdp,
+                                _pymdptoolbox)
+from benchmarks.dp_report import plot, report
 
 CHECK_EVERY = (1, 8, 32)  # stopping-test periods timed beside the default
-MDPAX_PIP = (".venv/bin/pip install --no-deps mdpax==0.2.2 jaxtyping loguru numpyro "
-             "hydra-core==1.3.8 omegaconf==2.3.0 antlr4-python3-runtime==4.9.3 (--no-deps: mdpax requires "
-             "jax[cuda12] on Linux)")
-AGREE = 1e-3  # max |V_peer - V_jaxrl| every peer must meet
-
-
 def garnet_batch(num_mdps: int, num_baseline: int, reps: int, num_mdpax_single: int
                  ) -> dict:
   key = jax.random.PRNGKey(0)
@@ -121,18 +115,6 @@ def _ratios(out: dict) -> None:
     out["ratio_mdps_fastest_peer"] = ran[best]["ratio_mdps"]
 
 
-def _diff(V: np.ndarray, V_ref: np.ndarray) -> float:
-  return float(np.max(np.abs(np.asarray(V, np.float64) - V_ref)))
-
-
-def _agree(name: str, V: np.ndarray, V_ref: np.ndarray) -> float:
-  """max |V - V_ref|, asserted <= AGREE: a peer that solved something else fails."""
-  d = _diff(V, V_ref)
-  if not d <= AGREE:
-    raise AssertionError(f"{name}: values differ from jaxrl's by {d:.3g} > {AGREE}")
-  return d
-
-
 def _chunk_wait(iters: np.ndarray, chunk: int) -> float:
   """Sweeps spent waiting for the slowest MDP of each vmapped chunk, as a fraction
   of the sweeps needed (from the iteration counts alone, no timing)."""
@@ -140,191 +122,6 @@ def _chunk_wait(iters: np.ndarray, chunk: int) -> float:
   done = sum(len(iters[i:i + chunk]) * int(iters[i:i + chunk].max())
              for i in range(0, n, chunk))
   return done / int(iters.sum()) - 1
-
-
-def _pymdptoolbox(dense, n: int, V_jax: np.ndarray, iters_jax: np.ndarray) -> dict:
-  """pymdptoolbox's ValueIteration on the first `n` MDPs, one by one.
-
-  Its own rule stops on the span of V_{k+1} - V_k, which on these well-mixing
-  Garnets fires after ~15 sweeps with V still ~8 away from V*. For the same
-  tolerance and agreeing values it runs exactly the sweeps our sup-norm rule took
-  on each MDP (``max_iter`` = our count, ``thresh`` = 0), so both do the same work.
-  """
-  try:
-    import mdptoolbox.mdp  # pylint: disable=import-outside-toplevel
-  except ImportError:
-    return {"skipped": "pymdptoolbox not installed (pip install -e '.[bench]')"}
-  P = np.asarray(dense.P, np.float64)
-  P /= P.sum(-1, keepdims=True)  # pymdptoolbox checks rows to 10 float64 eps
-  R = np.asarray(dense.R, np.float64)
-  sweeps, Vs = 0, []
-  t0, cpu0 = time.perf_counter(), time.process_time()
-  for i in range(n):
-    vi = mdptoolbox.mdp.ValueIteration(P[i].transpose(1, 0, 2), R[i], GAMMA,
-                                       epsilon=TOL * GAMMA / (1 - GAMMA))
-    vi.max_iter, vi.thresh = int(iters_jax[i]), 0.0
-    vi.run()
-    sweeps += vi.iter
-    Vs.append(vi.V)
-  dt = time.perf_counter() - t0
-  return {"mdps": n, "seconds": dt, "sweeps": sweeps, "sweeps_per_s": sweeps / dt,
-          "mdps_per_s": n / dt, "cores": (time.process_time() - cpu0) / dt,
-          "max_abs_diff_V": _agree("pymdptoolbox", np.array(Vs), V_jax[:n])}
-
-
-def _jaxdp(dense, V_ref: np.ndarray, iters_ref: np.ndarray, reps: int) -> dict:
-  """jaxdp: `ValueIteration.update` (one sweep) in a while loop with jaxrl's stopping
-  rule (sup-norm change <= max(tol, 4 eps max|V|)), under jit(vmap) over the batch.
-
-  jaxdp has no loop or batch API of its own. Its MDP is P[a, x', x] (columns sum
-  to 1) and R[a, x, x']; R(x, u) is broadcast over x'. Its operators validate
-  gamma with chex value assertions, which cannot run under jit (chex would need
-  `chexify`): they are disabled while this program is traced.
-  """
-  try:
-    import chex  # pylint: disable=import-outside-toplevel
-    import jaxdp  # pylint: disable=import-outside-toplevel
-  except ImportError:
-    return {"skipped": "jaxdp not installed (pip install -e '.[bench]')"}
-  S, A = dense.num_states, dense.num_actions
-  mdps = jaxdp.MDP(transition=jnp.transpose(dense.P, (0, 2, 3, 1)),
-                   reward=jnp.broadcast_to(jnp.swapaxes(dense.R, 1, 2)[..., None],
-                                           dense.P.shape[:1] + (A, S, S)),
-                   initial=dense.initial, terminal=jnp.zeros_like(dense.initial))
-  vi = jaxdp.ValueIteration(gamma=GAMMA)
-  tol = jnp.float32(TOL)
-
-  def solve(m):
-    def cond(carry):
-      i, state, res = carry
-      floor = 4 * jnp.finfo(jnp.float32).eps * jnp.max(jnp.abs(state.v_val))
-      return (i < 10_000) & (res > jnp.maximum(tol, floor))
-
-    def body(carry):
-      i, state, _ = carry
-      new = vi.update(m, state)
-      return i + 1, new, jnp.max(jnp.abs(new.v_val - state.v_val))
-
-    init = (jnp.int32(0), vi.init(m), jnp.float32(jnp.inf))
-    i, state, _ = jax.lax.while_loop(cond, body, init)
-    return state.v_val, i
-
-  chex.disable_asserts()
-  try:
-    compiled, compile_s = common.compile_timed(jax.jit(jax.vmap(solve)), mdps)
-  finally:
-    chex.enable_asserts()
-  t = common.timeit(lambda: compiled(mdps), reps=reps)
-  V, iters = (np.asarray(x) for x in compiled(mdps))
-  sweeps = int(iters.sum())
-  n = len(iters)
-  return {**t, "compile_s": compile_s, "sweeps": sweeps,
-          "sweeps_per_s": sweeps / t["median_s"], "mdps_per_s": n / t["median_s"],
-          "sweeps_minus_jaxrl": sweeps - int(iters_ref.sum()),
-          "max_abs_diff_V": _agree("jaxdp", V, V_ref)}
-
-
-def _mdpax_problem(dense):
-  """The batch as one mdpax Problem: B*S states (global index b*S + x), A actions,
-  K random events (the k-th successor of (x, u)), block-diagonal transitions."""
-  from mdpax.core.problem import Problem  # pylint: disable=import-outside-toplevel
-  sp = dense.to_sparse()
-  B, S = sp.R.shape[0], sp.num_states
-  offset = (jnp.arange(B, dtype=jnp.int32) * S)[:, None, None, None]
-  succ = (sp.next_states + offset).reshape(B * S, sp.num_actions, -1)
-  probs = sp.probs.reshape(B * S, sp.num_actions, -1)
-  R = sp.R.reshape(B * S, sp.num_actions)
-
-  class GarnetBlock(Problem):
-    name = "garnet_block"
-
-    def _construct_state_space(self):
-      return jnp.arange(B * S, dtype=jnp.int32)[:, None]
-
-    def state_to_index(self, state):
-      return state[0]
-
-    def _construct_action_space(self):
-      return jnp.arange(sp.num_actions, dtype=jnp.int32)[:, None]
-
-    def _construct_random_event_space(self):
-      return jnp.arange(succ.shape[-1], dtype=jnp.int32)[:, None]
-
-    def random_event_probability(self, state, action, event):
-      return probs[state[0], action[0], event[0]]
-
-    def transition(self, state, action, event):
-      # R(x, u) paid whatever the successor: its expectation over events is R.
-      return succ[state[0], action[0], event[0]][None], R[state[0], action[0]]
-
-  return GarnetBlock()
-
-
-def _mdpax_solver(dense, devices: int):
-  """mdpax's ValueIteration on `dense` as one problem, in float32 (mdpax enables
-  x64 unless told not to), on `devices` pmap devices, its convergence test off
-  (epsilon ~ 0: the caller gives the sweep count), all states in one batch."""
-  from mdpax.solvers.value_iteration import ValueIteration  # pylint: disable=import-outside-toplevel
-  from mdpax.utils.batch_processing import BatchProcessor  # pylint: disable=import-outside-toplevel
-
-  class OnDevices(ValueIteration):
-    def _setup_batch_processing(self):
-      self.batch_processor = BatchProcessor(
-          n_states=self.problem.n_states, state_dim=self.problem.state_space.shape[1],
-          max_batch_size=self.max_batch_size, pmap_device_count=devices)
-      self.batched_states = self.batch_processor.prepare_batches(
-          self.problem.state_space)
-
-  problem = _mdpax_problem(dense)
-  return OnDevices(problem, gamma=GAMMA, epsilon=1e-30, jax_double_precision=False,
-                   verbose=0, max_batch_size=problem.n_states,
-                   convergence_test="max_diff")
-
-
-def _mdpax_run(solver, sweeps: int):
-  solver.values = solver._initialize_values(solver.batched_states)  # pylint: disable=protected-access
-  solver.iteration = 0
-  return solver.solve(max_iterations=sweeps)
-
-
-def _mdpax_block(dense, V_ref: np.ndarray, iters_ref: np.ndarray, reps: int) -> dict:
-  """mdpax on the whole batch as one block-diagonal problem, one device.
-
-  One problem has one stopping test, so every MDP is swept as often as the
-  slowest needs (max of jaxrl's counts); mdpax's own test is off and
-  `max_iterations` set to that count. Its sweeps count B x that."""
-  try:
-    import mdpax  # noqa: F401  pylint: disable=import-outside-toplevel,unused-import
-  except ImportError:
-    return {"skipped": f"mdpax not installed: {MDPAX_PIP}"}
-  n, B = int(iters_ref.max()), len(iters_ref)
-  solver = _mdpax_solver(dense, devices=1)
-  t = common.timeit(lambda: _mdpax_run(solver, n).values, reps=reps)
-  state = _mdpax_run(solver, n)
-  assert int(state.info.iteration) == n, (state.info.iteration, n)
-  V = np.asarray(state.values).reshape(B, -1)
-  return {**t, "sweeps": B * n, "sweeps_per_mdp": n,
-          "sweeps_per_s": B * n / t["median_s"], "mdps_per_s": B / t["median_s"],
-          "max_abs_diff_V": _agree("mdpax (block)", V, V_ref)}
-
-
-def _mdpax_per_mdp(dense, num: int, V_ref: np.ndarray, iters_ref: np.ndarray) -> dict:
-  """mdpax with one solver per MDP, on the first `num` MDPs, each run to jaxrl's
-  count for it. Every solver builds (and compiles) its own pmapped functions,
-  so the wall time includes that, as it does for a user of that API."""
-  try:
-    import mdpax  # noqa: F401  pylint: disable=import-outside-toplevel,unused-import
-  except ImportError:
-    return {"skipped": f"mdpax not installed: {MDPAX_PIP}"}
-  t0, Vs = time.perf_counter(), []
-  for i in range(num):
-    state = _mdpax_run(_mdpax_solver(dense[i:i + 1], devices=1), int(iters_ref[i]))
-    Vs.append(np.asarray(state.values))
-  dt = time.perf_counter() - t0
-  sweeps = int(iters_ref[:num].sum())
-  return {"mdps": num, "seconds": dt, "sweeps": sweeps, "sweeps_per_s": sweeps / dt,
-          "mdps_per_s": num / dt, "compile_included": True,
-          "max_abs_diff_V": _agree("mdpax (per MDP)", np.array(Vs), V_ref[:num])}
 
 
 def _fixed_sweeps(dense, n: int, reps: int) -> dict:
@@ -480,31 +277,6 @@ def large_sparse(S: int, A: int, K: int, n_sweeps: int, reps: int) -> dict:
           "peak_rss_gib_before": rss0, "peak_rss_gib": common.peak_rss_gib()}
 
 
-def plot(res: dict, path: str) -> str:
-  """Bar chart of value-iteration throughput (MDP-sweeps/s, log scale)."""
-  plt = common.pyplot()
-  g = res["garnet_batch"]
-  bars = [("jaxrl dense", g["jaxrl_dense"]["sweeps_per_s"], "C0"),
-          ("jaxrl sparse", g["jaxrl_sparse"]["sweeps_per_s"], "C1")]
-  if "jaxrl_dense_all_devices" in g:
-    bars.append((f"jaxrl dense\n{g['devices']} devices",
-                 g["jaxrl_dense_all_devices"]["sweeps_per_s"], "C2"))
-  if "sweeps_per_s" in g["baseline"]:
-    bars.append(("pymdptoolbox", g["baseline"]["sweeps_per_s"], "C7"))
-  for i, (key, label) in enumerate(PEER_LABELS.items()):
-    peer = g.get("peers", {}).get(key, {})
-    if "sweeps_per_s" in peer:
-      bars.append((label.replace(", ", "\n"), peer["sweeps_per_s"], f"C{3 + i}"))
-  fig, ax = plt.subplots(figsize=(8, 3.8))
-  ax.bar([b[0] for b in bars], [b[1] for b in bars], color=[b[2] for b in bars])
-  ax.set_yscale("log")
-  ax.set_ylabel("MDP-sweeps / s")
-  ax.set_title(f"Value iteration, {g['num_mdps']} Garnet MDPs (S=50, A=4)", fontsize=9)
-  for i, (_, v, _) in enumerate(bars):
-    ax.text(i, v, f"{v:,.0f}", ha="center", va="bottom", fontsize=8)
-  return common.save_plot(fig, path)
-
-
 def run(quick: bool = False, out: str = ".") -> dict:
   # 9 in full mode: on this shared 2-core machine single medians of 5 moved by up to
   # 30% between invocations (2026-12-16); the ratios are of interleaved medians.
@@ -522,157 +294,6 @@ def _run(quick: bool, reps: int) -> dict:
       "large_sparse": large_sparse(10**5 if quick else 10**6, 4, 8,
                                    3 if quick else 10, reps),
   }
-
-
-PEER_LABELS = {"jaxdp": "jaxdp 0.4, jit(vmap(while_loop))",
-               "mdpax_block": "mdpax 0.2, one block-diagonal problem",
-               "mdpax_per_mdp": "mdpax 0.2, one solver per MDP"}
-
-
-def report(res: dict) -> str:
-  g, d, s = res["garnet_batch"], res["large_dense"], res["large_sparse"]
-  lines = [f"### Batched value iteration: {g['num_mdps']} Garnet MDPs (S=50, A=4, "
-           f"K=10, gamma={g['gamma']}, tol={g['tol']}), median of "
-           f"{g['jaxrl_dense']['reps']} after warm-up",
-           "\nEvery solver runs the sweeps jaxrl's stopping rule needs on each MDP "
-           "(sup-norm change <= tol, floored at 4 float32-eps |V|); MDP-sweeps/s counts "
-           "the sweeps each did (a block-diagonal problem sweeps every MDP as often as "
-           f"the slowest); values agree with jaxrl's to {AGREE:g} (asserted).", ""]
-  lines.append(common.table(_garnet_rows(g), ["solver", "MDP-sweeps/s", "MDPs/s",
-                                              "median s", "spread s", "compile+run s",
-                                              "cores busy", "jaxrl x (MDPs/s)",
-                                              "max |dV|"]))
-  lines += _garnet_notes(g)
-  lines += [
-      f"\n### One dense MDP, S={d['S']}, A={d['A']} (P = {d['P_bytes'] / 2**20:.0f} MiB)",
-      common.table([{"time/sweep ms": d["sweep_s"] * 1e3,
-                     "bound ms": d["bound_s"] * 1e3,
-                     "copy GB/s": d["copy_bandwidth_GBps"],
-                     "sweep reads GB/s": d["sweep_read_GBps"],
-                     "ratio to bound": d["ratio_to_bound"], "target": "<= 1.25"}],
-                   ["time/sweep ms", "bound ms", "copy GB/s", "sweep reads GB/s",
-                    "ratio to bound", "target"]),
-      f"\n### One sparse MDP, S={s['S']:,}, A={s['A']}, K={s['K']}",
-      common.table([{"time/sweep ms": s["sweep_s"] * 1e3,
-                     "model MiB": s["model_bytes"] / 2**20,
-                     "dense would be GiB": s["dense_equivalent_bytes"] / 2**30,
-                     "peak RSS GiB": s["peak_rss_gib"]}],
-                   ["time/sweep ms", "model MiB", "dense would be GiB",
-                    "peak RSS GiB"]),
-  ]
-  if res.get("plot"):
-    lines.append(f"\nPlot: {res['plot']}")
-  return "\n".join(lines)
-
-
-def _garnet_rows(g: dict) -> list:
-  rows = []
-  for name, r in g.items():
-    if not (name.startswith("jaxrl_") and isinstance(r, dict)):
-      continue
-    label = {"jaxrl_dense": f"jaxrl dense (test every {g.get('check_every', 1)} sweeps)",
-             "jaxrl_sparse": "jaxrl sparse",
-             "jaxrl_dense_all_devices": f"jaxrl dense, devices='all' ({g['devices']} "
-                                        "CPU devices)"}.get(name)
-    if label is None:
-      label = f"jaxrl dense, test every {r.get('check_every')} sweeps"
-    rows.append(_row(label, r))
-  base = g["baseline"]
-  if "sweeps_per_s" in base:
-    rows.append({**_row(f"pymdptoolbox (one by one, {base['mdps']} MDPs)", base),
-                 "median s": base["seconds"] * g["num_mdps"] / base["mdps"],
-                 "jaxrl x (MDPs/s)": g.get("ratio_mdps")})
-  for key, label in PEER_LABELS.items():
-    peer = g.get("peers", {}).get(key, {})
-    if "sweeps_per_s" in peer:
-      if "mdps" in peer:  # run on a few MDPs: scaled to the batch
-        label = f"{label} ({peer['mdps']} MDPs, compile included)"
-      rows.append({**_row(label, peer), "jaxrl x (MDPs/s)": peer.get("ratio_mdps")})
-  f = g.get("fixed_sweeps")
-  if f:
-    rows.append(_row(f"jaxrl dense sweeps, {f['sweeps_per_mdp']} on every MDP, no "
-                     "stopping test (ceiling)", f))
-  return rows
-
-
-def _row(label: str, r: dict) -> dict:
-  row = {"solver": label, "MDP-sweeps/s": r["sweeps_per_s"],
-         "MDPs/s": r.get("mdps_per_s", ""), "max |dV|": r.get("max_abs_diff_V", "")}
-  if "median_s" in r:
-    row.update({"median s": r["median_s"], "spread s": f"{r['min_s']:.3f}-{r['max_s']:.3f}",
-                "compile+run s": r["first_s"] + r.get("compile_s", 0.0)})
-  elif "seconds" in r:
-    row["median s"] = r["seconds"]
-  if "cores" in r:  # CPU seconds per wall second while it ran
-    row["cores busy"] = f"{r['cores']:.2f}"
-  return row
-
-
-def _garnet_notes(g: dict) -> list:
-  b, lines = g["baseline"], []
-  if "ratio_sweeps" in g:
-    lines.append(f"\nRatio (dense, sweeps/s): **{g['ratio_sweeps']:.1f}x** pymdptoolbox "
-                 f"(target >= 50x); MDPs solved/s: {g['ratio_mdps']:.1f}x; "
-                 f"max |V_jaxrl - V_pymdptoolbox| = {b['max_abs_diff_V']:.2e}.")
-    if "ratio_sweeps_all_devices" in g:
-      lines.append(f"Spread over {g['devices']} CPU devices (one per core): "
-                   f"**{g['ratio_sweeps_all_devices']:.1f}x** pymdptoolbox (which runs "
-                   "on one core).")
-  else:
-    lines.append(f"\nBaseline skipped: {b.get('skipped')}")
-  lines.append("cores busy: the process's CPU seconds per wall second over the timed "
-               "calls (one device may still run XLA's kernels on both cores; "
-               "pymdptoolbox's is its whole loop).")
-  if "all_devices_over_one" in g:
-    lines.append(f"devices='all' ({g['devices']} CPU devices) against one device: "
-                 f"**{g['all_devices_over_one']:.2f}x** (target >= 1.8x).")
-  if "fastest_peer" in g:
-    lines.append(f"Fastest JAX peer (MDPs solved/s): {PEER_LABELS[g['fastest_peer']]}; "
-                 f"jaxrl dense is **{g['ratio_mdps_fastest_peer']:.1f}x** it "
-                 "(target >= 10x).")
-  for key, peer in g.get("peers", {}).items():
-    if "skipped" in peer:
-      lines.append(f"{PEER_LABELS[key]}: skipped, {peer['skipped']}.")
-  fl = g.get("flops")
-  if fl:
-    lines.append(f"\nArithmetic rate of the sweep's einsum ({fl['dense_flop_per_sweep']:,} "
-                 f"FLOP per dense MDP-sweep, {fl['sparse_flop_per_sweep']:,} sparse): "
-                 f"dense {fl['jaxrl_dense_flops_per_s'] / 1e9:.2f} GFLOP/s, sparse "
-                 f"{fl['jaxrl_sparse_flops_per_s'] / 1e9:.2f} GFLOP/s, fixed-count "
-                 f"{fl['fixed_sweeps_flops_per_s'] / 1e9:.2f} GFLOP/s, against a "
-                 f"float32 2048^2 matmul measured here at "
-                 f"{fl['matmul_flops_per_s'] / 1e9:.1f} GFLOP/s (dense: "
-                 f"{100 * fl['jaxrl_dense_fraction_of_matmul']:.1f}% of it).")
-  rl = g.get("roofline")
-  if rl and "skipped" in rl:
-    lines.append(f"Roofline of one core: skipped, {rl['skipped']}.")
-  elif rl:
-    l1 = (f", more than the core's {rl['l1d_bytes'] // 1024} KiB L1d"
-          if rl.get("l1d_bytes") and rl["l1d_bytes"] < rl["p_bytes"] else "")
-    line = (f"Roofline of one device (one core): a dense sweep reads each float of P "
-            f"once for one multiply-add ({rl['p_bytes']:,} B per MDP{l1}); "
-            "benchmarks/l2stream.c, the same loads and FMAs pinned to one core, reads "
-            + ", ".join(f"{v:.1f} GB/s over {int(k) // 1024} KiB"
-                        for k, v in sorted(rl["read_GBps_by_working_set"].items(),
-                                           key=lambda kv: int(kv[0])))
-            + (" (one MDP, a chunk)" if len(rl["read_GBps_by_working_set"]) > 1
-               else " (one MDP)") + ", so one core sweeps at most "
-            f"**{rl['sweeps_per_s'] / 1e6:.2f}M MDP-sweeps/s**")
-    if b.get("sweeps_per_s"):
-      line += (f" = {rl['sweeps_per_s'] / b['sweeps_per_s']:.1f}x pymdptoolbox (50x "
-               f"needs {50 * b['sweeps_per_s'] / 1e6:.2f}M)")
-    dense, fixed = g["jaxrl_dense"], g.get("fixed_sweeps")
-    line += (f"; jaxrl dense runs at {100 * dense['sweeps_per_s'] / rl['sweeps_per_s']:.0f}"
-             "% of it")
-    if fixed:
-      line += (f", the fixed-count loop at "
-               f"{100 * fixed['sweeps_per_s'] / rl['sweeps_per_s']:.0f}%")
-    lines.append(line + ".")
-  if "chunk_wait_fraction" in g:
-    lines.append(f"Chunks of {g['chunk_size']} MDPs wait for their slowest: "
-                 f"{100 * g['chunk_wait_fraction']:.1f}% sweeps beyond those needed "
-                 "(from the counts).")
-  return lines
 
 
 def main() -> None:

@@ -12,7 +12,7 @@
    Writes envs_steps.png (steps/s against N).
 2. Tabular Q-learning env steps/s on tabular/frozen_lake vmapped over 1,024 seeds.
 3. Rendering: frames/s of envs.rendering.Renderer drawing gymnax/CartPole-v1
-   states (320x240, captioned as jaxrl.video captions them) and of writing them
+   states (320x240, captioned as jaxrl.policy_io.video captions them) and of writing them
    as a GIF, for 500 frames (--quick: 200). Target: 500 frames drawn and written
    in <= 5 s.
 """
@@ -26,7 +26,8 @@ import jax
 
 import envs
 from benchmarks import common
-from jaxrl import algorithms, video
+from jaxrl import algorithms
+from jaxrl.policy_io import video
 
 
 CASES = [("inverted_pendulum", b) for b in ("generalized", "positional", "spring", "mjx")]

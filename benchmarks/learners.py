@@ -42,33 +42,14 @@ import numpy as np
 import envs
 from benchmarks import common
 import jaxrl
-from jaxrl import algorithms, compiled
-
-REFERENCE = os.path.join(os.path.dirname(__file__), "reference",
-                         "purejaxrl_ppo_cartpole.json")
-SAME_DAY = os.path.join(os.path.dirname(__file__), "reference",
-                        "purejaxrl_same_day.json")
-SAME_DAY_DQN = os.path.join(os.path.dirname(__file__), "reference",
-                            "purejaxrl_dqn_same_day.json")
-# PureJaxRL's ppo.py settings as a user passes them (jaxrl's PPO defaults too).
-PUREJAXRL_SETTINGS = {"num_envs": 4, "num_steps": 128, "total_steps": 500_000}
-# Training's evaluation cut to one point of one episode: the call trains only.
-MINIMAL_EVAL = {"num_evals": 1, "eval_episodes": 1}
-
-
-def same_day(view: str, seeds: int, algo: str = "ppo"):
-  """PureJaxRL's same-day figures of `algo` ("ppo": ppo.py, "dqn": dqn.py) for
-  `view` ("compiled_program", "repeated_call") and `seeds`, or None where
-  benchmarks/reference/ holds none."""
-  path = {"ppo": SAME_DAY, "dqn": SAME_DAY_DQN}.get(algo)
-  if path is None:
-    return None
-  try:
-    with open(path) as f:
-      return (json.load(f).get(view) or {}).get(f"seeds_{seeds}")
-  except (OSError, ValueError):
-    return None
-
+from jaxrl import algorithms
+from jaxrl.runtime import compiled
+# The suite's cost floors, report and PureJaxRL figures live beside it (names kept
+# here: `learners.ppo_gradient_floor`, `learners.report`, ...).
+from benchmarks.learners_floors import dqn_gradient_floor, ppo_gradient_floor
+from benchmarks.learners_report import plot_curves, report
+from benchmarks.purejaxrl_figures import MINIMAL_EVAL, PUREJAXRL_SETTINGS, REFERENCE
+from benchmarks.purejaxrl_figures import same_day
 
 def _compiled(algo, env_name, num_seeds, settings):
   """(compiled program, args, config) of jaxrl.train's program, compiled apart."""
@@ -212,216 +193,6 @@ def repeated_call(algo: str, settings: dict, reps: int, total_steps=None,
   return out
 
 
-def _timed(make_inputs, run, seeds: int, reps: int) -> float:
-  """Median seconds of `reps` runs of jitted `run` over `seeds` seeds' inputs
-  (`make_inputs(key)`, made once, outside the clock), after a warm-up run; one seed
-  unbatched, as jaxrl.train runs it, more vmapped."""
-  inputs = jax.jit(jax.vmap(make_inputs))(jax.random.split(jax.random.PRNGKey(0), seeds))
-  if seeds == 1:
-    inputs = jax.tree.map(lambda a: a[0], inputs)
-  fn = jax.jit(run if seeds == 1 else jax.vmap(run))
-  jax.block_until_ready(fn(inputs))
-  return float(np.median([common.seconds(lambda: fn(inputs)) for _ in range(reps)]))
-
-
-def ppo_gradient_floor(reps: int, seeds_list=(1, 16), updates: int = 40,
-                       env_name: str = "gymnax/CartPole-v1") -> dict:
-  """What the minibatch gradient steps of PPO updates cost with nothing else.
-
-  Per seed count: `updates` updates' worth of PureJaxRL-setting minibatch steps
-  (update_epochs x num_minibatches steps on minibatches of 128), vmapped over
-  seeds as `jaxrl.train` vmaps them: jaxrl's PPO loss on jaxrl's network, plain
-  SGD (p - lr g: no Adam, no gradient clipping), on a fixed random batch; no
-  rollout, GAE, shuffle or guard. An update of any implementation of the same
-  algorithm runs these steps' dots and more, so the update time of PureJaxRL
-  divided by this one bounds the throughput ratio any PPO with these networks
-  reaches over it here (`ratio_bound` in the report). Beside it, jaxrl's own
-  rollout with its GAE (`rollout_ms_per_update`: the policy's forward pass, the
-  draws, the env step with auto-reset and episode statistics, V(final obs)),
-  under fixed network parameters; and the least rollout any PPO runs
-  (`bare_rollout_ms_per_update`: the same network's forward pass and draw, then
-  gymnax's own step, which resets on its own, on raw gymnax envs: no episode
-  statistics, no GAE, nothing stored but sums), so that PureJaxRL's update over
-  the two together (`ratio_bound_with_rollout`) bounds the ratio more tightly.
-  """
-  import gymnax
-  from jaxrl.deep import common as dcommon, policy as pol, ppo, rollout as ro
-  # Both loops run inside a loop of one trip, as Program.train runs a one-chunk
-  # program: at the top of a program XLA:CPU spreads small kernels over its threads.
-  from jaxrl.deep._xla import one_trip
-  env, params = envs.make(env_name)
-  config = ppo.Config(**PUREJAXRL_SETTINGS)
-  hp = ppo.HParams()
-  ac = ro.make_actor_critic(env, params, config)
-  mb = config.num_envs * config.num_steps // config.num_minibatches
-  steps = config.update_epochs * config.num_minibatches
-  obs_dim = env.observation_space(params).shape
-  n_actions = env.action_space(params).n
-
-  def sgd_inputs(key):
-    k_net, k_obs, k_act, k_f = jax.random.split(key, 4)
-    return ac.net.init(k_net, jax.numpy.zeros((1,) + obs_dim)), dcommon.Batch(
-        jax.random.normal(k_obs, (steps, mb) + obs_dim),
-        jax.random.randint(k_act, (steps, mb), 0, n_actions),
-        *jax.random.normal(k_f, (4, steps, mb)))
-
-  def sgd_steps(inputs):
-    net_params, data = inputs
-
-    def sgd(p, batch):
-      g = jax.grad(lambda q: ppo.ppo_loss(ac, config, q, batch, hp)[0])(p)
-      return jax.tree.map(lambda w, d: w - hp.lr * d, p, g), None
-
-    def update(p, _):
-      return jax.lax.scan(sgd, p, data)[0], None
-    return one_trip(lambda p: jax.lax.scan(update, p, None, updates), net_params)[0]
-
-  def rollout_inputs(key):
-    return dcommon.init_actor_critic(ac, dcommon.optimizer(hp, step=False, eps=1e-5), key, hp)
-
-  def rollouts(state):
-    def one(state, _):
-      carry, traj = dcommon.rollout(ac, state, config.num_steps)
-      adv, target = dcommon.advantages(ac, state.params, traj, hp)
-      return state._replace(obs=carry.obs, env_state=carry.env_state, key=carry.key), (
-          adv.sum() + target.sum())
-    return one_trip(lambda s: jax.lax.scan(one, s, None, updates), state)[1]
-
-  genv, gparams = gymnax.make(env_name.split("/", 1)[1])
-  vstep = jax.vmap(genv.step, (0, 0, 0, None))
-
-  def bare_inputs(key):
-    k_net, k_reset, k = jax.random.split(key, 3)
-    obs, st = jax.vmap(genv.reset, (0, None))(
-        jax.random.split(k_reset, config.num_envs), gparams)
-    return ac.net.init(k_net, obs), (obs, st, k)
-
-  def bare_rollouts(inputs):
-    net_params, carry = inputs
-
-    def step(c, _):
-      obs, st, key = c
-      key, k_act, k_env = jax.random.split(key, 3)
-      pi, value = ac.net.apply(net_params, obs)
-      a, logp = pol.sample(ac.spec, k_act, pi)
-      obs2, st2, r, term, trunc, _ = vstep(jax.random.split(k_env, config.num_envs),
-                                           st, a, gparams)
-      return (obs2, st2, key), (obs.sum() + logp.sum() + value.sum() + r.sum()
-                                + term.sum() + trunc.sum())
-
-    def one(c, _):
-      c, sums = jax.lax.scan(step, c, None, config.num_steps)
-      return c, sums.sum()
-    return one_trip(lambda c: jax.lax.scan(one, c, None, updates), carry)[1]
-
-  out = {"what": ppo_gradient_floor.__doc__.split("\n\n")[0], "updates": updates,
-         "minibatch_steps_per_update": steps, "minibatch_size": mb}
-  for seeds in seeds_list:
-    per_update = _timed(sgd_inputs, sgd_steps, seeds, reps) / updates
-    row = {"seeds": seeds, "ms_per_update": 1e3 * per_update, "reps": reps,
-           "rollout_ms_per_update": (1e3 * _timed(rollout_inputs, rollouts, seeds, reps)
-                                     / updates),
-           "bare_rollout_ms_per_update": (
-               1e3 * _timed(bare_inputs, bare_rollouts, seeds, reps) / updates),
-           "env_steps_per_s_if_nothing_else": (config.num_envs * config.num_steps
-                                               * seeds / per_update)}
-    pjr = same_day("repeated_call", seeds)
-    if pjr:
-      pjr_update = config.num_envs * config.num_steps * seeds / pjr["env_steps_per_s"]
-      row["purejaxrl_ms_per_update"] = 1e3 * pjr_update
-      row["ratio_bound"] = pjr_update / per_update
-      row["ratio_bound_with_rollout"] = pjr_update / (
-          per_update + 1e-3 * row["bare_rollout_ms_per_update"])
-    print(f"  PPO gradient steps alone, {seeds} seed(s): {row['ms_per_update']:.2f} ms "
-          f"per update, jaxrl's rollout and GAE {row['rollout_ms_per_update']:.2f} ms, "
-          f"a bare rollout {row['bare_rollout_ms_per_update']:.2f} ms"
-          + (f", bound {row['ratio_bound']:.2f}x PureJaxRL ("
-             f"{row['ratio_bound_with_rollout']:.2f}x with the bare rollout)" if pjr else ""),
-          flush=True)
-    out[f"seeds_{seeds}"] = row
-  return out
-
-
-def dqn_gradient_floor(reps: int, seeds_list=(1, 16), steps: int = 400,
-                       env_name: str = "gymnax/CartPole-v1") -> dict:
-  """What DQN's gradient steps cost with nothing else.
-
-  Per seed count: `steps` SGD steps on jaxrl's DQN loss (its 120x84 Q network at
-  jaxrl's defaults, which are PureJaxRL's dqn.py settings; the target network's
-  and the online network's passes over the next observations included) on a fixed
-  random minibatch, plain SGD, vmapped over seeds; no acting, env step, replay,
-  Adam or guard. DQN takes one such step per vectorised step of `num_envs` envs,
-  so `num_envs` env steps per step time bound any DQN's throughput with these
-  networks here; over PureJaxRL's same-day rate (repeated call) that bounds the
-  ratio (`ratio_bound`).
-  """
-  from jaxrl.deep import dqn, networks as nets
-  from jaxrl.deep._xla import one_trip
-  env, params = envs.make(env_name)
-  config, hp = dqn.Config(), dqn.HParams()
-  net = nets.QNetwork(env.action_space(params).n, tuple(config.hidden), config.activation)
-  setup = dqn.Setup(config, net, None, params)
-  obs_shape = (config.batch_size,) + env.observation_space(params).shape
-  n_actions = env.action_space(params).n
-
-  def inputs(key):
-    k_net, k_obs, k_next, k_act, k_r = jax.random.split(key, 5)
-    obs = jax.random.normal(k_obs, obs_shape)
-    batch = dqn.Transition(obs, jax.random.randint(k_act, obs_shape[:1], 0, n_actions),
-                           jax.random.normal(k_r, obs_shape[:1]),
-                           jax.random.normal(k_next, obs_shape), obs[:, 0] > 1.5)
-    p = net.init(k_net, obs)
-    return p, p, batch
-
-  def sgd_steps(args):
-    p, target, batch = args
-
-    def sgd(q, _):
-      g = jax.grad(dqn.q_loss, argnums=1)(setup, q, target, batch, hp)
-      return jax.tree.map(lambda w, d: w - hp.lr * d, q, g), None
-    return one_trip(lambda q: (jax.lax.scan(sgd, q, None, steps)[0], None), p)[0]
-
-  out = {"what": dqn_gradient_floor.__doc__.split("\n\n")[0], "steps": steps,
-         "batch_size": config.batch_size, "num_envs": config.num_envs}
-  for seeds in seeds_list:
-    per_step = _timed(inputs, sgd_steps, seeds, reps) / steps
-    row = {"seeds": seeds, "reps": reps, "us_per_step": 1e6 * per_step,
-           "env_steps_per_s_if_nothing_else": config.num_envs * seeds / per_step}
-    pjr = same_day("repeated_call", seeds, "dqn")
-    if pjr:
-      row["purejaxrl_env_steps_per_s"] = pjr["env_steps_per_s"]
-      row["ratio_bound"] = row["env_steps_per_s_if_nothing_else"] / pjr["env_steps_per_s"]
-    print(f"  DQN gradient steps alone, {seeds} seed(s): {row['us_per_step']:.0f} us per "
-          f"step, at most {row['env_steps_per_s_if_nothing_else']:,.0f} env steps/s"
-          + (f", bound {row['ratio_bound']:.2f}x PureJaxRL" if pjr else ""), flush=True)
-    out[f"seeds_{seeds}"] = row
-  return out
-
-
-def dqn_floor_report(f: dict) -> str:
-  rows = [{"seeds": v["seeds"], f"SGD step alone (batch {f['batch_size']}), us":
-           v["us_per_step"], "as env steps/s": v["env_steps_per_s_if_nothing_else"],
-           "PureJaxRL same day, env steps/s": v.get("purejaxrl_env_steps_per_s",
-                                                   "not run"),
-           "ratio bound": (f"{v['ratio_bound']:.2f}x" if "ratio_bound" in v else "")}
-          for k, v in sorted(f.items()) if k.startswith("seeds_")]
-  return common.table(rows, list(rows[0]))
-
-
-def floor_report(f: dict) -> str:
-  rows = [{"seeds": v["seeds"],
-           f"{f['minibatch_steps_per_update']} SGD steps alone, ms/update": v["ms_per_update"],
-           "as env steps/s": v["env_steps_per_s_if_nothing_else"],
-           "jaxrl rollout + GAE alone, ms/update": v["rollout_ms_per_update"],
-           "bare rollout alone, ms/update": v.get("bare_rollout_ms_per_update", ""),
-           "PureJaxRL same day, ms/update": v.get("purejaxrl_ms_per_update", "not run"),
-           "ratio bound": (f"{v['ratio_bound']:.2f}x" if "ratio_bound" in v else ""),
-           "bound with the bare rollout": (f"{v['ratio_bound_with_rollout']:.2f}x"
-                                           if "ratio_bound_with_rollout" in v else "")}
-          for k, v in sorted(f.items()) if k.startswith("seeds_")]
-  return common.table(rows, list(rows[0]))
-
-
 def brax_time_to_950(num_envs_list, total_steps: int) -> list[dict]:
   rows = []
   for n in num_envs_list:
@@ -484,12 +255,6 @@ def offpolicy_pendulum(seeds: int) -> list[dict]:
   return rows
 
 
-def offpolicy_table(rows: list[dict]) -> str:
-  return "\n".join(["### SAC and TD3 on gymnax/Pendulum-v1, documented defaults, seeds "
-                    "vmapped in one program (final: `evaluate(10)`, deterministic policy)",
-                    common.table(rows, list(rows[0]))])
-
-
 def curves(quick: bool) -> dict:
   runs = {"gymnax/CartPole-v1": ["ppo", "a2c", "reinforce", "dqn"],
           "brax/inverted_pendulum": ["ppo", "a2c", "reinforce"]}
@@ -514,20 +279,6 @@ def curves(quick: bool) -> dict:
   return out
 
 
-def plot_curves(data: dict, path: str) -> str:
-  env_names = sorted({k.split(":")[0] for k in data})
-  fig, axes = common.pyplot().subplots(1, len(env_names), figsize=(5 * len(env_names), 3.6))
-  for ax, env_name in zip(np.atleast_1d(axes), env_names):
-    for key, c in data.items():
-      if key.startswith(env_name + ":"):
-        ax.plot(c["step"], c["eval_return"], "o-", ms=3, label=key.split(":")[1])
-    ax.set_title(env_name, fontsize=9)
-    ax.set_xlabel("env steps")
-    ax.set_ylabel("evaluation return")
-    ax.legend(fontsize=7)
-  return common.save_plot(fig, path)
-
-
 def run(quick: bool = False, out: str = ".") -> dict:
   res = {"ppo_cartpole": ppo_cartpole(2 if quick else 3, 131_072 if quick else None,
                                       32_768 if quick else None)}
@@ -549,111 +300,6 @@ def run(quick: bool = False, out: str = ".") -> dict:
   res["curves"] = curves(quick)
   res["plot"] = plot_curves(res["curves"], os.path.join(out, "learning_curves.png"))
   return res
-
-
-def report(res: dict) -> str:
-  c = res["ppo_cartpole"]
-  ref = c["reference"]
-  rows = []
-  for key in ("one_seed", "sixteen_seeds"):
-    r = c[key]
-    rows.append({"seeds": r["seeds"], "jaxrl steps/s": r["env_steps_per_s"],
-                 "PureJaxRL steps/s (ref)": ref[key]["env_steps_per_s"],
-                 "ratio": f"{r['ratio_throughput']:.2f}x (target >= 1.5x)",
-                 "jaxrl compile s": r["compile_s"],
-                 "PureJaxRL compile s (ref)": ref[key]["compile_s"],
-                 "final train return": r["final_train_return"],
-                 "spread s": f"{r['min_s']:.2f}-{r['max_s']:.2f} ({r['reps']} reps)"})
-  for row, key in zip(rows, ("one_seed", "sixteen_seeds")):
-    pjr = same_day("compiled_program", c[key]["seeds"])
-    row["PureJaxRL same day steps/s"] = pjr["env_steps_per_s"] if pjr else "not run"
-    row["ratio same day"] = (f"{c[key]['env_steps_per_s'] / pjr['env_steps_per_s']:.2f}x"
-                             if pjr else "")
-  lines = ["### PPO on gymnax/CartPole-v1, PureJaxRL settings: compiled program only "
-           f"(baseline: reference figures, {ref['date']}, {ref['machine']}; same day: "
-           "benchmarks/reference/purejaxrl_same_day.json)",
-           common.table(rows, list(rows[0]))]
-  if "ppo_cartpole_repeated" in res:
-    lines += ["\n### PPO on gymnax/CartPole-v1, PureJaxRL settings: repeated user call "
-              "(`jaxrl.train` as a user calls it; median of repeated calls after a "
-              "first one; train steps/s counts training env steps only)",
-              repeated_report(res["ppo_cartpole_repeated"])]
-  if "ppo_gradient_floor" in res:
-    lines += ["\n### PPO's minibatch gradient steps alone: a bound on the ratio "
-              "(plain SGD on jaxrl's PPO loss and network, PureJaxRL's minibatch "
-              "shapes; no rollout, GAE, shuffle, Adam or guard. PureJaxRL's whole "
-              "update over this is the most any PPO with these networks gains on it "
-              "here; over this plus a bare rollout of raw gymnax envs, the most any "
-              "PPO that also steps the envs gains)", floor_report(res["ppo_gradient_floor"])]
-  b = [{"num_envs": r["num_envs"], "compile s": r["compile_s"],
-        "env steps/s": r["env_steps_per_s"], "steps to 950": r["steps_to_950"],
-        "seconds to 950": r["seconds_to_950"],
-        "Brax PPO s to 1000 (ref)": ref["brax_ppo_inverted_pendulum_seconds_to_1000"],
-        "target": "<= 40 s"} for r in res["brax_ppo"]]
-  brax = [common.table(b, list(b[0]))] if b else [
-      "Skipped in --quick mode (one Brax PPO compile alone takes ~50 s here); run the "
-      "full mode for this figure."]
-  if res.get("throughput"):
-    cols = list(dict.fromkeys(k for r in res["throughput"] for k in r))
-    lines += ["\n### DQN and tabular Q-learning throughput: compiled program only "
-              "(env steps/s summed over seeds; DQN against PureJaxRL's dqn.py, same "
-              "day: benchmarks/reference/purejaxrl_dqn_same_day.json)",
-              common.table(res["throughput"], cols)]
-  if "dqn_cartpole_repeated" in res:
-    lines += ["\n### DQN on gymnax/CartPole-v1, PureJaxRL's dqn.py settings (jaxrl's "
-              "defaults): repeated user call", repeated_report(res["dqn_cartpole_repeated"])]
-  if "dqn_gradient_floor" in res:
-    lines += ["\n### DQN's gradient steps alone: a bound on the ratio (plain SGD on "
-              "jaxrl's DQN loss and network, PureJaxRL's batch; no acting, env step, "
-              "replay, Adam or guard; one step per vectorised step of the envs)",
-              dqn_floor_report(res["dqn_gradient_floor"])]
-  if res.get("offpolicy_pendulum"):
-    lines += ["", offpolicy_table(res["offpolicy_pendulum"])]
-  lines += ["\n### PPO on brax/inverted_pendulum (generalized): wall time to eval return "
-            "950, compile included (interpolated along the one-program run)", *brax,
-            "\n### Learning curves", common.table(
-                [{"run": k, "final eval return": v["eval_return"][-1],
-                  "steps": v["step"][-1], "seconds": v["seconds"]}
-                 for k, v in res["curves"].items()],
-                ["run", "final eval return", "steps", "seconds"]),
-            f"\nPlot: {res['plot']}"]
-  return "\n".join(lines)
-
-
-def repeated_report(r: dict) -> str:
-  """The repeated-user-call table: per seed count, the call with training's
-  evaluation minimal, the call as made, and the evaluation's own line."""
-  rows = []
-  for key in sorted(k for k in r if k.startswith("seeds_")):
-    v = r[key]
-    seeds = next(x["seeds"] for x in v.values() if "seeds" in x)
-    pjr = same_day("repeated_call", seeds, r.get("algo", "ppo"))
-    for variant in ("evaluation_minimal", "as_called"):
-      if variant not in v:
-        continue
-      x = v[variant]
-      rows.append({
-          "seeds": x["seeds"], "call": (f"train, evaluation {x['eval_points']} x "
-                                        f"{x['eval_episodes']} episode(s)"),
-          "first call s": x["first_call_s"],
-          "median call s": f"{x['median_s']:.3g} ({x['min_s']:.3g}-{x['max_s']:.3g}, "
-                           f"{x['reps']} reps)",
-          "train env steps": x["train_env_steps"],
-          "train steps/s": x["train_env_steps_per_s"],
-          "eval env steps (at most)": x["eval_env_steps_at_most"],
-          "traces after first": x["traces_repeated_calls"],
-          "final train return": x["final_train_return"],
-          "PureJaxRL same day steps/s": (pjr["env_steps_per_s"] if pjr else "not run")
-          if variant == "evaluation_minimal" else "",
-          "ratio": f"{x['train_env_steps_per_s'] / pjr['env_steps_per_s']:.2f}x"
-                   + (" (target >= 1.5x)" if r.get("algo", "ppo") == "ppo" else "")
-                   if pjr and variant == "evaluation_minimal" else ""})
-    if "evaluation" in v:
-      e = v["evaluation"]
-      rows.append({"seeds": seeds, "call": "evaluation alone (as called - minimal)",
-                   "median call s": f"{e['seconds']:.3g}",
-                   "eval env steps (at most)": e["env_steps_at_most"]})
-  return common.table(rows, list(rows[0]))
 
 
 def main() -> None:

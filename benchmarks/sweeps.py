@@ -133,7 +133,7 @@ def schedulers_race(total_steps: int, reps: int, members: int = 16,
                                                        rank_by="latest")),
     }
     for method in methods:
-      jaxrl.compiled.clear()   # compile included in every wall time
+      jaxrl.runtime.compiled.clear()   # compile included in every wall time
       t0 = time.perf_counter()
       res = jaxrl.sweep("ppo", spec["env"], seeds=seeds, **base, **runs[method])
       wall = time.perf_counter() - t0

@@ -4,7 +4,7 @@
 2. `result.export(path)`: the deterministic policy (observation normaliser
    included) as one StableHLO file (`jax.export`).
 3. `jaxrl.load_policy(path)`: a callable that needs only jax, numpy and
-   flatbuffers (the loader module `jaxrl/export.py` can be copied elsewhere).
+   flatbuffers (the loader module `jaxrl/policy_io/export.py` can be copied elsewhere).
 4. `envs.to_gymnasium("gymnax/CartPole-v1")`: the same env as a `gymnasium.Env`,
    played with the loaded policy by a plain Gymnasium loop, one observation at a
    time; the returns are set beside jaxrl's own `result.evaluate`.

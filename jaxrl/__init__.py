@@ -35,12 +35,14 @@ _EXPORTS = {
     "jaxrl.result": ("DivergenceWarning", "TrainResult"),
     "jaxrl.training": ("train",),
     "jaxrl.functional": ("TrainFunctions", "make_train"),
-    "jaxrl.saving": ("load",),
+    "jaxrl.policy_io.saving": ("load",),
     "jaxrl.sweeps": ("Choice", "LogUniform", "SweepResult", "Uniform", "sweep"),
     "jaxrl.sweeps.schedulers": ("PBT", "Halving"),
-    "jaxrl.export": ("export_policy", "load_policy"),
+    "jaxrl.policy_io.export": ("export_policy", "load_policy"),
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
+# Submodules public under a short name: `jaxrl.compiled.clear()`, `jaxrl.video`.
+_MODULES = {"compiled": "jaxrl.runtime.compiled", "video": "jaxrl.policy_io.video"}
 
 if _typing.TYPE_CHECKING:  # the same names, for type checkers and the API docs
   from jaxrl.planning import (DPResult, finite_horizon, gauss_seidel_value_iteration,
@@ -55,11 +57,12 @@ if _typing.TYPE_CHECKING:  # the same names, for type checkers and the API docs
   from jaxrl.result import DivergenceWarning, TrainResult
   from jaxrl.training import train
   from jaxrl.functional import TrainFunctions, make_train
-  from jaxrl.saving import load
+  from jaxrl.policy_io.saving import load
   from jaxrl.sweeps import Choice, LogUniform, SweepResult, Uniform, sweep
   from jaxrl.sweeps.schedulers import PBT, Halving
-  from jaxrl.export import export_policy, load_policy
-  from jaxrl import compiled, video  # compiled.clear(), .set_size(n), .info()
+  from jaxrl.policy_io.export import export_policy, load_policy
+  from jaxrl.runtime import compiled  # compiled.clear(), .set_size(n), .info()
+  from jaxrl.policy_io import video
 
 
 __version__ = "0.1.0"
@@ -75,4 +78,4 @@ __all__ = [
     "value_iteration", "video",
 ]
 
-__getattr__, __dir__ = _lazy.attach(__name__, _EXPORTS, __all__)
+__getattr__, __dir__ = _lazy.attach(__name__, _EXPORTS, __all__, _MODULES)

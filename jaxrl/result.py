@@ -13,7 +13,7 @@ import numpy as np
 import envs
 from envs import checks
 from jaxrl.algorithms import AlgoSpec, as_leaves
-from jaxrl import compiled
+from jaxrl.runtime import compiled
 from jaxrl.evaluation import evaluate_policy
 
 
@@ -36,7 +36,7 @@ class TrainResult:
     env: the `envs.Environment` trained on.
     env_params: its params.
     spec: the learner's `jaxrl.algorithms.AlgoSpec`.
-    env_key: how compiled programs key the env (`jaxrl.compiled`); None: the env
+    env_key: how compiled programs key the env (`jaxrl.runtime.compiled`); None: the env
       object's fingerprint.
     env_kwargs: the `envs.make` arguments of a registry env (None: none, or an
       (env, params) pair).
@@ -140,7 +140,7 @@ class TrainResult:
     with the next observations (carry=None: the observations start their episodes;
     see `initial_carry`, `policy_episode` and `jaxrl.deep.memory`).
     The jitted policy is built once per result and shared by results of the same
-    static setting (`jaxrl.compiled`): a call is one dispatch, traced again only
+    static setting (`jaxrl.runtime.compiled`): a call is one dispatch, traced again only
     for a new observation shape.
     """
     if not isinstance(deterministic, (bool, np.bool_)):
@@ -219,24 +219,24 @@ class TrainResult:
     return jax.vmap(fn, in_axes=(0, None)) if self.num_seeds > 1 else fn
 
   def save(self, path: str) -> str:
-    """Writes the whole result to the folder `path` (orbax; see `jaxrl.saving`): the
+    """Writes the whole result to the folder `path` (orbax; see `jaxrl.policy_io.saving`): the
     train state with optimiser, normaliser, replay buffer, PRNG keys and counters,
     the learning curve and the settings. `jaxrl.load(path)` reads it back, and
     `jaxrl.train(algo, env, init=jaxrl.load(path), total_steps=M)` trains on."""
-    from jaxrl.saving import save
+    from jaxrl.policy_io.saving import save
     return save(self, path)
 
   def export(self, path: str, seed_index: int = 0) -> str:
     """The deterministic policy (normaliser included) as a StableHLO file that
-    `jaxrl.load_policy(path)` runs with jax and numpy only; see `jaxrl.export`."""
-    from jaxrl.export import export_policy
+    `jaxrl.load_policy(path)` runs with jax and numpy only; see `jaxrl.policy_io.export`."""
+    from jaxrl.policy_io.export import export_policy
     return export_policy(self, path, seed_index=seed_index)
 
   def render(self, path: str, episodes: int = 1, *, seed: int = 0,
              seed_index: int = 0) -> str:
     """Episodes of the deterministic policy as .mp4/.gif (.html for Brax envs);
-    see `jaxrl.video`."""
-    from jaxrl.video import render_episodes
+    see `jaxrl.policy_io.video`."""
+    from jaxrl.policy_io.video import render_episodes
     return render_episodes(self, path, episodes, seed=seed, seed_index=seed_index)
 
   def evaluate(self, episodes: int = 100, seed: int = 0) -> np.ndarray:

@@ -8,7 +8,7 @@
 
 `train` looks the algorithm up in `jaxrl.algorithms.ALGORITHMS`, validates every
 setting eagerly, vmaps the learner's pure `train(key, hparams)` over seeds and
-jits it. The jitted program is kept in process (`jaxrl.compiled`), keyed by
+jits it. The jitted program is kept in process (`jaxrl.runtime.compiled`), keyed by
 everything static, so a later call that changes only traced hyperparameters (lr,
 gamma, ...) or the seed runs it again without a trace or a compile; so are the
 policy and evaluation programs of `TrainResult`. (This module is
@@ -23,9 +23,9 @@ from typing import Any, Callable, Optional, Union
 from envs import checks
 from jaxrl.algorithms import (ALGORITHMS, AlgoSpec, as_leaves, env_arguments, resolve_env,
                               split_settings)
-from jaxrl import continuation
-from jaxrl.runner import env_identity, run, run_on
-from jaxrl.progress import progress_listener
+from jaxrl.runtime import continuation
+from jaxrl.runtime.runner import env_identity, run, run_on
+from jaxrl.runtime.progress import progress_listener
 # The result type lives in jaxrl.result; its names stay importable from here.
 from jaxrl.result import DivergenceWarning, TrainResult, _check_seed  # noqa: F401
 
@@ -54,7 +54,7 @@ def train(algo: str, env: Union[str, tuple], *, seed: Optional[int] = None,
       init's spacing (num_evals cannot be given). The result holds the whole run:
       its metrics are init's points followed by the new ones, its config the longer
       run's. Bit for bit the one longer run where that run's schedule does not
-      depend on its length (not with an annealed lr: see `jaxrl.continuation`).
+      depend on its length (not with an annealed lr: see `jaxrl.runtime.continuation`).
     progress: a progress bar on stderr, moved at each learning-curve point (env
       steps over all seeds, steps/s, ETA), after a line saying what runs and, when
       total_steps is rounded up to whole iterations, to what. None (the default):
@@ -73,7 +73,7 @@ def train(algo: str, env: Union[str, tuple], *, seed: Optional[int] = None,
   The first call of a static setting (algorithm, env, static config, num_seeds,
   env params' structure) traces and compiles; later calls that differ only in
   traced hyperparameters, seed or env param arrays of the same shapes reuse that
-  executable (`jaxrl.compiled`: size, clearing).
+  executable (`jaxrl.runtime.compiled`: size, clearing).
   """
   checks.one_of(algo, "algorithm", ALGORITHMS)
   spec = ALGORITHMS[algo]
@@ -122,7 +122,7 @@ def _settings(spec: AlgoSpec, env_name: str, total_steps: Any, settings: dict, e
 
 def _train_on(spec: AlgoSpec, env, init, seed, num_seeds, total_steps, env_kwargs,
               settings, listen) -> TrainResult:
-  """`train(..., init=init)`: init's run planned longer (see `jaxrl.continuation`)."""
+  """`train(..., init=init)`: init's run planned longer (see `jaxrl.runtime.continuation`)."""
   if not isinstance(init, TrainResult):
     raise TypeError(f"init must be a TrainResult (what jaxrl.train and jaxrl.load "
                     f"return), got {type(init).__name__}")

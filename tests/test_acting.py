@@ -9,7 +9,7 @@ import pytest
 
 import envs
 import jaxrl
-from jaxrl import compiled
+from jaxrl.runtime import compiled
 from jaxrl.deep import policy as pol
 
 TINY_PPO = dict(total_steps=16, num_envs=2, num_steps=8, num_minibatches=1,
@@ -134,7 +134,7 @@ def test_dqn_takes_a_custom_q_network():
 
   fns = make_train("dqn", "gymnax/CartPole-v1", network=Q)
   state = jax.eval_shape(fns.init, jax.random.PRNGKey(0), fns.hparams)
-  assert state.params["params"]["mine"]["kernel"].shape == (4, 2)
+  assert state.learner.params["params"]["mine"]["kernel"].shape == (4, 2)
 
 
 def test_sweeps_refuse_a_network():

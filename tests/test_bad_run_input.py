@@ -8,7 +8,8 @@ import pytest
 
 import envs
 import jaxrl
-from jaxrl import algorithms, cache
+from jaxrl import algorithms
+from jaxrl.runtime import cache
 from jaxrl.cli import main
 from jaxrl.cli.runs import default_out
 from jaxrl.sweeps import config as cfg, make_plan

@@ -56,7 +56,7 @@ def test_learners_throughput_rows_count_every_seeds_steps(monkeypatch):
 
 def test_offpolicy_pendulum_rows_report_every_seed(monkeypatch):
   import jaxrl
-  from benchmarks import learners
+  from benchmarks import learners, learners_report
   real = jaxrl.train
   tiny = dict(total_steps=1_200, learning_starts=200, hidden=[8], num_evals=3,
               eval_episodes=1, batch_size=16)
@@ -70,16 +70,16 @@ def test_offpolicy_pendulum_rows_report_every_seed(monkeypatch):
     assert len(r["first point >= -200 (steps)"]) == 2
     ok = sum(f >= -200 for f in r["final evaluate(10) per seed"])
     assert r["seeds >= -200 at the end"] == f"{ok}/2"
-  table = learners.offpolicy_table(rows)
+  table = learners_report.offpolicy_table(rows)
   assert "SAC and TD3 on gymnax/Pendulum-v1" in table and "| td3 | 2 |" in table
 
 
 def test_learners_throughput_rows_race_the_same_day_purejaxrl_figures(monkeypatch,
                                                                        tmp_path):
-  from benchmarks import learners
+  from benchmarks import learners, purejaxrl_figures
   ref = tmp_path / "dqn.json"
   ref.write_text(json.dumps({"compiled_program": {"seeds_1": {"env_steps_per_s": 1e3}}}))
-  monkeypatch.setattr(learners, "SAME_DAY_DQN", str(ref))
+  monkeypatch.setattr(purejaxrl_figures, "SAME_DAY_DQN", str(ref))
   monkeypatch.setattr(learners, "THROUGHPUT", (
       ("dqn", "gymnax/CartPole-v1", (1, 2), {},
        {"total_steps": 2_000, "learning_starts": 500, "buffer_size": 1_000,
@@ -141,7 +141,7 @@ def test_the_schedulers_race_report_checks_its_goals_on_both_clocks(tmp_path):
 
 
 def test_the_ppo_gradient_floor_bounds_the_ratio_by_purejaxrls_update_time():
-  from benchmarks import learners
+  from benchmarks import learners, learners_report
   f = learners.ppo_gradient_floor(1, (1,), updates=2)
   row = f["seeds_1"]
   assert f["minibatch_steps_per_update"] == 16 and f["minibatch_size"] == 128
@@ -156,11 +156,11 @@ def test_the_ppo_gradient_floor_bounds_the_ratio_by_purejaxrls_update_time():
       row["purejaxrl_ms_per_update"]
       / (row["ms_per_update"] + row["bare_rollout_ms_per_update"]))
   assert row["ratio_bound_with_rollout"] < row["ratio_bound"]
-  assert "| 1 |" in learners.floor_report(f)
+  assert "| 1 |" in learners_report.floor_report(f)
 
 
 def test_the_dqn_gradient_floor_bounds_the_ratio_by_purejaxrls_rate():
-  from benchmarks import learners
+  from benchmarks import learners, learners_report
   f = learners.dqn_gradient_floor(1, (1,), steps=2)
   row = f["seeds_1"]
   assert f["batch_size"] == 128 and f["num_envs"] == 10
@@ -171,13 +171,13 @@ def test_the_dqn_gradient_floor_bounds_the_ratio_by_purejaxrls_rate():
   assert pjr is not None     # benchmarks/reference/purejaxrl_dqn_same_day.json
   assert row["ratio_bound"] == pytest.approx(row["env_steps_per_s_if_nothing_else"]
                                              / pjr["env_steps_per_s"])
-  assert "| 1 |" in learners.dqn_floor_report(f)
+  assert "| 1 |" in learners_report.dqn_floor_report(f)
 
 
 def test_the_dp_roofline_measures_one_core_and_says_why_when_it_cannot(monkeypatch):
   import shutil
 
-  from benchmarks import dp
+  from benchmarks import dp, dp_report
   if dp.c_compiler():
     r = dp.roofline(40_000, 4)
     assert "skipped" not in r, r
@@ -189,13 +189,13 @@ def test_the_dp_roofline_measures_one_core_and_says_why_when_it_cannot(monkeypat
          "jaxrl_dense": {"sweeps_per_s": r["sweeps_per_s"] / 2},
          "fixed_sweeps": {"sweeps_per_s": r["sweeps_per_s"] * 0.9},
          "roofline": json.loads(json.dumps(r))}   # as read back from dp.json
-    line = [x for x in dp._garnet_notes(g) if x.startswith("Roofline")][0]
+    line = [x for x in dp_report._garnet_notes(g) if x.startswith("Roofline")][0]
     assert "= 40.0x pymdptoolbox" in line and "runs at 50% of it" in line
     assert "loop at 90%" in line
   monkeypatch.setattr(shutil, "which", lambda name: None)
   r = dp.roofline(40_000, 4)
   assert r == {"skipped": "no C compiler (cc, gcc or clang) on PATH"}
-  notes = dp._garnet_notes({"baseline": {"skipped": "x"}, "roofline": r})
+  notes = dp_report._garnet_notes({"baseline": {"skipped": "x"}, "roofline": r})
   assert "Roofline of one core: skipped, no C compiler (cc, gcc or clang) on PATH." in notes
 
 

@@ -94,7 +94,7 @@ def test_bad_config_files_are_rejected_naming_the_key(tmp_path, capsys, monkeypa
                                                       match):
   import jaxrl.sweeps.execute as execute
   import jaxrl
-  jaxrl.compiled.clear()   # a kept program would not go through build
+  jaxrl.runtime.compiled.clear()   # a kept program would not go through build
   monkeypatch.setattr(execute, "build", lambda *a, **k: pytest.fail("compiled"))
   base = SMALL_TOML.replace("[space]\nalpha = [0.1, 0.5]\n", "")
   base = base.replace("[fixed]\nnum_envs = 4\nnum_evals = 4\neval_episodes = 8\n", "")
@@ -168,7 +168,7 @@ def test_ctrl_c_mid_sweep_says_where_and_how_to_resume(tmp_path, capsys, monkeyp
   import shlex
   import jaxrl
   import jaxrl.sweeps.execute as execute
-  jaxrl.compiled.clear()   # a kept program would not go through build
+  jaxrl.runtime.compiled.clear()   # a kept program would not go through build
   build = execute.build
   calls = []
 

@@ -1,4 +1,4 @@
-"""jaxrl.compiled: one trace and one compile per static setting, in process.
+"""jaxrl.runtime.compiled: one trace and one compile per static setting, in process.
 
 Traces are counted by `compiled.traces` (Python calls of the jitted function) and
 compiles by JAX's own monitoring event for every backend compile.
@@ -14,7 +14,7 @@ from jax._src import dispatch
 
 import envs
 import jaxrl
-from jaxrl import compiled
+from jaxrl.runtime import compiled
 
 _events = collections.Counter()
 

@@ -1,4 +1,4 @@
-"""Save, load and train on: `res.save`, `jaxrl.saving.load`, `jaxrl.train(init=res)`.
+"""Save, load and train on: `res.save`, `jaxrl.policy_io.saving.load`, `jaxrl.train(init=res)`.
 
 A run of N steps, saved, loaded and trained on for M more must be bit for bit the
 run of N + M steps with the same spacing of learning-curve points, wherever that
@@ -12,7 +12,7 @@ import pytest
 
 import jaxrl
 from jaxrl.deep import replay
-from jaxrl.saving import load
+from jaxrl.policy_io.saving import load
 
 LAKE = "tabular/frozen_lake"
 LAKE_KW = dict(num_envs=4, num_evals=2, eval_episodes=4, epsilon=0.3)
@@ -118,10 +118,10 @@ def test_replay_grow_keeps_transitions_oldest_first():
 def test_bad_init_is_refused_before_anything_runs(lake, call, error, match):
   call = {"algo": "q_learning", "env": LAKE, "init": lake, "total_steps": 1_000, **call}
   algo, env = call.pop("algo"), call.pop("env")
-  before = jaxrl.compiled.info()["misses"]
+  before = jaxrl.runtime.compiled.info()["misses"]
   with pytest.raises(error, match=match):
     jaxrl.train(algo, env, **call)
-  assert jaxrl.compiled.info()["misses"] == before
+  assert jaxrl.runtime.compiled.info()["misses"] == before
 
 
 def test_load_refuses_what_is_not_a_saved_result(lake, tmp_path):

@@ -1,4 +1,4 @@
-"""jaxrl.export: a trained policy as one StableHLO file, reloaded without jaxrl."""
+"""jaxrl.policy_io.export: a trained policy as one StableHLO file, reloaded without jaxrl."""
 
 import dataclasses
 import json
@@ -12,11 +12,11 @@ import pytest
 
 import envs
 import jaxrl
-from jaxrl import export
+from jaxrl.policy_io import export
 from jaxrl.algorithms import ALGORITHMS, as_leaves, split_settings
 from _scripts import script_env
 
-# A fresh Python that loads jaxrl/export.py by path and acts with it: jaxrl, envs
+# A fresh Python that loads jaxrl/policy_io/export.py by path and acts with it: jaxrl, envs
 # and the learners' libraries must stay unimported (the file ships without them).
 LOADER_SCRIPT = """
 import importlib.util, json, sys

@@ -150,7 +150,7 @@ def test_a_loaded_policy_has_gymnasium_spaces_and_plays_a_gymnasium_env(ids, tmp
 
 
 def test_policy_spaces_are_dicts_without_gymnasium(monkeypatch):
-  from jaxrl import export
+  from jaxrl.policy_io import export
   box = {"type": "box", "shape": [2], "dtype": "float32",
          "low": np.array([-1.0, -np.inf], np.float32),
          "high": np.array([1.0, np.inf], np.float32)}

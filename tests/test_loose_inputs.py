@@ -10,7 +10,7 @@ import pytest
 import envs
 import jaxrl
 from envs import checks
-from jaxrl import cache
+from jaxrl.runtime import cache
 from jaxrl.sweeps import rundir
 
 
@@ -51,7 +51,7 @@ def test_every_planning_count_past_int32_is_refused_naming_it(arg, solve):
 
 def test_a_horizon_whose_tables_do_not_fit_memory_is_refused(monkeypatch, tmp_path,
                                                              capsys):
-  from jaxrl import devices
+  from jaxrl.runtime import devices
   from jaxrl.cli import main
   from jaxrl.planning.finite_horizon import result_bytes
   mdp = envs.tabular.inventory()                 # S = A = 3, float32

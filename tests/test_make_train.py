@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import jaxrl
-from jaxrl import compiled
+from jaxrl.runtime import compiled
 from jaxrl.functional import make_train
 
 LAKE = "tabular/frozen_lake"

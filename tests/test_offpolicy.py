@@ -60,7 +60,7 @@ def test_squashed_samples_lie_in_the_box_with_their_log_prob():
 
 
 def test_actions_map_onto_the_env_bounds():
-  np.testing.assert_allclose(offpolicy.to_bounds(SPEC, jnp.array([[-1.0, 1.0], [0.0, 0.5]])),
+  np.testing.assert_allclose(offpolicy.to_env(SPEC, jnp.array([[-1.0, 1.0], [0.0, 0.5]])),
                              [[-1.0, 2.0], [0.0, 1.0]])
 
 
@@ -422,3 +422,59 @@ def test_the_critic_layer_norm_normalises_each_hidden_layer():
                            offpolicy.BoxSpec(1, np.array([-2.0]), np.array([2.0])))
     learner = agent.init(jax.random.PRNGKey(0), jnp.ones((2, 3)), 1, td3.HParams())
     assert ("LayerNorm" in str(jax.tree_util.tree_structure(learner.critic))) == on
+
+
+# ------------------------------------------------------------------ n-step returns
+def test_n_step_return_stops_at_the_first_episode_end():
+  from jaxrl.deep import losses
+  r = jnp.array([1.0, 2.0, 4.0])
+  none, g = jnp.zeros(3, bool), 0.5
+  ret, disc, last, term = losses.n_step_return(r, none, none, g)
+  assert (float(ret), float(disc), int(last), bool(term)) == (1 + 1 + 1, 0.125, 2, False)
+  # a termination at step 1: two rewards, and no bootstrap
+  ended = jnp.array([False, True, False])
+  ret, disc, last, term = losses.n_step_return(r, ended, ended, g)
+  assert (float(ret), float(disc), int(last), bool(term)) == (2.0, 0.25, 1, True)
+  # a time-limit cut at step 0 (done, not terminated): one reward, bootstrapped
+  cut = jnp.array([True, False, False])
+  ret, disc, last, term = losses.n_step_return(r, none, cut, g)
+  assert (float(ret), float(disc), int(last), bool(term)) == (1.0, 0.5, 0, False)
+
+
+def test_n_step_transitions_are_the_one_step_ones_summed_and_cut_at_time_limits():
+  # The warm-up's uniform actions draw the same keys whatever n_step is, so a
+  # 3-step run stores the 1-step run's steps summed: R_j = r_j + g r_j+1 + g^2 r_j+2,
+  # next_obs x'_j+2, discount g^3; cut where Pendulum's 200-step limit ends an
+  # episode inside the window (j = 198: two steps, j = 199: one), never across it.
+  env, params = envs.make("gymnax/Pendulum-v1")
+  g = 0.9
+
+  def buffer(n):
+    config = sac.Config(total_steps=420, num_envs=1, learning_starts=420 - 1,
+                        hidden=(8,), num_evals=1, eval_episodes=1, batch_size=8,
+                        n_step=n)
+    program = sac.make_program(config, env, params)
+    hp = jaxrl.algorithms.as_leaves(sac.HParams(gamma=g))
+    state = program.init(jax.random.PRNGKey(0), hp)
+    state, _ = jax.jit(program.chunk)(state, hp, jnp.int32(0))
+    return state.buffer
+  one, three = buffer(1), buffer(3)
+  assert int(replay.size(one)) == 420 and int(replay.size(three)) == 418
+  a, b = replay.data(one), replay.data(three)
+  r = np.asarray(a.reward, np.float64)
+  # The two programs compile apart, so the same actions step Pendulum to states that
+  # agree to float32 rounding, drifting to ~1e-4 over an episode: compared to 1e-3.
+  close = lambda x, y: np.testing.assert_allclose(x, y, rtol=1e-3, atol=1e-3)
+  for j in (0, 100, 197, 200, 417):
+    close(b.reward[j], r[j] + g * r[j + 1] + g * g * r[j + 2])
+    close(b.next_obs[j], a.next_obs[j + 2])
+    np.testing.assert_allclose(b.discount[j], g ** 3, rtol=1e-6)
+  close(b.reward[198], r[198] + g * r[199])
+  close(b.next_obs[198], a.next_obs[199])     # the episode's final observation
+  np.testing.assert_allclose([b.discount[198], b.discount[199]], [g ** 2, g], rtol=1e-6)
+  close(b.reward[199], r[199])
+  close(b.obs[:418], a.obs[:418])
+  np.testing.assert_allclose(b.action[:418], a.action[:418])
+  assert not np.asarray(b.terminated).any()
+  with pytest.raises(ValueError, match="n_step"):
+    jaxrl.train("sac", "gymnax/Pendulum-v1", n_step=0, **TINY)

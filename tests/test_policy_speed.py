@@ -1,7 +1,7 @@
 """Acting after training: TrainResult.policy and .evaluate trace once, then dispatch.
 
 No timings here (a shared CI machine makes them noise): the jitted functions'
-Python traces are counted instead (`jaxrl.compiled.traces`), and JAX's backend
+Python traces are counted instead (`jaxrl.runtime.compiled.traces`), and JAX's backend
 compiles through its monitoring events. A trace per call was the bug: 61-132 ms
 per `policy(obs)`.
 """
@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 from jax._src import dispatch
 
-from jaxrl import algorithms, compiled
+from jaxrl import algorithms
+from jaxrl.runtime import compiled
 from jaxrl.result import TrainResult
 
 _events = collections.Counter()

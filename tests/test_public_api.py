@@ -59,6 +59,8 @@ def test_the_lazy_exports_are_the_declared_ones():
   for module in (jaxrl, envs):
     declared = _type_checking_imports(module)
     lazy = dict(module._WHERE)
+    # submodules public under a short name (jaxrl.compiled): the package they are in
+    lazy.update({n: m.rsplit(".", 1)[0] for n, m in getattr(module, "_MODULES", {}).items()})
     for name, where in declared.items():
       assert lazy.get(name, f"{module.__name__}.{name}") == where, name
     own = {n for n in module.__all__ if n not in declared}
@@ -67,7 +69,10 @@ def test_the_lazy_exports_are_the_declared_ones():
     assert set(module.__all__) <= set(dir(module))
     for name in module.__all__:
       assert getattr(module, name) is not None
-  assert jaxrl.compiled.__name__ == "jaxrl.compiled"
+  assert jaxrl.compiled.__name__ == "jaxrl.runtime.compiled"   # public short names
+  assert jaxrl.video.__name__ == "jaxrl.policy_io.video"
+  from jaxrl import compiled
+  assert compiled is jaxrl.runtime.compiled
   assert jaxrl.sweeps.expand is not None   # any submodule, as when all were imported
   with pytest.raises(AttributeError, match="has no attribute 'nope'"):
     jaxrl.nope
@@ -75,7 +80,8 @@ def test_the_lazy_exports_are_the_declared_ones():
 
 def test_save_load_train_on_and_make_train_surface():
   import inspect
-  from jaxrl import functional, saving
+  from jaxrl import functional
+  from jaxrl.policy_io import saving
   assert inspect.signature(jaxrl.train).parameters["init"].kind is \
       inspect.Parameter.KEYWORD_ONLY
   assert list(inspect.signature(jaxrl.TrainResult.policy).parameters) == [

@@ -151,7 +151,7 @@ def test_an_exported_recurrent_policy_acts_as_the_result_over_an_episode(gru_ppo
   want = res.policy_episode(seq)
   path = res.export(str(tmp_path / "gru.jaxpolicy"))
   np.save(tmp_path / "seq.npy", seq)
-  exporter = os.path.join(ROOT, "jaxrl", "export.py")
+  exporter = os.path.join(ROOT, "jaxrl", "policy_io", "export.py")
   code = (f"import importlib.util, numpy as np\n"
           f"spec = importlib.util.spec_from_file_location('x', {exporter!r})\n"
           "m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m)\n"

@@ -10,7 +10,7 @@ import pytest
 
 import envs
 
-from benchmarks import common, race, robots, robots_report
+from benchmarks import common, race, robots, robots_report, robots_trainers
 from jaxrl import algorithms
 from jaxrl.deep import ppo, sac
 
@@ -164,7 +164,7 @@ def test_both_trainers_count_actions_where_brax_repeats_them():
   assert race.brax_sac_kwargs(sac)[0]["num_timesteps"] == 2 * sac["total_steps"]
   class Clock:          # what _BraxRun reads of its evaluator
     seconds = 0.0
-  run = robots._BraxRun(Clock(), None, repeat=4)
+  run = robots_trainers._BraxRun(Clock(), None, repeat=4)
   run.progress(4096, {"eval/episode_reward": 1.0})
   assert run.curve["step"] == [1024]
 
@@ -225,7 +225,7 @@ def _fake(calls, returns):
       rets = returns[who]
       c = _curve(rets)
       return {"trainer": who, "seed": seed, "curve": c, "steps_per_s":
-              robots.steady_rate(c), "train_s": c["seconds"][-1], "eval_s": 0.5,
+              robots_trainers.steady_rate(c), "train_s": c["seconds"][-1], "eval_s": 0.5,
               "total_s": 9.0, "stopped": None, "settings": {}, "warnings": []}
     return fn
   return run
@@ -317,8 +317,8 @@ def test_brax_runs_are_evaluated_by_the_race_evaluator_on_a_training_clock():
       self.seconds += 100.0      # an evaluation that takes 100 s
       return float(fn(p))
   ev = Ev()
-  run = robots._BraxRun(ev, cap_s=50.0)
-  with robots._race_evaluator(run):
+  run = robots_trainers._BraxRun(ev, cap_s=50.0)
+  with robots_trainers._race_evaluator(run):
     from brax.training import acting
     stand_in = acting.Evaluator(None, eval_policy_fn=lambda p: p * 2.0,
                                 num_eval_envs=128, episode_length=1000,
@@ -327,7 +327,7 @@ def test_brax_runs_are_evaluated_by_the_race_evaluator_on_a_training_clock():
         stand_in.run_evaluation(3.0, {})["eval/episode_reward"]   # NaN at step 0
     m = stand_in.run_evaluation(3.0, {"training/sps": 1.0})
   from brax.training import acting
-  assert acting.Evaluator is not robots._BraxEvaluator and "race" not in repr(
+  assert acting.Evaluator is not robots_trainers._BraxEvaluator and "race" not in repr(
       acting.Evaluator)
   assert m["eval/episode_reward"] == 6.0 and m["training/sps"] == 1.0
   run.progress(0, {"eval/episode_reward": 1.0})      # step 0: not a curve point
@@ -335,7 +335,7 @@ def test_brax_runs_are_evaluated_by_the_race_evaluator_on_a_training_clock():
   assert run.curve["step"] == [5] and run.curve["eval_return"] == [6.0]
   assert run.curve["seconds"][0] < 5.0          # the 100 s evaluation is not counted
   run.t0 -= 160.0       # 160 s later, 100 of them evaluating: 60 training s, capped
-  with pytest.raises(robots._Capped):
+  with pytest.raises(robots_trainers._Capped):
     run.progress(8, m)
 
 
@@ -490,3 +490,25 @@ def test_quick_mode_races_one_rung_one_seed_column_a_under_its_cap(tmp_path, mon
   calls.clear()
   robots.run(out=str(tmp_path), rungs=["hopper"], algo="sac")
   assert calls == [("hopper", "_sac", race.REPORT_SEEDS, robots.COLUMNS, None, False)]
+
+
+def test_field_scale_summary_needs_every_jaxrl_seed_to_hold_the_goal_twice():
+  from benchmarks import field
+  goal = race.field_goal("hopper")
+  assert goal == race.FIELD_GOALS["hopper"]      # nothing published below it
+  assert race.field_goal("halfcheetah") == 6000.0 and race.field_goal("ant") == 6000.0
+  held = _curve([goal - 1, goal, goal + 5])
+  spike = _curve([goal + 9, goal - 300, goal - 100])
+  rec = {"goal": goal, "runs": [
+      {"trainer": "jaxrl", "seeds": [1000, 1001], "curves": [held, spike]},
+      {"trainer": "brax", "seed": 1000, "curve": held}]}
+  s = field.summary(rec)
+  assert [x["steps_to_goal"] for x in s["jaxrl"]] == [20, None]
+  assert s["jaxrl"][1]["short_of_goal"] == 100 and s["jaxrl"][1]["best"] == goal + 9
+  assert not s["every_jaxrl_seed_reached"] and s["brax"][0]["steps_to_goal"] == 20
+  rec["runs"][0]["curves"] = [held, held]
+  assert field.summary(rec)["every_jaxrl_seed_reached"]
+  with pytest.raises(SystemExit):
+    field.main(["--robot", "hopper", "--minutes", "0"])
+  with pytest.raises(SystemExit):
+    field.main(["--robot", "walker"])

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import jaxrl
-from jaxrl.checkpoint import Checkpoints
+from jaxrl.runtime.checkpoint import Checkpoints
 from jaxrl.sweeps import execute, load_best, rundir
 from jaxrl.sweeps.metrics import DamagedMetrics, METRICS_FILE, read_lines
 
@@ -31,7 +31,7 @@ def _sweep(out, **kw):
 def calls(monkeypatch):
   """The learning-curve point each program call starts at, in this process."""
   seen = []
-  jaxrl.compiled.clear()   # every sweep below builds its programs (and is counted)
+  jaxrl.runtime.compiled.clear()   # every sweep below builds its programs (and is counted)
   build = execute.build
 
   def counting_build(*a, **k):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import jaxrl
-from jaxrl.checkpoint import Checkpoints
+from jaxrl.runtime.checkpoint import Checkpoints
 from jaxrl.sweeps import LogUniform, schedulers
 from jaxrl.sweeps.metrics import read_lines
 
@@ -221,7 +221,7 @@ def test_halving_compiles_one_program_for_every_rung(tmp_path, monkeypatch):
     built.append(batch_size)
     return orig(program, example, mesh, batch_size, **kw)
   monkeypatch.setattr(execute, "build", build)
-  jaxrl.compiled.clear()
+  jaxrl.runtime.compiled.clear()
   small = _halving(tmp_path / "small")
   assert built == [2]          # 8 live runs, then 4, then 2: one program of 2 runs
   # A block of 4 (padded once 2 runs are left) computes the same curves.

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import jaxrl
-from jaxrl.checkpoint import Checkpoints
+from jaxrl.runtime.checkpoint import Checkpoints
 from jaxrl.sweeps import execute, expand, load_best, evaluate_run, make_plan, summary
 from jaxrl.sweeps.metrics import read_lines
 from _scripts import run_result, script_env
@@ -186,7 +186,7 @@ def _leaves(tree):
 
 def _count_calls(monkeypatch) -> list:
   """The learning-curve point each program call starts at, from now on."""
-  jaxrl.compiled.clear()   # the next sweep builds its programs (and is counted)
+  jaxrl.runtime.compiled.clear()   # the next sweep builds its programs (and is counted)
   seen, build = [], execute.build
 
   def counting_build(*a, **k):
@@ -230,7 +230,7 @@ KILLED_MID_WRITE = textwrap.dedent("""
     import os, sys
     import orbax.checkpoint._src.path.atomicity as atomicity
     import jaxrl
-    from jaxrl.checkpoint import Checkpoints
+    from jaxrl.runtime.checkpoint import Checkpoints
     orig, saves = Checkpoints.save, [0]
     def save(self, step, state, meta):
       saves[0] += 1
@@ -352,7 +352,7 @@ def test_a_sweep_that_does_not_fit_in_memory_is_run_in_batches(monkeypatch):
   # XLA's memory estimate of the per-chunk program against the budget: with a
   # budget below the estimate for 6 runs, the batch is halved until it fits.
   import jaxrl.sweeps.execute as execute
-  jaxrl.compiled.clear()   # a kept program would skip the builds counted here
+  jaxrl.runtime.compiled.clear()   # a kept program would skip the builds counted here
   real = execute.build
   seen = []
 
@@ -366,7 +366,7 @@ def test_a_sweep_that_does_not_fit_in_memory_is_run_in_batches(monkeypatch):
   per_run = seen[0][1] / 6
   monkeypatch.setattr(execute, "memory_budget", lambda devices: int(per_run * 2.5))
   seen.clear()
-  jaxrl.compiled.clear()
+  jaxrl.runtime.compiled.clear()
   res = jaxrl.sweep("q_learning", "tabular/frozen_lake", {"alpha": [0.1, 0.3]}, seeds=3,
                     **QL)
   sizes = [s for s, _ in seen]

@@ -1,4 +1,4 @@
-"""jaxrl.video: episodes of a policy drawn and written as mp4/gif, read back."""
+"""jaxrl.policy_io.video: episodes of a policy drawn and written as mp4/gif, read back."""
 
 import imageio.v2 as iio
 import jax
@@ -7,7 +7,7 @@ import pytest
 
 import envs
 import jaxrl
-from jaxrl import video
+from jaxrl.policy_io import video
 from jaxrl.algorithms import ALGORITHMS, as_leaves, split_settings
 
 # The shortest walk on the non-slippery 4x4 lake (SFFF/FHFH/FFFH/HFFG), LEFT 0,

@@ -113,7 +113,7 @@ def _devices(text):
 
 
 def _options(args, doc: dict) -> dict:
-  from jaxrl import cache
+  from jaxrl.runtime import cache
   opts = {}
   for name in ("max_parallel", "checkpoint_every", "metrics_via"):
     v = getattr(args, name)
@@ -357,7 +357,7 @@ def run_train(args, extra) -> int:
 
 def run_eval(args, extra) -> int:
   _no_extra(args, extra)
-  from jaxrl import video
+  from jaxrl.policy_io import video
   from jaxrl.sweeps import evaluate_run, load_best
   if args.video is not None:   # checked before anything is loaded or compiled
     video.check_video_path(args.video)

@@ -114,7 +114,7 @@ def _check_flags(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace, extra: list[str]) -> int:
   import jaxrl
-  from jaxrl import render
+  from jaxrl.planning import render
   from jaxrl.planning.finite_horizon import check_horizon
   _check_flags(args)
   mdp = build_mdp(args.env, parse_params(extra, args.param), args.seed)

@@ -133,6 +133,24 @@ def td_targets(q_next_target: chex.Array, q_next_online: chex.Array, reward: che
   return reward + gamma * jnp.where(terminated, 0.0, bootstrap)
 
 
+def n_step_return(reward: chex.Array, terminated: chex.Array, done: chex.Array,
+                  gamma: chex.Array) -> tuple:
+  """The n-step return of n consecutive steps of one env (oldest first), cut at the
+  first episode end among them: (R, gamma^m, last, terminated[last]) with
+  R = sum_{k<m} gamma^k r_k, m the steps up to and including the first `done`
+  (terminated or truncated), else n, and last = m - 1. The TD target is then
+  R + gamma^m [not terminated[last]] bootstrap(x'_last): a time-limit cut
+  bootstraps from its final observation, as a one-step target does.
+  reward, terminated, done: [n]."""
+  chex.assert_rank([reward, terminated, done], 1)
+  n = reward.shape[0]
+  alive = (jnp.cumsum(done) - done) == 0       # no episode end before step k
+  powers = gamma ** jnp.arange(n, dtype=jnp.float32)
+  ret = jnp.sum(jnp.where(alive, powers * reward, 0.0))
+  m = jnp.sum(alive).astype(jnp.int32)         # 1..n
+  return ret, gamma ** m.astype(jnp.float32), m - 1, terminated[m - 1]
+
+
 def polyak(target: Any, online: Any, tau: chex.Array) -> Any:
   """target <- tau online + (1 - tau) target."""
   return jax.tree.map(lambda t, o: tau * o + (1.0 - tau) * t, target, online)

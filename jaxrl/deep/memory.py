@@ -22,7 +22,7 @@ import jax
 import numpy as np
 
 from envs import checks
-from jaxrl import compiled
+from jaxrl.runtime import compiled
 from jaxrl.algorithms import as_leaves
 from jaxrl.deep import common
 

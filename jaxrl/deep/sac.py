@@ -36,7 +36,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs import checks
-from jaxrl.deep import common, losses, offpolicy, tuned
+from jaxrl.deep import common, continuous, losses, offpolicy, tuned
 from jaxrl.deep import networks as nets
 
 
@@ -51,6 +51,7 @@ class Config:
   learning_starts: int = 5_000      # env steps of uniform random actions first
   train_every: int = 1              # vectorised steps between rounds of updates
   updates_per_step: int = 1         # gradient steps per round
+  n_step: int = 1                   # steps summed in each TD target (n-step returns)
   actor_every: int = 1              # critic steps per actor and temperature step
   hidden: tuple = (256, 256)        # the actor's and critics' hidden widths
   critic_layer_norm: bool = False   # LayerNorm in the critic's hidden layers
@@ -102,17 +103,17 @@ def defaults(env_name: str) -> dict:
 
 def validate(config: Config, hp: HParams, env, params) -> None:
   common.validate(config, hp, ("total_steps", "num_envs", "buffer_size", "batch_size",
-                               "train_every", "updates_per_step", "actor_every",
-                               "num_evals", "eval_episodes"))
+                               "train_every", "updates_per_step", "n_step",
+                               "actor_every", "num_evals", "eval_episodes"))
   checks.float_in_range(hp.init_alpha, "init_alpha", 0.0, float("inf"), low_open=True,
                         high_open=True)
   checks.float_in_range(hp.target_entropy_per_dim, "target_entropy_per_dim", -100.0,
                         100.0)
   checks.float_in_range(hp.reward_scale, "reward_scale", 0.0, float("inf"),
                         low_open=True, high_open=True)
-  spec = offpolicy.validate(config, env, params, "sac")
+  spec = continuous.validate(config, env, params, "sac")
   d = spec.action_dim
-  offpolicy.check_networks(config, env, params, spec, networks, ((2, d), (2, d)),
+  continuous.check_networks(config, env, params, spec, networks, ((2, d), (2, d)),
                            "the pre-tanh Gaussian's (mean [B, D], log_std [B, D])", "SAC")
 
 
@@ -130,7 +131,7 @@ def critic_target(critic: nets.TwinQ, actor: nets.SquashedGaussianActor,
   """y = s r + gamma [not terminated] (min_i Q_targ,i(x', u') - alpha log pi(u'|x'))."""
   u2, logp2 = sample_action(actor, learner.actor, batch.next_obs, key)
   q2 = jnp.min(critic.apply(learner.target_critic, batch.next_obs, u2), axis=-1)
-  return offpolicy.td_target(batch, q2 - jnp.exp(learner.log_alpha) * logp2, hp)
+  return continuous.td_target(batch, q2 - jnp.exp(learner.log_alpha) * logp2, hp)
 
 
 def update(critic: nets.TwinQ, actor: nets.SquashedGaussianActor, config: Config,
@@ -143,7 +144,7 @@ def update(critic: nets.TwinQ, actor: nets.SquashedGaussianActor, config: Config
   others, so a chunk's mean over every step is their mean over the actor's steps."""
   k_target, k_actor = jax.random.split(key)
   y = critic_target(critic, actor, learner, batch, k_target, hp)
-  critic_p, critic_opt, c_loss, q = offpolicy.critic_step(
+  critic_p, critic_opt, c_loss, q = continuous.critic_step(
       critic, hp, learner.critic, learner.critic_opt, batch, y)
   alpha = jnp.exp(learner.log_alpha)
 
@@ -154,12 +155,12 @@ def update(critic: nets.TwinQ, actor: nets.SquashedGaussianActor, config: Config
 
   def policy_step(_):
     (a_loss, logp), grads = jax.value_and_grad(actor_loss, has_aux=True)(learner.actor)
-    actor_p, actor_opt = offpolicy.adam_step(hp, grads, learner.actor_opt, learner.actor)
+    actor_p, actor_opt = continuous.adam_step(hp, grads, learner.actor_opt, learner.actor)
     log_alpha, alpha_opt = learner.log_alpha, learner.alpha_opt
     gap = jax.lax.stop_gradient(jnp.mean(logp) + target_entropy)
     al_loss = -learner.log_alpha * gap
     if config.autotune:   # d al_loss / d log_alpha = -gap
-      log_alpha, alpha_opt = offpolicy.adam_step(hp, -gap, learner.alpha_opt,
+      log_alpha, alpha_opt = continuous.adam_step(hp, -gap, learner.alpha_opt,
                                                  learner.log_alpha)
     k = config.actor_every
     return actor_p, actor_opt, log_alpha, alpha_opt, k * a_loss, k * al_loss, \
@@ -184,7 +185,7 @@ def update(critic: nets.TwinQ, actor: nets.SquashedGaussianActor, config: Config
 
 def networks(config: Config, action_dim: int):
   """(actor, critic): the `network` factory's, else the MLPs of hidden."""
-  return offpolicy.networks(config, action_dim, lambda: (
+  return continuous.networks(config, action_dim, lambda: (
       nets.SquashedGaussianActor(action_dim, tuple(config.hidden), config.activation),
       nets.TwinQ(tuple(config.hidden), config.activation, config.critic_layer_norm)))
 
@@ -201,8 +202,8 @@ def make_agent(config: Config, spec: offpolicy.BoxSpec) -> offpolicy.Agent:
     opt = common.optimizer(hp, clip=False, flat=False)
     return Learner(a, c, c, log_alpha, opt.init(a), opt.init(c), opt.init(log_alpha))
 
-  def explore(learner, x, key, hp):
-    del hp
+  def explore(learner, x, key, hp, t):
+    del hp, t
     return sample_action(actor, learner.actor, x, key)[0]
 
   def learn(learner, batch, key, hp, g):

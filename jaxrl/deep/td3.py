@@ -25,7 +25,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs import checks
-from jaxrl.deep import common, losses, offpolicy, tuned
+from jaxrl.deep import common, continuous, losses, offpolicy, tuned
 from jaxrl.deep import networks as nets
 
 
@@ -40,6 +40,7 @@ class Config:
   learning_starts: int = 5_000      # env steps of uniform random actions first
   train_every: int = 1              # vectorised steps between rounds of updates
   updates_per_step: int = 1         # gradient steps per round
+  n_step: int = 1                   # steps summed in each TD target (n-step returns)
   policy_delay: int = 2             # critic steps per actor (and target) step
   hidden: tuple = (256, 256)        # the actor's and critics' hidden widths
   critic_layer_norm: bool = False   # LayerNorm in the critic's hidden layers
@@ -88,14 +89,14 @@ def defaults(env_name: str) -> dict:
 
 def validate(config: Config, hp: HParams, env, params) -> None:
   common.validate(config, hp, ("total_steps", "num_envs", "buffer_size", "batch_size",
-                               "train_every", "updates_per_step", "policy_delay",
-                               "num_evals", "eval_episodes"))
+                               "train_every", "updates_per_step", "n_step",
+                               "policy_delay", "num_evals", "eval_episodes"))
   for name in ("policy_noise", "noise_clip", "exploration_noise"):
     checks.float_in_range(getattr(hp, name), name, 0.0, 10.0)
   checks.float_in_range(hp.reward_scale, "reward_scale", 0.0, float("inf"),
                         low_open=True, high_open=True)
-  spec = offpolicy.validate(config, env, params, "td3")
-  offpolicy.check_networks(config, env, params, spec, networks, (2, spec.action_dim),
+  spec = continuous.validate(config, env, params, "td3")
+  continuous.check_networks(config, env, params, spec, networks, (2, spec.action_dim),
                            "actions [B, D] in [-1, 1]", "TD3")
 
 
@@ -109,7 +110,7 @@ def critic_target(critic: nets.TwinQ, actor: nets.DeterministicActor, learner: L
                  hp.noise_clip)
   u2 = jnp.clip(mu + eps, -1.0, 1.0)
   q2 = jnp.min(critic.apply(learner.target_critic, batch.next_obs, u2), axis=-1)
-  return offpolicy.td_target(batch, q2, hp)
+  return continuous.td_target(batch, q2, hp)
 
 
 def update(critic: nets.TwinQ, actor: nets.DeterministicActor, config: Config,
@@ -119,7 +120,7 @@ def update(critic: nets.TwinQ, actor: nets.DeterministicActor, config: Config,
   the same in every run of a sweep, so the cond skips the actor under vmap too), an
   actor step and the Polyak targets."""
   y = critic_target(critic, actor, learner, batch, key, hp)
-  critic_p, critic_opt, c_loss, q = offpolicy.critic_step(
+  critic_p, critic_opt, c_loss, q = continuous.critic_step(
       critic, hp, learner.critic, learner.critic_opt, batch, y)
 
   def actor_loss(ap):
@@ -127,7 +128,7 @@ def update(critic: nets.TwinQ, actor: nets.DeterministicActor, config: Config,
 
   def delayed(_):   # actor_loss is policy_delay x its value (see sac.update)
     a_loss, grads = jax.value_and_grad(actor_loss)(learner.actor)
-    actor_p, actor_opt = offpolicy.adam_step(hp, grads, learner.actor_opt, learner.actor)
+    actor_p, actor_opt = continuous.adam_step(hp, grads, learner.actor_opt, learner.actor)
     return (actor_p, actor_opt, losses.polyak(learner.target_actor, actor_p, hp.tau),
             losses.polyak(learner.target_critic, critic_p, hp.tau),
             config.policy_delay * a_loss)
@@ -146,7 +147,7 @@ def update(critic: nets.TwinQ, actor: nets.DeterministicActor, config: Config,
 
 def networks(config: Config, action_dim: int):
   """(actor, critic): the `network` factory's, else the MLPs of hidden."""
-  return offpolicy.networks(config, action_dim, lambda: (
+  return continuous.networks(config, action_dim, lambda: (
       nets.DeterministicActor(action_dim, tuple(config.hidden), config.activation),
       nets.TwinQ(tuple(config.hidden), config.activation, config.critic_layer_norm)))
 
@@ -161,7 +162,8 @@ def make_agent(config: Config, spec: offpolicy.BoxSpec) -> offpolicy.Agent:
     opt = common.optimizer(hp, clip=False, flat=False)
     return Learner(a, c, a, c, opt.init(a), opt.init(c))
 
-  def explore(learner, x, key, hp):
+  def explore(learner, x, key, hp, t):
+    del t
     mu = actor.apply(learner.actor, x)
     return jnp.clip(mu + hp.exploration_noise * jax.random.normal(key, mu.shape), -1.0,
                     1.0)

@@ -12,7 +12,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from envs import TabularMDP, checks
-from jaxrl.devices import select_devices
+from jaxrl.runtime.devices import select_devices
 
 # Bytes of model one chunk of vmapped MDPs may hold: well inside one core's L2, so a
 # chunk stays in cache while it iterates to convergence (see `map_mdps`). Measured

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs import TabularMDP, checks
-from jaxrl import devices as devices_mod
+from jaxrl.runtime import devices as devices_mod
 from jaxrl.planning import _checks
 from jaxrl.actions import greedy
 from jaxrl.planning.bellman import default_chunk, map_mdps, mdp_mesh, q_backup, spread

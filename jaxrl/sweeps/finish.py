@@ -95,7 +95,7 @@ def _timings(compile_s: float, run_s: float, chunks: int, steps: int) -> dict:
 def _steps_per_run(plan: Plan):
   """The env steps each run takes: total_steps rounded up to whole iterations (one
   number, or one per config where a swept static setting changes it)."""
-  from jaxrl.continuation import steps_per_run
+  from jaxrl.runtime.continuation import steps_per_run
   steps = [steps_per_run(c) for c in plan.statics]
   return steps[0] if len(set(steps)) == 1 else steps
 

@@ -1,5 +1,5 @@
 """Host side of a sweep's metrics: JSONL lines, TensorBoard and W&B runs (progress:
-`jaxrl.progress`).
+`jaxrl.runtime.progress`).
 
 Every evaluation point of every (config, seed) becomes one JSON line,
 

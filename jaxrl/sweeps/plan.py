@@ -12,7 +12,8 @@ import json
 from typing import Any, Optional, Sequence, Union
 
 from envs import checks
-from jaxrl import algorithms, runner
+from jaxrl import algorithms
+from jaxrl.runtime import runner
 from jaxrl.sweeps import space as space_mod, summary as summ
 from jaxrl.sweeps.rundir import jsonable
 
@@ -37,7 +38,7 @@ class Plan:
   statics: list            # Config per config
   hparams: list            # HParams per config
   groups: list             # [(Config, [config indices])]
-  env_key: Any = None      # the env's key in jaxrl.compiled (name + kwargs, or value)
+  env_key: Any = None      # the env's key in jaxrl.runtime.compiled (name + kwargs, or value)
 
   @property
   def swept(self) -> list:

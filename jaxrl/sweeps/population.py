@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxrl import algorithms
-from jaxrl.checkpoint import Checkpoints
+from jaxrl.runtime.checkpoint import Checkpoints
 from jaxrl.program import ceil_div
 from jaxrl.sweeps import execute, layout, rundir, schedulers
 from jaxrl.sweeps.options import Setup

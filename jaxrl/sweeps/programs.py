@@ -1,5 +1,5 @@
 """One group's compiled programs: built once per static setting, batch size and
-devices (kept in process, `jaxrl.compiled`), the batch halved until XLA's memory
+devices (kept in process, `jaxrl.runtime.compiled`), the batch halved until XLA's memory
 estimate fits."""
 
 from __future__ import annotations
@@ -9,8 +9,9 @@ from typing import Optional
 
 import jax
 
-from jaxrl import algorithms, compiled
-from jaxrl.progress import Progress
+from jaxrl import algorithms
+from jaxrl.runtime import compiled
+from jaxrl.runtime.progress import Progress
 from jaxrl.sweeps import execute, layout
 from jaxrl.sweeps.options import Setup
 
@@ -62,7 +63,7 @@ def _compile(setup: Setup, config, program, example, size: int, per_call: int, s
 def _executables(setup: Setup, config, program, example, size: int, per_call: int,
                  sink):
   """A program's compiled init and step for `size` runs, kept in process
-  (`jaxrl.compiled`): a later sweep of the same static setting, batch size and
+  (`jaxrl.runtime.compiled`): a later sweep of the same static setting, batch size and
   devices (other traced values, seeds or scheduler) reuses them, compile_s 0.
   Programs with a host callback (metrics_via="callback") are never shared."""
   build = lambda: execute.build(program, example, setup.mesh, size,

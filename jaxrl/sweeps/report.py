@@ -8,8 +8,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from jaxrl.continuation import steps_per_point, steps_per_run
-from jaxrl.progress import Progress
+from jaxrl.runtime.continuation import steps_per_point, steps_per_run
+from jaxrl.runtime.progress import Progress
 from jaxrl.sweeps import metrics as mlog
 from jaxrl.sweeps.curves import Curves
 

@@ -33,7 +33,7 @@ from typing import Any, Callable, NamedTuple, Optional
 import jax
 import numpy as np
 
-from jaxrl.checkpoint import Checkpoints
+from jaxrl.runtime.checkpoint import Checkpoints
 from jaxrl.sweeps import layout as layout_mod, metrics as mlog
 
 CONFIG_FILE = "config.json"

@@ -22,8 +22,8 @@ from typing import Any, Optional, Sequence, Union
 
 import jax
 
-from jaxrl import cache as compile_cache_mod
-from jaxrl.devices import select_devices
+from jaxrl.runtime import cache as compile_cache_mod
+from jaxrl.runtime.devices import select_devices
 from jaxrl.sweeps import execute, layout, population, programs, rundir, schedulers
 from jaxrl.sweeps import wandb_log
 from jaxrl.sweeps.best import BestStates
@@ -73,7 +73,7 @@ def sweep(algo: Union[str, Plan], env: Union[str, tuple, None] = None,
       chunks of one checkpoint interval run in one program and metrics leave it
       through io_callback; JAX does not cache such programs on disk).
     compile_cache: folder of JAX's persistent compilation cache (default:
-      `jaxrl.cache.default_dir()`), or None to leave it off.
+      `jaxrl.runtime.cache.default_dir()`), or None to leave it off.
     scheduler: None (the whole grid or random search), "pbt" or "halving", a
       `schedulers.PBT`/`Halving`, or a dict {"name": "pbt", "ready_every": 2, ...}
       (a sweep file's [scheduler] table): see `jaxrl.sweeps.schedulers`.

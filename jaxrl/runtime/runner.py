@@ -1,5 +1,5 @@
 """The compiled runners behind `jaxrl.train`: a learner's (seed-vmapped) program,
-jitted once per static setting and kept in `jaxrl.compiled`, run from the start or
+jitted once per static setting and kept in `jaxrl.runtime.compiled`, run from the start or
 from a saved state.
 
 Each learning-curve point reports to the host as it is reached (one
@@ -19,7 +19,7 @@ from typing import Any, Callable, Optional, Union
 import jax
 import numpy as np
 
-from jaxrl import compiled
+from jaxrl.runtime import compiled
 from jaxrl.program import Program
 
 # listener number -> listener(point, metrics); 0 is nobody
@@ -101,7 +101,7 @@ def _seeds_first(num_seeds: int, state, metrics):
 def run(spec, config, hparams, env, params, seed: int, num_seeds: int,
         env_key: Any = None, listener: Optional[Callable] = None):
   """Runs the (seed-vmapped) program, jitted once per static setting and kept in
-  `jaxrl.compiled`; metrics come back as numpy. listener(point, metrics) hears each
+  `jaxrl.runtime.compiled`; metrics come back as numpy. listener(point, metrics) hears each
   learning-curve point as it is reached."""
   env_key = compiled.fingerprint(env) if env_key is None else env_key
   key = (spec.name, compiled.Identity(spec), env_key, compiled.fingerprint(config),
@@ -127,7 +127,7 @@ def run(spec, config, hparams, env, params, seed: int, num_seeds: int,
 def run_on(spec, config, hparams, env, params, state, start: int, num_seeds: int,
            env_key: Any = None, listener: Optional[Callable] = None):
   """Runs points start, ..., config.num_evals - 1 of the (seed-vmapped) program from
-  `state`, jitted once per static setting and start, kept in `jaxrl.compiled`;
+  `state`, jitted once per static setting and start, kept in `jaxrl.runtime.compiled`;
   listener as for `run`."""
   env_key = compiled.fingerprint(env) if env_key is None else env_key
   key = (spec.name, compiled.Identity(spec), env_key, compiled.fingerprint(config),

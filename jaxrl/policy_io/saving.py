@@ -4,7 +4,7 @@
     result = jaxrl.load("runs/cartpole")                 # the env rebuilt by envs.make
     more = jaxrl.train("ppo", "gymnax/CartPole-v1", init=result, total_steps=100_000)
 
-The folder is one orbax checkpoint (`jaxrl.checkpoint.Checkpoints`, written
+The folder is one orbax checkpoint (`jaxrl.runtime.checkpoint.Checkpoints`, written
 atomically): the whole train state (parameters, optimiser state, env states and
 normaliser statistics, PRNG keys, counters and any replay buffer), the learning
 curve, and a JSON record of what ran: algorithm, env name and `envs.make`
@@ -29,10 +29,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs import checks
-from jaxrl import continuation
+from jaxrl.runtime import continuation
 from jaxrl.algorithms import ALGORITHMS, CODE_SETTINGS, resolve_env, split_settings
-from jaxrl.checkpoint import Checkpoints
-from jaxrl.runner import env_identity
+from jaxrl.runtime.checkpoint import Checkpoints
+from jaxrl.runtime.runner import env_identity
 from jaxrl.result import TrainResult
 
 FORMAT = "jaxrl-train-result"

@@ -95,7 +95,7 @@ def _duration(s: float) -> str:
 
 
 class PointProgress:
-  """`jaxrl.train`'s listener (`jaxrl.runner`): a `Progress` bar over the run's env
+  """`jaxrl.train`'s listener (`jaxrl.runtime.runner`): a `Progress` bar over the run's env
   steps (all seeds), moved at each learning-curve point, and the user's
   callback(point, metrics). The bar starts at the first point, after compilation,
   so its rate is the run's."""
@@ -139,7 +139,7 @@ def progress_listener(progress: Any, callback: Any) -> Callable:
   def listen(what: str, config: Any, num_seeds: int, start: int):
     if not on and callback is None:
       return None
-    from jaxrl.continuation import steps_per_point, steps_per_run
+    from jaxrl.runtime.continuation import steps_per_point, steps_per_run
     spacing = steps_per_point(config)
     runs = (config.num_evals - start) * spacing
     asked = config.total_steps - start * spacing

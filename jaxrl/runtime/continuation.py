@@ -17,7 +17,7 @@ an annealed learning rate (PPO's default `anneal_lr`, lr (1 - k / K) over the ru
 updates). A continuation anneals on the longer run's schedule from update k on (as
 SB3's `learn(reset_num_timesteps=False)`): the lr steps back up from ~0 to
 lr M / (N + M) and falls to 0 again, where the (N + M) run had annealed more slowly
-from the start. SAC and TD3 size their buffer by the run's steps (at most
+from the start. DQN, SAC and TD3 size their buffer by the run's steps (at most
 buffer_size): a continuation grows it (`replay.grow`), which keeps every transition
 where the longer run has it.
 """
@@ -31,7 +31,7 @@ import jax
 import numpy as np
 
 from envs import checks
-from jaxrl import compiled
+from jaxrl.runtime import compiled
 from jaxrl.algorithms import MAX_TOTAL_STEPS, as_leaves, field_names, split_settings
 from jaxrl.deep import replay
 from jaxrl.program import ceil_div

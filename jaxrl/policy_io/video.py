@@ -1,7 +1,7 @@
 """Watch a trained policy: episodes of its deterministic actions as a video.
 
-    jaxrl.video.render_episodes(result, "cartpole.mp4", episodes=2)   # or .gif
-    jaxrl.video.render_episodes(result, "ant.html")    # Brax: brax.io.html viewer
+    jaxrl.policy_io.video.render_episodes(result, "cartpole.mp4", episodes=2)   # or .gif
+    jaxrl.policy_io.video.render_episodes(result, "ant.html")    # Brax: brax.io.html viewer
 
 Each episode is rolled out under one jit (the policy's greedy or mean action, its
 normaliser included, as `TrainResult.evaluate` acts), to its end or the env's
@@ -25,7 +25,7 @@ import numpy as np
 import envs
 from envs import checks, rendering
 from envs.brax_env import BraxEnv
-from jaxrl.export import _check_seed_index, _one_seed
+from jaxrl.policy_io.export import _check_seed_index, _one_seed
 
 FORMATS = (".mp4", ".gif", ".html")
 
