@@ -7,10 +7,10 @@ policy is scored with `evaluate(16)` (deterministic, fresh episodes), apart from
 training. Settings are fixed here, the same for both sides of a comparison:
 
 - masked-velocity CartPole (`gymnax/CartPole-v1-masked`: x and theta only):
-  recurrent PPO (GRU) against PPO feed-forward: the same budget and settings, the
-  feed-forward net's two 128-wide layers in place of the recurrent one's 128-wide
-  torso, GRU and 128-wide heads. Target: recurrent >= 475 on every seed,
-  feed-forward < 200 on every seed.
+  recurrent PPO (GRU) at RL Zoo's CartPoleNoVel set (RNN_CARTPOLE) against PPO
+  feed-forward: the same budget and settings, the feed-forward net's two 64-wide
+  layers in place of the recurrent one's 64-wide torso, GRU and 64-wide heads.
+  Target: recurrent >= 475 on every seed, feed-forward < 200 on every seed.
 - MemoryChain (gymnax bsuite, memory length 16: the context bit is seen at the
   first step only; +1 for recalling it at the end, -1 else): recurrent PPO.
   Target: solved on every seed (evaluate return 1.0).
@@ -45,9 +45,25 @@ FEED_FORWARD = {**{k: v for k, v in RNN.items()
                    if k not in ("core", "core_size", "head_hidden")},
                 "hidden": (128, 128)}
 
+# Masked CartPole: RL Zoo's RecurrentPPO set for CartPoleNoVel-v1
+# (sb3/ppo_lstm-CartPoleNoVel-v1: 8 envs x 32 steps, one minibatch, 20 epochs, lr
+# 1e-3 annealed, gamma 0.98, GAE lambda 0.8, no entropy, 64-wide relu layers,
+# VecNormalize's observation and reward normalisation) with a GRU 64: on tuning
+# seeds 10-12 it ended at 500 / 468 / 492 after 300k steps, where PureJaxRL's set
+# above stayed at 33-47 after 1M (benchmarks/tuning/ppo_rnn_cartpole_masked.toml).
+RNN_CARTPOLE = dict(num_envs=8, num_steps=32, update_epochs=20, num_minibatches=1,
+                    hidden=(64,), activation="relu", core="gru", core_size=64,
+                    head_hidden=(64,), normalize_obs=True, normalize_reward=True,
+                    lr=1e-3, ent_coef=0.0, gamma=0.98, gae_lambda=0.8, clip_eps=0.2,
+                    max_grad_norm=0.5, num_evals=10, eval_episodes=8)
+FF_CARTPOLE = {**{k: v for k, v in RNN_CARTPOLE.items()
+                  if k not in ("core", "core_size", "head_hidden")}, "hidden": (64, 64),
+               "core": "none", "head_hidden": ()}   # the tuned default has a core
+
 TASKS = {
     "cartpole_masked": dict(env="gymnax/CartPole-v1-masked", total_steps=1_000_000,
-                            threshold=475.0, ff_below=200.0),
+                            threshold=475.0, ff_below=200.0, settings=RNN_CARTPOLE,
+                            ff_settings=FF_CARTPOLE),
     "memory_chain_16": dict(env="gymnax/MemoryChain-bsuite", total_steps=500_000,
                             threshold=1.0, memory_length=16),
     "inverted_pendulum_masked": dict(env="brax/inverted_pendulum-masked",
@@ -109,10 +125,12 @@ def run(quick: bool = False, out: str = ".") -> dict:
   names = ["cartpole_masked"] if quick else list(TASKS)
   for name in names:
     steps = TASKS[name]["total_steps"] // share
-    rows.append(train_task(name, RNN, seeds, steps))
-    if name == "cartpole_masked":
-      rows.append(train_task(name, FEED_FORWARD, seeds, steps))
-  return {"rows": rows, "settings": {"recurrent": RNN, "feed_forward": FEED_FORWARD},
+    rows.append(train_task(name, TASKS[name].get("settings", RNN), seeds, steps))
+    if "ff_settings" in TASKS[name]:
+      rows.append(train_task(name, TASKS[name]["ff_settings"], seeds, steps))
+  return {"rows": rows, "settings": {"recurrent": RNN, "feed_forward": FEED_FORWARD,
+                                     "cartpole_masked": RNN_CARTPOLE,
+                                     "cartpole_masked_feed_forward": FF_CARTPOLE},
           "tasks": TASKS, "eval_episodes": EVAL_EPISODES, "seeds": seeds,
           "race": _race(out)}
 
@@ -134,7 +152,8 @@ def report(res: dict) -> str:
            "env steps/s": f"{r['steps_per_s'] or 0:,.0f}", "train s": f"{r['train_s']:.0f}",
            "target": _verdict(r)} for r in res["rows"]]
   cost = [r for r in res["rows"] if r["task"] == "cartpole_masked"]
-  lines = ["Recurrent PPO (PureJaxRL's ppo_rnn settings, 16 envs) on partially observed "
+  lines = ["Recurrent PPO (PureJaxRL's ppo_rnn settings, 16 envs; masked CartPole: RL "
+           "Zoo's CartPoleNoVel set, 8 envs) on partially observed "
            f"tasks, {res['seeds']} seeds vmapped per run, each seed's final policy "
            f"scored with evaluate({res['eval_episodes']}).", "",
            common.table(rows, ["task", "policy", "steps", "evaluate(16) per seed",
@@ -144,6 +163,11 @@ def report(res: dict) -> str:
     lines += ["", f"Cost of the core on masked CartPole: {rnn['steps_per_s']:,.0f} env "
               f"steps/s recurrent against {ff['steps_per_s']:,.0f} feed-forward "
               f"({rnn['steps_per_s'] / ff['steps_per_s']:.2f}x), the same settings."]
+  for name, r in (res.get("reruns") or {}).items():
+    lines += ["", f"{name}'s rows were run again on {r['date']} (commit "
+              f"{str(r.get('commit', '?'))[:10]}, `python -m benchmarks.memory --rerun "
+              f"{name} memory.json`) with the settings above; the rows they replace are "
+              "kept in memory.json under \"superseded\"."]
   if res.get("race"):
     from benchmarks import memory_race  # pylint: disable=import-outside-toplevel
     lines += ["", memory_race.report(res["race"]),
@@ -155,7 +179,36 @@ def report(res: dict) -> str:
   return "\n".join(lines)
 
 
+def rerun(name: str, path: str) -> dict:
+  """`python -m benchmarks.memory --rerun TASK DIR/memory.json`: TASK's rows run again
+  (its settings, SEEDS seeds, its budget) into a suite file, the rows they replace
+  kept under "superseded", the rerun's machine, date and commit recorded."""
+  import datetime  # pylint: disable=import-outside-toplevel
+  import json  # pylint: disable=import-outside-toplevel
+  with open(path, encoding="utf-8") as f:
+    res = json.load(f)
+  task = TASKS[name]
+  rows = [train_task(name, task.get("settings", RNN), SEEDS, task["total_steps"])]
+  if "ff_settings" in task:
+    rows.append(train_task(name, task["ff_settings"], SEEDS, task["total_steps"]))
+  res.setdefault("superseded", []).append(
+      {"rows": [r for r in res["rows"] if r["task"] == name], "why": f"{name} rerun"})
+  res["rows"] = rows + [r for r in res["rows"] if r["task"] != name]
+  res["settings"].update({name: task.get("settings", RNN),
+                          f"{name}_feed_forward": task.get("ff_settings")})
+  res["tasks"] = TASKS
+  res.setdefault("reruns", {})[name] = {
+      "machine": common.machine(), **common.git_commit(),
+      "date": datetime.datetime.now().isoformat(timespec="seconds")}
+  common.write_json(path, res)
+  return res
+
+
 def main() -> None:
+  import sys  # pylint: disable=import-outside-toplevel
+  if sys.argv[1:2] == ["--rerun"]:
+    rerun(sys.argv[2], sys.argv[3])
+    return
   common.main("memory", __doc__, run, report)
 
 

@@ -197,3 +197,19 @@ def test_the_grus_hand_written_backward_pass_is_autodiffs():
   for g, r in zip(jax.tree.leaves(got), jax.tree.leaves(want)):
     np.testing.assert_allclose(g, r, rtol=1e-4, atol=1e-5)
   assert jax.tree.structure(got) == jax.tree.structure(want)
+
+
+def test_the_masked_cartpole_defaults_learn_what_no_feed_forward_policy_can():
+  # Without velocities a feed-forward policy balances ~44 steps (the memory suite: 5
+  # seeds, 1M steps, 42-46). PPO's tuned default for the masked env (RL Zoo's
+  # CartPoleNoVel set with a GRU 64) passes 300 on every seed within 60k steps
+  # (measured seeds 0-1: best points 500 and 500); the same settings without the
+  # core stay under 100.
+  kw = dict(seed=0, num_seeds=2, total_steps=60_000)
+  rnn = jaxrl.train("ppo", "gymnax/CartPole-v1-masked", **kw)
+  assert rnn.recurrent
+  assert (np.asarray(rnn.metrics["eval_return"]).max(axis=1) >= 300).all()
+  ff = jaxrl.train("ppo", "gymnax/CartPole-v1-masked", core="none", hidden=(64, 64),
+                   head_hidden=(), **kw)
+  assert not ff.recurrent
+  assert (np.asarray(ff.metrics["eval_return"]).max(axis=1) < 100).all()

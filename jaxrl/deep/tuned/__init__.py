@@ -9,7 +9,8 @@ A file holds up to four kinds of table:
     [env_make."brax/reacher"] # envs.make arguments (AlgoSpec.env_defaults)
 
 An env's settings are its family's, updated by its `base` set, updated by its own;
-a masked variant (`envs.catalog.MASKED`) trains with its env's.
+a masked variant (`envs.catalog.MASKED`) trains with its env's, updated by an
+entry of its own (`[env."gymnax/CartPole-v1-masked"]`: a recurrent core).
 `source` (the sweep file or recipe that found a set) and `figure` (what it
 measured) are provenance, not settings: `provenance(algo, env)` returns them.
 TOML arrays become tuples (network widths).
@@ -43,15 +44,16 @@ def _settings(entry: dict) -> dict:
 
 def _entries(algo: str, env_name: str) -> list:
   """The tables that make env_name's settings, lowest precedence first (a masked
-  variant, "gymnax/CartPole-v1-masked", takes its env's)."""
-  env_name = catalog.masked_base(env_name) or env_name
+  variant, "gymnax/CartPole-v1-masked", takes its env's, then its own entry's)."""
+  base = catalog.masked_base(env_name)
   t = _table(algo)
-  out = [v for prefix, v in t.get("family", {}).items() if env_name.startswith(prefix)]
-  own = t.get("env", {}).get(env_name)
-  if own is not None:
-    if "base" in own:
-      out.append(t["sets"][own["base"]])
-    out.append(own)
+  name = base or env_name
+  out = [v for prefix, v in t.get("family", {}).items() if name.startswith(prefix)]
+  for own in (t.get("env", {}).get(name), t.get("env", {}).get(env_name) if base else None):
+    if own is not None:
+      if "base" in own:
+        out.append(t["sets"][own["base"]])
+      out.append(own)
   return out
 
 
