@@ -176,10 +176,13 @@ def report(rec: dict) -> str:
           for side in ("jaxrl", "brax") for x in s[side]]
   if rows:
     lines += ["", common.table(rows, list(rows[0]))]
-  rates = {r["trainer"]: r.get("steps_per_s") for r in rec["runs"]}
-  lines.append(f"\nEnv steps/s (all seeds): jaxrl {rates.get('jaxrl') or 0:,.0f}, Brax "
-               f"{rates.get('brax') or 0:,.0f} (one seed at a time). Every jaxrl seed at "
-               f"the goal: {'yes' if s['every_jaxrl_seed_reached'] else 'no'}.")
+  rate = lambda side: [r["steps_per_s"] for r in rec["runs"]
+                       if r["trainer"] == side and r.get("steps_per_s")]
+  jx, bx = rate("jaxrl"), rate("brax")
+  lines.append(f"\nEnv steps/s: jaxrl {jx[0] if jx else 0:,.0f} (its seeds together), "
+               f"Brax {float(np.median(bx)) if bx else 0:,.0f} (median of its runs, one "
+               "seed at a time). Every jaxrl seed at the goal: "
+               f"{'yes' if s['every_jaxrl_seed_reached'] else 'no'}.")
   return "\n".join(lines)
 
 
