@@ -421,12 +421,15 @@ def test_ppo_brax_defaults_are_per_env_over_the_family_set():
   assert hopper["gamma"] == 0.99 != ant["gamma"]
   assert hopper["normalize_obs"] is family["normalize_obs"] is True   # inherited
   assert ppo.defaults("gymnax/CartPole-v1") == {}
+  masked = ppo.defaults("gymnax/CartPole-v1-masked")   # its own entry over CartPole's
+  assert masked["core"] == "gru" and masked["num_envs"] == 8
+  assert ppo.defaults("brax/inverted_pendulum-masked") == base   # none: its env's
   assert ppo.env_defaults("brax/reacher") == {"action_repeat": 4}
   assert ppo.env_defaults("brax/hopper") == {}
   fields = set(ppo.Config.__dataclass_fields__) | set(ppo.HParams.__dataclass_fields__)
   for env in tuned._table("ppo")["env"]:
     assert set(ppo.defaults(env)) <= fields, env
-    assert env[len("brax/"):] in robots.RUNGS, env
+    assert not env.startswith("brax/") or env[len("brax/"):] in robots.RUNGS, env
     assert tuned.provenance("ppo", env), env   # every set says where it came from
   ppo.defaults("brax/halfcheetah")["lr"] = 1.0      # a copy: the table is untouched
   assert ppo.defaults("brax/halfcheetah")["lr"] == 1e-3
