@@ -118,16 +118,22 @@ def _race(out: str):
     return json.load(f)
 
 
+def task_rows(name: str, seeds: int, total_steps: int) -> list:
+  """A task's rows: its recurrent run, and its feed-forward one where it has one."""
+  task = TASKS[name]
+  rows = [train_task(name, task.get("settings", RNN), seeds, total_steps)]
+  if "ff_settings" in task:
+    rows.append(train_task(name, task["ff_settings"], seeds, total_steps))
+  return rows
+
+
 def run(quick: bool = False, out: str = ".") -> dict:
   seeds = 2 if quick else SEEDS
   share = 10 if quick else 1   # quick: a tenth of the budget (a first look)
   rows = []
   names = ["cartpole_masked"] if quick else list(TASKS)
   for name in names:
-    steps = TASKS[name]["total_steps"] // share
-    rows.append(train_task(name, TASKS[name].get("settings", RNN), seeds, steps))
-    if "ff_settings" in TASKS[name]:
-      rows.append(train_task(name, TASKS[name]["ff_settings"], seeds, steps))
+    rows += task_rows(name, seeds, TASKS[name]["total_steps"] // share)
   return {"rows": rows, "settings": {"recurrent": RNN, "feed_forward": FEED_FORWARD,
                                      "cartpole_masked": RNN_CARTPOLE,
                                      "cartpole_masked_feed_forward": FF_CARTPOLE},
@@ -188,9 +194,7 @@ def rerun(name: str, path: str) -> dict:
   with open(path, encoding="utf-8") as f:
     res = json.load(f)
   task = TASKS[name]
-  rows = [train_task(name, task.get("settings", RNN), SEEDS, task["total_steps"])]
-  if "ff_settings" in task:
-    rows.append(train_task(name, task["ff_settings"], SEEDS, task["total_steps"]))
+  rows = task_rows(name, SEEDS, task["total_steps"])
   res.setdefault("superseded", []).append(
       {"rows": [r for r in res["rows"] if r["task"] == name], "why": f"{name} rerun"})
   res["rows"] = rows + [r for r in res["rows"] if r["task"] != name]

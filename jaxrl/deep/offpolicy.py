@@ -238,7 +238,7 @@ def _init(loop: _Loop, key: chex.PRNGKey, hp: Any) -> TrainState:
   learner = loop.agent.init(k_learner, _normalized(config, stats, obs), action_dim(spec),
                             hp)
   x = obs[0]
-  n = n_step(config)
+  n = config.n_step
   example = Transition(x, _example_action(spec), jnp.float32(0), x, jnp.bool_(False),
                        None if n == 1 else jnp.float32(0))
   window = None
@@ -278,16 +278,12 @@ def _skip(loop: _Loop, state: TrainState, hp: Any, key: chex.PRNGKey, i: chex.Ar
   return state.learner, state.updates, state.diverged_at, zeros
 
 
-def n_step(config: Any) -> int:
-  return int(getattr(config, "n_step", 1))
-
-
 def _store(config: Any, state: TrainState, tr: Transition, done: chex.Array, hp: Any,
            i: chex.Array) -> TrainState:
   """Step i's transitions into the buffer; with n_step > 1, into the window, and the
   n-step transitions of the steps n_step - 1 back into the buffer (from the loop
   index n_step - 1 on: a `lax.cond` on it, a branch under vmap)."""
-  n = n_step(config)
+  n = config.n_step
   if n == 1:
     return state._replace(buffer=replay.add(state.buffer, tr))
   roll = lambda w, x: jnp.concatenate([w[1:], x[None]])
