@@ -2,7 +2,7 @@
 of at most `--minutes` (60) here, beside Brax's own trainer for the same machine time.
 
     python -m benchmarks.field --robot hopper [--minutes 60] [--total-steps N]
-        [--num-evals K] [--out DIR] [--smoke]
+        [--num-evals K] [--out DIR] [--smoke] [--part all|1|2]
 
 The goal is `race.field_goal(robot)` (ant and halfcheetah 6000, hopper 2500, or the
 field's published figure where it is lower), printed beside every return the field
@@ -23,6 +23,12 @@ compile.
   machine time divided by the seeds (60 minutes for 3 seeds: 20 each).
   Order in the one invocation: Brax's first seed, jaxrl's seeds, Brax's others.
 
+The whole run takes twice `--minutes` and more (Brax's cap, jaxrl's, evaluations):
+longer than a 3-hour session at 60 minutes. `--part 1` runs Brax's first seed and
+jaxrl's seeds (still interleaved in one invocation); `--part 2` reads that file and
+appends Brax's other seeds, refusing a file of other settings. Each part's machine,
+date and commit are kept under "parts".
+
 The file (`field_<robot>.json`) records the machine, date, commit and versions, and
 is rewritten after every run (nothing is lost to a stop). Where a goal is missed the
 summary says by how much, with the steps/s of each side.
@@ -32,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import os
 import time
 from typing import Optional
@@ -118,7 +125,9 @@ def summary(rec: dict) -> dict:
 
 def run(robot: str, out: str, minutes: float = 60.0, total_steps: Optional[int] = None,
         num_evals: Optional[int] = None, seeds: tuple = race.REPORT_SEEDS,
-        smoke: bool = False, algo: str = "ppo") -> dict:
+        smoke: bool = False, algo: str = "ppo", part: str = "all") -> dict:
+  if part not in PARTS:
+    raise ValueError(f"part must be one of {PARTS}, got {part!r}")
   backend = ROBOTS[robot]
   cap_s = 60.0 * minutes
   overrides = dict(SMOKE) if smoke else {}
@@ -143,6 +152,11 @@ def run(robot: str, out: str, minutes: float = 60.0, total_steps: Optional[int] 
          "date": datetime.datetime.now().isoformat(timespec="seconds"),
          **common.git_commit(), "runs": []}
   path = os.path.join(out, f"field_{robot}{'_smoke' if smoke else ''}.json")
+  this_part = {"part": part, "machine": rec["machine"], "date": rec["date"],
+               **common.git_commit()}
+  if part == "2":
+    rec = _first_part(path, rec)
+  rec["parts"] = rec.get("parts", []) + [this_part]
 
   def save():
     rec["summary"] = summary(rec)
@@ -153,12 +167,40 @@ def run(robot: str, out: str, minutes: float = 60.0, total_steps: Optional[int] 
     rec["runs"].append(robots_trainers.brax_run(robot, backend, seed, hyper, cap_s / len(seeds),
                                        evaluator, algo))
     save()
-  brax(seeds[0])
-  print(f"  jaxrl seeds {list(seeds)} vmapped (cap {cap_s:.0f} s)", flush=True)
-  rec["runs"].append(jaxrl_field_run(robot, used, tuple(seeds), cap_s, evaluator, algo))
-  save()
-  for seed in seeds[1:]:
-    brax(seed)
+  if part in ("all", "1"):
+    brax(seeds[0])
+    print(f"  jaxrl seeds {list(seeds)} vmapped (cap {cap_s:.0f} s)", flush=True)
+    rec["runs"].append(jaxrl_field_run(robot, used, tuple(seeds), cap_s, evaluator, algo))
+    save()
+  if part in ("all", "2"):
+    for seed in seeds[1:]:
+      brax(seed)
+  return rec
+
+
+PARTS = ("all", "1", "2")
+# What part 2 must share with part 1's file: the same race.
+_SAME = ("robot", "backend", "algo", "goal", "minutes", "seeds", "brax_settings",
+         "jaxrl_differs_from_defaults")
+
+
+def _first_part(path: str, fresh: dict) -> dict:
+  """Part 1's record, checked to be the same race as `fresh` (part 2's settings)."""
+  try:
+    with open(path) as f:
+      rec = json.load(f)
+  except FileNotFoundError:
+    raise ValueError(f"--part 2 appends to part 1's file; {path} does not exist") from None
+  for k in _SAME:
+    if rec.get(k) != fresh[k]:
+      raise ValueError(f"--part 2: {path} has {k}={rec.get(k)!r}, this run "
+                       f"{fresh[k]!r}; run part 2 with part 1's settings")
+  sides = [(r["trainer"], r.get("seed")) for r in rec["runs"]]
+  if ("jaxrl", None) not in sides or ("brax", fresh["seeds"][0]) not in sides:
+    raise ValueError(f"--part 2: {path} lacks part 1's runs (Brax's first seed and "
+                     f"jaxrl's), found {sides}")
+  if any(t == "brax" and s in fresh["seeds"][1:] for t, s in sides):
+    raise ValueError(f"--part 2: {path} already holds Brax's other seeds")
   return rec
 
 
@@ -194,6 +236,8 @@ def main(argv=None) -> None:
   p.add_argument("--num-evals", type=int, default=None)
   p.add_argument("--out", default="benchmarks/results/field")
   p.add_argument("--smoke", action="store_true", help="tiny budgets: plumbing only")
+  p.add_argument("--part", choices=PARTS, default="all",
+                 help="1: Brax's first seed and jaxrl's; 2: Brax's others, appended")
   a = p.parse_args(argv)
   if a.minutes <= 0:
     p.error(f"--minutes must be positive, got {a.minutes}")
@@ -201,7 +245,8 @@ def main(argv=None) -> None:
     if getattr(a, name) is not None and getattr(a, name) < 1:
       p.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
   os.makedirs(a.out, exist_ok=True)
-  rec = run(a.robot, a.out, a.minutes, a.total_steps, a.num_evals, smoke=a.smoke)
+  rec = run(a.robot, a.out, a.minutes, a.total_steps, a.num_evals, smoke=a.smoke,
+            part=a.part)
   text = report(rec)
   with open(os.path.join(a.out, f"field_{a.robot}{'_smoke' if a.smoke else ''}.md"), "w") as f:
     f.write(text + "\n")

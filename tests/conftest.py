@@ -19,6 +19,8 @@ if "xla_backend_optimization_level" not in _flags:
 # for the whole run, shared by the xdist workers and the scripts they start (which
 # inherit the environment), so that a program compiled in one process loads in the
 # others. Off by default: not measured yet against the plain run (issue 40's trial).
+# Either way jaxrl's own cache (`jaxrl.sweep`'s default, ~/.cache/jaxrl/xla) is kept
+# out of the user's home: the run's folder, or off.
 if os.environ.get("JAXRL_TEST_SHARED_CACHE") == "1":
   import tempfile  # noqa: E402
   _run = os.environ.get("PYTEST_XDIST_TESTRUNUID") or f"pid{os.getppid()}"
@@ -26,3 +28,6 @@ if os.environ.get("JAXRL_TEST_SHARED_CACHE") == "1":
   os.makedirs(_cache, mode=0o700, exist_ok=True)
   os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _cache)
   os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+  os.environ.setdefault("JAXRL_CACHE_DIR", _cache)
+else:
+  os.environ.setdefault("JAXRL_CACHE_DIR", "off")

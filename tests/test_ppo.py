@@ -92,16 +92,29 @@ def test_divergence_stops_updates_and_reports_the_step():
 
 def test_anneal_clip_shrinks_the_clip_range_after_the_first_update():
   # anneal_clip scales clip_eps by the share of the run still to come (SB3's
-  # clip_range "lin_0.2"): the first update clips at the full clip_eps, so a
-  # one-update run is the constant-clip run bit for bit; later updates clip
-  # tighter, so a three-update run ends elsewhere.
-  kw = dict(num_envs=4, num_steps=32, num_evals=1, eval_episodes=0, clip_eps=0.05,
-            update_epochs=8, lr=3e-3, anneal_lr=False)
-  leaves = lambda r: np.concatenate([np.ravel(x) for x in
-                                     __import__("jax").tree.leaves(r.params)])
-  one = {a: jaxrl.train("ppo", "gymnax/CartPole-v1", seed=3, total_steps=128,
-                        anneal_clip=a, **kw) for a in (False, True)}
-  np.testing.assert_array_equal(leaves(one[False]), leaves(one[True]))
-  three = {a: jaxrl.train("ppo", "gymnax/CartPole-v1", seed=3, total_steps=384,
-                          anneal_clip=a, **kw) for a in (False, True)}
-  assert not np.array_equal(leaves(three[False]), leaves(three[True]))
+  # clip_range "lin_0.2"): the first update clips at the full clip_eps, so after
+  # one update the learner's state is the constant-clip run's bit for bit; later
+  # updates clip tighter, so after three it is elsewhere. One program per setting,
+  # one update per chunk (4 envs x 32 steps of a 384-step run).
+  import jax  # pylint: disable=import-outside-toplevel
+  import envs  # pylint: disable=import-outside-toplevel
+  from jaxrl import algorithms  # pylint: disable=import-outside-toplevel
+  spec = algorithms.ALGORITHMS["ppo"]
+  env, params = envs.make("gymnax/CartPole-v1")
+  leaves = lambda s: np.concatenate([np.ravel(x) for x in jax.tree.leaves(s)])
+  after = {}
+  for anneal in (False, True):
+    config, hp = algorithms.split_settings(spec, dict(
+        total_steps=384, num_envs=4, num_steps=32, num_evals=3, eval_episodes=0,
+        clip_eps=0.05, update_epochs=8, lr=3e-3, anneal_lr=False, anneal_clip=anneal))
+    program = spec.make_program(config, env, params)
+    hp = algorithms.as_leaves(hp)
+    chunk = jax.jit(program.chunk)
+    state = program.init(jax.random.PRNGKey(3), hp)
+    after[anneal] = []
+    for c in range(3):
+      state, m = chunk(state, hp, jax.numpy.int32(c))
+      after[anneal].append(leaves(state.params))
+    assert int(m["step"]) == 384
+  np.testing.assert_array_equal(after[False][0], after[True][0])
+  assert not np.array_equal(after[False][2], after[True][2])

@@ -515,3 +515,36 @@ def test_field_scale_summary_needs_every_jaxrl_seed_to_hold_the_goal_twice():
     field.main(["--robot", "hopper", "--minutes", "0"])
   with pytest.raises(SystemExit):
     field.main(["--robot", "walker"])
+
+
+def test_field_scale_runs_in_two_parts_that_append_to_one_file(tmp_path, monkeypatch):
+  # Part 1: Brax's first seed, then jaxrl's seeds; part 2 appends Brax's others to
+  # that file, and refuses a missing file, other settings or a second append.
+  from benchmarks import field
+  order = []
+  monkeypatch.setattr(robots_trainers, "Evaluator", lambda *a, **k: None)
+  monkeypatch.setattr(robots_trainers, "brax_run", lambda robot, b, seed, *a: order.append(
+      ("brax", seed)) or {"trainer": "brax", "seed": seed, "curve": _curve([1.0, 2.0])})
+  monkeypatch.setattr(field, "jaxrl_field_run", lambda robot, used, seeds, *a: order.append(
+      ("jaxrl", seeds)) or {"trainer": "jaxrl", "seeds": list(seeds),
+                            "curves": [_curve([1.0, 2.0])] * len(seeds)})
+  out = str(tmp_path)
+  with pytest.raises(ValueError, match="does not exist"):
+    field.run("hopper", out, 1.0, part="2")
+  with pytest.raises(ValueError, match="part must be one of"):
+    field.run("hopper", out, 1.0, part="3")
+  field.run("hopper", out, 1.0, part="1")
+  assert order == [("brax", 1000), ("jaxrl", (1000, 1001, 1002))]
+  with pytest.raises(ValueError, match="minutes=1.0, this run 2.0"):
+    field.run("hopper", out, 2.0, part="2")
+  rec = field.run("hopper", out, 1.0, part="2")
+  assert order[2:] == [("brax", 1001), ("brax", 1002)]
+  with open(tmp_path / "field_hopper.json") as f:
+    saved = json.load(f)
+  assert [(r["trainer"], r.get("seed")) for r in saved["runs"]] == [
+      ("brax", 1000), ("jaxrl", None), ("brax", 1001), ("brax", 1002)]
+  assert [p["part"] for p in saved["parts"]] == ["1", "2"] == [p["part"] for p in rec["parts"]]
+  assert all(p["machine"]["cores"] and p["date"] for p in saved["parts"])
+  assert len(saved["summary"]["brax"]) == 3 and len(saved["summary"]["jaxrl"]) == 3
+  with pytest.raises(ValueError, match="already holds"):
+    field.run("hopper", out, 1.0, part="2")
