@@ -15,19 +15,9 @@ _flags = os.environ.get("XLA_FLAGS", "")
 if "xla_backend_optimization_level" not in _flags:
   os.environ["XLA_FLAGS"] = (_flags + " " + SCRIPT_XLA_FLAGS).strip()
 
-# JAXRL_TEST_SHARED_CACHE=1 (a trial, issue 40): one persistent XLA compilation cache
-# for the whole run, shared by the xdist workers and the scripts they start (which
-# inherit the environment), so that a program compiled in one process loads in the
-# others. Off by default: not measured yet against the plain run (issue 40's trial).
-# Either way jaxrl's own cache (`jaxrl.sweep`'s default, ~/.cache/jaxrl/xla) is kept
-# out of the user's home: the run's folder, or off.
-if os.environ.get("JAXRL_TEST_SHARED_CACHE") == "1":
-  import tempfile  # noqa: E402
-  _run = os.environ.get("PYTEST_XDIST_TESTRUNUID") or f"pid{os.getppid()}"
-  _cache = os.path.join(tempfile.gettempdir(), f"jaxrl-test-xla-{_run}")
-  os.makedirs(_cache, mode=0o700, exist_ok=True)
-  os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _cache)
-  os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
-  os.environ.setdefault("JAXRL_CACHE_DIR", _cache)
-else:
-  os.environ.setdefault("JAXRL_CACHE_DIR", "off")
+# jaxrl's own compile cache (`jaxrl.sweep`'s default, ~/.cache/jaxrl/xla) stays out
+# of the user's home: a test that wants it passes its own folder. A persistent XLA
+# cache shared by the workers and their scripts for the whole run was tried (issue
+# 40): 1183 s of pytest against 1207 s without it, alone on this machine on
+# 2026-12-24 (within the host's drift), so it is not kept.
+os.environ.setdefault("JAXRL_CACHE_DIR", "off")

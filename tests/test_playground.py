@@ -222,10 +222,13 @@ def test_gymnasium_check_env_passes_on_a_task():
 # starts near upright and topples slowly; measured 2026-12-24): the bar lies far
 # above it, near the maximum of 1000 (upright, centred, still on all 1000 steps).
 # Measured at these settings: 941-981 at 300k and 990-1000 at 600k steps on both
-# seeds of both learning rates; the best config's evaluate(8) 999.5 / 999.6.
+# seeds of both learning rates; the best config's evaluate(8) 999.5 / 999.6. The
+# test is compile-bound (a 1-config, 300k-step sweep compiles and runs in 80 s of
+# the 4-config 600k sweep's 91 s here): the sweep's own evaluation, 8 deterministic
+# episodes at its one curve point, is the check, without a second program.
 LEARN = dict(total_steps=600_000, num_envs=64, num_steps=32, update_epochs=4,
-             num_minibatches=4, normalize_obs=True, ent_coef=0.0, num_evals=2,
-             eval_episodes=4, progress=False)
+             num_minibatches=4, normalize_obs=True, ent_coef=0.0, num_evals=1,
+             eval_episodes=8, progress=False)
 LEARN_BAR = 950
 
 
@@ -236,7 +239,7 @@ def test_ppo_learns_cartpole_balance_in_a_sweep_and_exports_the_best(tmp_path):
   import jaxrl  # pylint: disable=import-outside-toplevel
   res = jaxrl.sweep("ppo", "playground/CartpoleBalance", {"lr": [1e-3, 3e-3]},
                     seeds=2, **LEARN)
-  final = res.best_result.evaluate(8)
+  final = np.asarray(res.best_result.metrics["eval_return"])[:, -1]
   assert final.shape == (2,) and (final >= LEARN_BAR).all(), final
   path = res.best_result.export(str(tmp_path / "balance.jaxrl"))
   loaded = jaxrl.load_policy(path)
