@@ -72,9 +72,9 @@ def check_threshold(env: str, threshold: float, zero_action_return: float) -> No
   nothing: such a rung would time standing still, not learning."""
   if not threshold > zero_action_return:
     raise ValueError(
-        f"brax/{env}: threshold {threshold:g} is not above its zero-action return "
-        f"{zero_action_return:.1f}: reaching it shows no learning; fix a higher "
-        "threshold in benchmarks/race.py:THRESHOLDS before any run")
+        f"{env if '/' in env else 'brax/' + env}: threshold {threshold:g} is not "
+        f"above its zero-action return {zero_action_return:.1f}: reaching it shows no "
+        "learning; fix a higher threshold before any run")
 
 
 def spread(values: Iterable[Optional[float]]) -> dict:

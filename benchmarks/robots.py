@@ -48,7 +48,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from benchmarks import common, race
+from benchmarks import common, race, robots_trainers
 from benchmarks.robots_trainers import (BRAX_TRAINERS, Evaluator, brax_run, jaxrl_run,
                                         jaxrl_settings)
 from envs import checks, registry
@@ -187,7 +187,8 @@ def zero_action_return(env: str, backend: str, episodes: int = race.EVAL_EPISODE
   brax/hopper on positional stands still for the whole episode: 1012 over 8
   episodes (2026-12-19), so its threshold must lie above that."""
   t0 = time.perf_counter()
-  ev = Evaluator(env, {"backend": backend, **(env_kwargs or {})}, episodes)
+  ev = Evaluator(env, {**robots_trainers.backend_kwargs(backend), **(env_kwargs or {})},
+                 episodes)
   middle = jnp.asarray((ev.low.astype(np.float32) + ev.high.astype(np.float32)) / 2)
   ret = ev(ev.build(lambda p, obs: jnp.broadcast_to(p, obs.shape[:-1] + p.shape)), middle)
   return {"zero_action_return": ret, "episodes": episodes,
@@ -199,13 +200,12 @@ def user_call(env: str, backend: str, algo: str, seeds: tuple, threshold: float)
   final `.evaluate(16)`: do the defaults learn as called?"""
   import jaxrl  # pylint: disable=import-outside-toplevel
   t0 = time.perf_counter()
-  res = jaxrl.train(algo, f"brax/{env}", seed=seeds[0], num_seeds=len(seeds),
-                    env_kwargs={"backend": backend})
+  name, kw = robots_trainers.env_name(env), robots_trainers.backend_kwargs(backend)
+  res = jaxrl.train(algo, name, seed=seeds[0], num_seeds=len(seeds), env_kwargs=kw)
   train_s = time.perf_counter() - t0
   finals = [float(x) for x in np.atleast_1d(res.evaluate(16))]
-  return {"call": f"jaxrl.train({algo!r}, 'brax/{env}', seed={seeds[0]}, "
-                  f"num_seeds={len(seeds)}, env_kwargs={{'backend': {backend!r}}})"
-                  ".evaluate(16)",
+  return {"call": f"jaxrl.train({algo!r}, {name!r}, seed={seeds[0]}, "
+                  f"num_seeds={len(seeds)}, env_kwargs={kw!r}).evaluate(16)",
           "train_s": train_s, "evaluate_16": finals,
           "every_seed_at_threshold": all(f >= threshold for f in finals)}
 
@@ -214,12 +214,15 @@ def user_call(env: str, backend: str, algo: str, seeds: tuple, threshold: float)
 def run_rung(env: str, rung: Rung, out: str, tag: str, algo: str = "ppo",
              seeds: tuple = race.REPORT_SEEDS, columns: tuple = COLUMNS,
              cap_s: Optional[float] = None, smoke: bool = False,
-             with_user_call: bool = False) -> dict:
+             with_user_call: bool = False, threshold: Optional[float] = None,
+             brax_set: Optional[tuple] = None) -> dict:
   """Every column's trainers on one rung, seed by seed in alternating order, the
-  rung's JSON rewritten after every run. `cap_s` (--quick) replaces the rung's."""
+  rung's JSON rewritten after every run. `cap_s` (--quick) replaces the rung's;
+  `threshold` and `brax_set` ((source, Brax's settings)) those of race.THRESHOLDS
+  and the algo's published sets (another ladder's: benchmarks.dmc_race)."""
   a = ALGOS[algo]
-  threshold = race.THRESHOLDS[algo][env]
-  source, hyper = a.brax_sets[env]
+  threshold = race.THRESHOLDS[algo][env] if threshold is None else threshold
+  source, hyper = a.brax_sets[env] if brax_set is None else brax_set
   if rung.brax_evals and not smoke:
     hyper = {**hyper, "num_evals": rung.brax_evals}
     source += f"; num_evals={rung.brax_evals} (more curve points, same training)"
@@ -391,7 +394,7 @@ def _equal_steps(jax_runs: list, brax_runs: list, j: dict, b: dict) -> dict:
 
 
 def rung_path(out: str, env: str, tag: str, ext: str = "json") -> str:
-  return os.path.join(out, f"robots{tag}_{env}.{ext}")
+  return os.path.join(out, f"robots{tag}_{env.replace('/', '_')}.{ext}")
 
 
 # ------------------------------------------------------------------ the suite

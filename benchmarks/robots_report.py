@@ -11,6 +11,7 @@ functions, so the prose cannot drift from the files:
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from typing import Optional
@@ -20,6 +21,7 @@ from benchmarks import common, race
 README = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                       "README.md")
 BEGIN, END = "<!-- robots-race:begin -->", "<!-- robots-race:end -->"
+FIELD_BEGIN, FIELD_END = "<!-- field-scale:begin -->", "<!-- field-scale:end -->"
 
 
 # ------------------------------------------------------------------ rounding
@@ -137,8 +139,9 @@ def field_text() -> str:
   lines = ["### Field scale: the goals and what the field publishes", "",
            "Goal: every seed holds it for two evaluations in one run of at most 60 "
            "minutes here (3 seeds vmapped, compile included); where the field "
-           "publishes less than the goal, its figure is the goal. No field-scale run "
-           "has been made under these rules yet.", "",
+           "publishes less than the goal, its figure is the goal. The runs made under "
+           "these rules are in the field files (field_<robot>.json, README's "
+           "field-scale block).", "",
            "| robot | goal | published return | what | source |", "|---|---|---|---|---|"]
   for robot, goal in race.FIELD_GOALS.items():
     pubs = race.PUBLISHED[robot] or [(None, "none published (paper, README, sweep "
@@ -259,6 +262,56 @@ def readme_block(recs: list) -> str:
   return "\n".join(lines)
 
 
+def field_files(folder: str) -> list:
+  """Every field-scale file (`field_<robot>.json`, benchmarks.field) in `folder`."""
+  out = []
+  for robot in race.FIELD_GOALS:
+    path = os.path.join(folder, f"field_{robot}.json")
+    if os.path.exists(path):
+      with open(path) as f:
+        out.append(json.load(f))
+  return out
+
+
+def field_block(recs: list) -> str:
+  """The README's lines on the field-scale runs, one per robot's file."""
+  if not recs:
+    return "No field-scale run has been made under these rules yet."
+  lines = []
+  for rec in recs:
+    s = rec["summary"]
+    def side(name):
+      return ", ".join(
+          f"seed {x['seed']} " + (f"held it from {secs(x['seconds_to_goal'])} s "
+                                  f"({x['steps_to_goal']:,} steps), final {ret(x['final'])}"
+                                  if x["steps_to_goal"] is not None else
+                                  f"never (final {ret(x['final'])}, best {ret(x['best'])})")
+          for x in s[name])
+    rate = {r["trainer"]: r.get("steps_per_s") for r in rec["runs"] if r.get("steps_per_s")}
+    brax_seeds = [x["seed"] for x in s["brax"]]
+    parts = [p["part"] for p in rec.get("parts", [{"part": "all"}])]
+    lines.append(
+        f"- {rec['algo'].upper()} {rec['robot']} ({rec['backend']}), goal "
+        f"{rec['goal']:.0f}, {rec['minutes']:.0f} minutes for seeds "
+        f"{', '.join(map(str, rec['seeds']))} vmapped: jaxrl {side('jaxrl')}; every "
+        f"seed at the goal: {'yes' if s['every_jaxrl_seed_reached'] else '**no**'}. "
+        f"Brax's published set, {rec['brax_cap_s_per_seed']:.0f} s per seed: "
+        f"{side('brax')}"
+        + ("" if len(brax_seeds) == len(rec["seeds"]) else
+           f" (seeds {', '.join(str(x) for x in rec['seeds'] if x not in brax_seeds)} "
+           "not run yet: part 2)")
+        + ". Published: " + ("; ".join(f"{ret(x['return'])} ({x['what']})"
+                                         for x in rec["published"]) or "none found")
+        + f". Env steps/s: jaxrl {rate.get('jaxrl', 0):,.0f} (3 seeds together), Brax "
+        f"{rate.get('brax', 0):,.0f} (one seed). ({rec['date'][:10]}, commit "
+        f"{(rec.get('commit') or '?')[:7]}, parts run: {', '.join(parts)}.)")
+  return "\n".join(lines)
+
+
+def write_field_readme(recs: list, path: str = README) -> str:
+  return common.replace_block(path, FIELD_BEGIN, FIELD_END, field_block(recs))
+
+
 def _pairs(rec: dict, col: str) -> str:
   """'jaxrl / Brax' returns per seed at equal env steps, in one short phrase."""
   c = rec[f"column_{col}"]["at_equal_steps"]
@@ -314,9 +367,16 @@ def plot_rung(rec: dict, path: str) -> str:
 def main(argv=None) -> None:
   p = argparse.ArgumentParser(description="Rewrite README.md's robot race block "
                               "from the rung files in the given folders")
-  p.add_argument("--readme", nargs="+", required=True, metavar="DIR")
+  p.add_argument("--readme", nargs="+", metavar="DIR")
+  p.add_argument("--field-readme", metavar="DIR",
+                 help="rewrite the field-scale block from DIR's field_<robot>.json")
   args = p.parse_args(argv)
-  print("wrote", write_readme(race_files(args.readme)))
+  if not args.readme and not args.field_readme:
+    p.error("give --readme DIR ... or --field-readme DIR")
+  if args.readme:
+    print("wrote", write_readme(race_files(args.readme)))
+  if args.field_readme:
+    print("wrote", write_field_readme(field_files(args.field_readme)))
 
 
 if __name__ == "__main__":

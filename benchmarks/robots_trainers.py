@@ -28,6 +28,17 @@ class _Capped(Exception):
   """Raised from Brax's progress_fn to stop a run past its cap."""
 
 
+def env_name(env: str) -> str:
+  """A race env's registry name: a Brax robot's short name ("hopper") is
+  "brax/hopper"; a full name ("playground/CartpoleBalance") stands."""
+  return env if "/" in env else f"brax/{env}"
+
+
+def backend_kwargs(backend: Optional[str]) -> dict:
+  """env_kwargs of a rung's backend (None: the env has none, e.g. Playground's)."""
+  return {} if backend is None else {"backend": backend}
+
+
 # ------------------------------------------------------------------ evaluation
 class Evaluator:
   """The race's one evaluation protocol: the deterministic policy over
@@ -36,7 +47,7 @@ class Evaluator:
   `jaxrl.evaluation.evaluate_policy`. `seconds` sums the time it took."""
 
   def __init__(self, env: str, env_kwargs: dict, episodes: int = race.EVAL_EPISODES):
-    _, self.env, self.params = algorithms.resolve_env(f"brax/{env}", env_kwargs)
+    _, self.env, self.params = algorithms.resolve_env(env_name(env), env_kwargs)
     self.episodes, self.seconds, self.calls = episodes, 0.0, 0
     self.key = jax.random.PRNGKey(race.EVAL_SEED)
     space = self.env.action_space(self.params)
@@ -96,16 +107,16 @@ def new_curve() -> dict:
   return {"step": [], "eval_return": [], "seconds": []}
 
 
-def jaxrl_settings(env: str, backend: str, settings: dict, algo: str = "ppo",
+def jaxrl_settings(env: str, backend: Optional[str], settings: dict, algo: str = "ppo",
                    own_defaults: bool = True) -> dict:
   """Every setting a jaxrl run uses (Config and HParams by name, env_kwargs): the
   documented defaults updated by `settings`, or (own_defaults False: column c) the
   class defaults updated by them."""
   spec = algorithms.ALGORITHMS[algo]
-  name = f"brax/{env}"
+  name = env_name(env)
   settings = dict(settings)
   env_kwargs = algorithms.env_arguments(
-      spec, name, {"backend": backend, **settings.pop("env_kwargs", {})})
+      spec, name, {**backend_kwargs(backend), **settings.pop("env_kwargs", {})})
   base = spec.defaults(name) if own_defaults else {}
   config, hp = algorithms.split_settings(spec, {**base, **settings})
   return {**dataclasses.asdict(config), **dataclasses.asdict(hp), "env_kwargs": env_kwargs}
@@ -116,7 +127,7 @@ def program_for(env: str, used: dict, algo: str):
   the settings `used` (from jaxrl_settings)."""
   spec = algorithms.ALGORITHMS[algo]
   s = {k: v for k, v in used.items() if k != "env_kwargs"}
-  _, e, params = algorithms.resolve_env(f"brax/{env}", used["env_kwargs"])
+  _, e, params = algorithms.resolve_env(env_name(env), used["env_kwargs"])
   config, hp = algorithms.split_settings(spec, {**s, "eval_episodes": 0})
   spec.validate(config, hp, e, params)
   return (spec.make_program(config, e, params), spec.make_policy(config, e, params),
@@ -200,25 +211,24 @@ class _BraxRun:
       raise _Capped
 
 
-def brax_run(env: str, backend: str, seed: int, hyper: dict, cap_s: Optional[float],
+def brax_run(env: str, backend: Optional[str], seed: int, hyper: dict, cap_s: Optional[float],
              evaluator: Evaluator, algo: str = "ppo") -> dict:
   """One run of Brax's own trainer for `algo` with `hyper`, every curve point
   evaluated by the race's Evaluator (deterministic_eval), on the training clock."""
   # pylint: disable=import-outside-toplevel
   import importlib
-  from brax import envs as brax_envs
   trainer = importlib.import_module(BRAX_TRAINERS[algo])
   run = _BraxRun(evaluator, cap_s, hyper.get("action_repeat", 1))
   kwargs = {k: v for k, v in hyper.items() if k != race.CLIP_ACTIONS}
   stopped = None
   with warnings.catch_warnings(record=True) as caught, _race_evaluator(run):
     warnings.simplefilter("always")
-    environment = brax_envs.get_environment(env, backend=backend)
+    environment, wrap = brax_environment(env, backend)
     if hyper.get(race.CLIP_ACTIONS):
       environment = _clip_actions(environment)
     try:
       trainer.train(environment=environment, progress_fn=run.progress, seed=seed,
-                    **{**kwargs, "deterministic_eval": True})
+                    **wrap, **{**kwargs, "deterministic_eval": True})
     except _Capped:
       stopped = f"capped at {cap_s:.0f} s"
   rate = steady_rate(run.curve)
@@ -228,6 +238,21 @@ def brax_run(env: str, backend: str, seed: int, hyper: dict, cap_s: Optional[flo
                  grad_steps_per_s=rate * utd if rate and utd else None,
                  warnings=sorted({f"{w.category.__name__}: {str(w.message)[:200]}"
                                   for w in caught}))
+
+
+def brax_environment(env: str, backend: Optional[str]) -> tuple:
+  """(the env Brax's trainer is given, more train() arguments): a Brax robot by name
+  and backend, or a Playground task ("playground/<Task>") built as jaxrl's is
+  (`envs.playground_env.load`: impl "jax" on a CPU) and wrapped for training by
+  Playground's own `wrapper.wrap_for_brax_training`, as its users train it."""
+  # pylint: disable=import-outside-toplevel
+  if env.startswith("playground/"):
+    from envs import playground_env
+    from mujoco_playground import wrapper
+    task_env, _ = playground_env.load(env.split("/", 1)[1])
+    return task_env, {"wrap_env_fn": wrapper.wrap_for_brax_training}
+  from brax import envs as brax_envs
+  return brax_envs.get_environment(env, backend=backend), {}
 
 
 def _clip_actions(environment):

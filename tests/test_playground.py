@@ -247,3 +247,50 @@ def test_ppo_learns_cartpole_balance_in_a_sweep_and_exports_the_best(tmp_path):
   obs = np.asarray(jax.vmap(lambda k: env.reset(k, params)[0])(
       jax.random.split(jax.random.PRNGKey(5), 6)))
   np.testing.assert_allclose(loaded(obs), res.best_result.policy(obs)[0], atol=1e-5)
+
+
+# ------------------------------------------------------------- the DMC ladder race
+def test_dmc_race_scales_playgrounds_config_and_fixes_thresholds_once(tmp_path, monkeypatch):
+  # Playground's own PPO config, num_envs and batch_size by one factor; a task's
+  # threshold is 90% of one Playground-trainer run's best evaluation, written once
+  # and never rewritten; a race refuses a task with none and gets the fixed one.
+  from benchmarks import dmc_race, robots, robots_trainers  # pylint: disable=import-outside-toplevel
+  from mujoco_playground.config import dm_control_suite_params as params  # pylint: disable=import-outside-toplevel
+  source, hyper = dmc_race.playground_ppo_set("BallInCup")
+  theirs = params.brax_ppo_config("BallInCup").to_dict()
+  assert hyper["num_envs"] * 16 == theirs["num_envs"] == 2048
+  assert hyper["batch_size"] * 16 == theirs["batch_size"]
+  assert {k: v for k, v in hyper.items() if k not in ("num_envs", "batch_size")} == \
+      {k: v for k, v in theirs.items() if k not in ("num_envs", "batch_size")}
+  assert hyper["discounting"] == 0.95 and "brax_ppo_config" in source
+  with pytest.raises(ValueError, match="does not divide"):
+    dmc_race.playground_ppo_set("BallInCup", scale=3)
+  with pytest.raises(ValueError, match="DMC ladder task"):
+    dmc_race.env_of("HumanoidRun")
+  assert robots_trainers.env_name("hopper") == "brax/hopper"
+  assert robots_trainers.env_name("playground/PointMass") == "playground/PointMass"
+  assert robots.rung_path("o", "playground/PointMass", "_dmc") == "o/robots_dmc_playground_PointMass.json"
+  path = str(tmp_path / "thresholds.json")
+  calls = []
+  monkeypatch.setattr(robots_trainers, "Evaluator", lambda *a, **k: None)
+  monkeypatch.setattr(robots_trainers, "brax_run", lambda env, backend, seed, h, cap, *a: (
+      calls.append((env, backend, seed, h["num_envs"], cap)) or
+      {"curve": {"step": [1, 2, 3], "eval_return": [100.0, 800.0, 700.0],
+                 "seconds": [1.0, 2.0, 3.0]}}))
+  with pytest.raises(ValueError, match="no threshold is fixed for PointMass"):
+    dmc_race.race_task("PointMass", str(tmp_path), thresholds=path)
+  rec = dmc_race.fix_threshold("PointMass", path)
+  assert calls == [("playground/PointMass", None, dmc_race.THRESHOLD_SEED, 128,
+                    dmc_race.CAP_S["PointMass"])]
+  assert dmc_race.THRESHOLD_SEED < 1000          # a tuning seed, not a reporting one
+  assert rec["threshold"] == pytest.approx(720.0) and rec["best_eval"] == 800.0
+  assert dmc_race.threshold_of("PointMass", path) == pytest.approx(720.0)
+  with pytest.raises(ValueError, match="never rewritten"):
+    dmc_race.fix_threshold("PointMass", path)
+  got = {}
+  monkeypatch.setattr(robots, "run_rung", lambda env, rung, out, tag, algo, seeds,
+                      columns, **kw: got.update(env=env, rung=rung, tag=tag, **kw))
+  dmc_race.race_task("PointMass", str(tmp_path), thresholds=path)
+  assert got["env"] == "playground/PointMass" and got["rung"].backend is None
+  assert got["threshold"] == pytest.approx(720.0) and got["tag"] == "_dmc"
+  assert got["brax_set"][1] == dmc_race.playground_ppo_set("PointMass")[1]

@@ -548,3 +548,18 @@ def test_field_scale_runs_in_two_parts_that_append_to_one_file(tmp_path, monkeyp
   assert len(saved["summary"]["brax"]) == 3 and len(saved["summary"]["jaxrl"]) == 3
   with pytest.raises(ValueError, match="already holds"):
     field.run("hopper", out, 1.0, part="2")
+
+
+def test_the_readme_field_block_is_generated_from_the_committed_field_files():
+  folder = os.path.join(os.path.dirname(EXAMPLE), "field")
+  recs = robots_report.field_files(folder)
+  assert recs, "no field-scale file in " + folder
+  with open(robots_report.README) as f:
+    text = f.read()
+  start = text.index(robots_report.FIELD_BEGIN) + len(robots_report.FIELD_BEGIN)
+  assert text[start:text.index(robots_report.FIELD_END)].strip() == \
+      robots_report.field_block(recs).strip()
+  for rec in recs:
+    assert rec["seeds"] == list(race.REPORT_SEEDS) and rec["goal"] == race.field_goal(rec["robot"])
+    assert rec["machine"]["cpu"] and rec["commit"]
+  assert robots_report.field_block([]).startswith("No field-scale run")

@@ -1,0 +1,164 @@
+"""The DMC ladder (issue 37, section 2): jaxrl's PPO against MuJoCo Playground's own
+training path on DM Control Suite tasks, under the robots race's rules
+(`benchmarks.race`, `benchmarks.robots.run_rung`: sustained crossings, one
+evaluation protocol for both trainers, 3 reporting seeds interleaved, the machine
+recorded, a same-settings column).
+
+    python -m benchmarks.dmc_race --fix-threshold TASK   # once per task, then commit
+    python -m benchmarks.dmc_race --task TASK [--columns a,b] [--seeds N] [--out DIR]
+
+- **Playground's trainer, as its users run it:** `brax.training.agents.ppo.train` on
+  the task wrapped by `mujoco_playground.wrapper.wrap_for_brax_training`, with
+  `mujoco_playground.config.dm_control_suite_params.brax_ppo_config(task)`, its
+  num_envs and batch_size divided by SCALE (one factor for every task: 2048 envs ->
+  128 here). Built as jaxrl's env is (`envs.playground_env.load`, impl "jax" on CPU).
+- **Thresholds:** the MuJoCo Playground paper (arXiv 2502.08844) shows its DM
+  Control results as curves, with no per-task table (searched 2026-12-24), so each
+  task's threshold comes from the issue's fallback: one run of Playground's trainer
+  here on a tuning seed (THRESHOLD_SEED, below race.TUNING_SEED_LIMIT), 90% of its
+  best evaluation within the rung's cap. `--fix-threshold` writes it, with that run's
+  curve, machine and commit, to `dmc_thresholds.json` beside this file; it must be
+  committed before any jaxrl run on the task, and is never rewritten (a second
+  --fix-threshold refuses, and a race refuses a task without one).
+- **Caps** (CAP_S) are fixed here, with the thresholds' rule, before any run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+from typing import Optional
+
+from benchmarks import common, race, robots, robots_trainers
+from envs import checks
+
+TASKS = ("CartpoleBalance", "CartpoleSwingup", "PendulumSwingup", "AcrobotSwingup",
+         "ReacherEasy", "FingerSpin", "BallInCup", "PointMass")
+# In the ladder only where their stepping allows a rung within an hour here
+# (256 envs, idle machine: WalkerWalk 8.9k steps/s, CheetahRun 2.0k, HopperStand
+# 1.4k: benchmarks.dmc measures them); not raced yet.
+HEAVY = ("CheetahRun", "WalkerWalk", "HopperStand")
+SCALE = 16
+THRESHOLD_SHARE = 0.9
+THRESHOLD_SEED = 0
+CAP_S = {task: 900.0 for task in TASKS}     # fixed 2026-12-24, before any run
+# Brax's num_evals in every run here (Playground's 10 over 60M steps leave one or two
+# points inside a cap): more curve points, the same training.
+BRAX_EVALS = 120
+THRESHOLDS_FILE = os.path.join(os.path.dirname(os.path.abspath(__file__)),
+                               "dmc_thresholds.json")
+SOURCE = ("mujoco_playground.config.dm_control_suite_params.brax_ppo_config(task) "
+          "(playground {version}); num_envs and batch_size / {scale}")
+TAG = "_dmc"
+
+
+def env_of(task: str) -> str:
+  checks.one_of(task, "DMC ladder task", TASKS)
+  return f"playground/{task}"
+
+
+def playground_ppo_set(task: str, scale: int = SCALE) -> tuple[str, dict]:
+  """(source, Brax PPO keyword arguments): Playground's tuned config for `task`,
+  num_envs and batch_size divided by `scale` (num_minibatches, unroll_length and
+  every other setting as Playground gives them)."""
+  import importlib.metadata  # pylint: disable=import-outside-toplevel
+  from mujoco_playground.config import dm_control_suite_params  # pylint: disable=import-outside-toplevel
+  checks.int_at_least(scale, "scale", 1)
+  cfg = dm_control_suite_params.brax_ppo_config(task).to_dict()
+  for key in ("num_envs", "batch_size"):
+    if cfg[key] % scale:
+      raise ValueError(f"{key}={cfg[key]} of {task} does not divide by scale={scale}")
+    cfg[key] //= scale
+  return SOURCE.format(version=importlib.metadata.version("playground"), scale=scale), cfg
+
+
+def read_thresholds(path: str = THRESHOLDS_FILE) -> dict:
+  if not os.path.exists(path):
+    return {}
+  with open(path) as f:
+    return json.load(f)
+
+
+def threshold_of(task: str, path: str = THRESHOLDS_FILE) -> float:
+  fixed = read_thresholds(path).get(task)
+  if fixed is None:
+    raise ValueError(f"no threshold is fixed for {task}: run `python -m "
+                     f"benchmarks.dmc_race --fix-threshold {task}` and commit "
+                     f"{os.path.basename(path)} before racing it")
+  return float(fixed["threshold"])
+
+
+def fix_threshold(task: str, path: str = THRESHOLDS_FILE, smoke: bool = False) -> dict:
+  """One run of Playground's trainer on THRESHOLD_SEED to the task's cap; the
+  threshold is THRESHOLD_SHARE of its best evaluation (the race's protocol)."""
+  env = env_of(task)
+  fixed = read_thresholds(path)
+  if task in fixed:
+    raise ValueError(f"{task}'s threshold is fixed ({fixed[task]['threshold']:g}, "
+                     f"{fixed[task]['date']}) and is never rewritten")
+  source, hyper = playground_ppo_set(task)
+  hyper["num_evals"] = BRAX_EVALS
+  source += f"; num_evals={BRAX_EVALS} (more curve points, same training)"
+  if smoke:
+    hyper = {**hyper, **robots.SMOKE_BRAX}
+  evaluator = robots_trainers.Evaluator(env, {}, 2 if smoke else race.EVAL_EPISODES)
+  run = robots_trainers.brax_run(env, None, THRESHOLD_SEED, hyper, CAP_S[task],
+                                 evaluator, "ppo")
+  best = max(run["curve"]["eval_return"])
+  rec = {"threshold": THRESHOLD_SHARE * best, "best_eval": best,
+         "rule": f"{THRESHOLD_SHARE:g} x the best evaluation of one run of "
+                 f"Playground's trainer (seed {THRESHOLD_SEED}) within the cap",
+         "cap_s": CAP_S[task], "source": source, "run": run,
+         "machine": common.machine(), **common.git_commit(),
+         "date": datetime.datetime.now().isoformat(timespec="seconds")}
+  if not smoke:
+    common.write_json(path, {**fixed, task: rec})
+  return rec
+
+
+def race_task(task: str, out: str, columns: tuple = ("a", "b"),
+              seeds: tuple = race.REPORT_SEEDS, thresholds: str = THRESHOLDS_FILE,
+              smoke: bool = False) -> dict:
+  """The task's rung under the robots race's rules: (a) each trainer's own settings
+  (jaxrl's documented defaults for the task; Playground's scaled set), (b) Brax's
+  trainer given jaxrl's, (c) jaxrl given Playground's."""
+  env = env_of(task)
+  threshold = threshold_of(task, thresholds)
+  rung = robots.Rung(None, cap_s=CAP_S[task], brax_evals=BRAX_EVALS)
+  return robots.run_rung(env, rung, out, TAG, "ppo",
+                         seeds, columns, smoke=smoke, threshold=threshold,
+                         brax_set=playground_ppo_set(task))
+
+
+def main(argv: Optional[list] = None) -> None:
+  p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+  g = p.add_mutually_exclusive_group(required=True)
+  g.add_argument("--fix-threshold", metavar="TASK", choices=TASKS)
+  g.add_argument("--task", choices=TASKS)
+  p.add_argument("--columns", default="a,b", help="comma-separated, of a, b, c")
+  p.add_argument("--seeds", type=int, default=len(race.REPORT_SEEDS))
+  p.add_argument("--out", default="benchmarks/results/dmc-race")
+  a = p.parse_args(argv)
+  columns = tuple(c.strip() for c in a.columns.split(",") if c.strip())
+  for c in columns:
+    if c not in robots.COLUMNS:
+      p.error(f"--columns: unknown column {c!r} (of {', '.join(robots.COLUMNS)})")
+  if a.seeds < 1:
+    p.error(f"--seeds must be >= 1, got {a.seeds}")
+  if a.fix_threshold:
+    rec = fix_threshold(a.fix_threshold)
+    print(f"{a.fix_threshold}: threshold {rec['threshold']:.1f} (best evaluation "
+          f"{rec['best_eval']:.1f}); commit {THRESHOLDS_FILE} before any jaxrl run")
+    return
+  race.check_seed_split()
+  seeds = tuple(race.REPORT_SEEDS[0] + i for i in range(a.seeds))
+  os.makedirs(a.out, exist_ok=True)
+  rec = race_task(a.task, a.out, columns, seeds)
+  print(json.dumps({k: rec[k] for k in ("column_a", "column_b") if k in rec}, indent=1,
+                   default=float))
+
+
+if __name__ == "__main__":
+  main()
