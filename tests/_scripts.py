@@ -11,12 +11,22 @@ import sys
 # appends to these.
 SCRIPT_XLA_FLAGS = "--xla_backend_optimization_level=2"
 
+# JAX's switch for XLA's quick compile (backend optimisation level 0, LLVM's
+# expensive passes off), read per compile. Most tests and every script they run
+# compile far more than they compute, so they run with it on; a test marked
+# `optimized` (a learning run: its programs run for seconds to minutes) runs with it
+# off (conftest.py). Measured on a clean clone, 3 workers, 2026-12-25: the whole
+# suite at level 0 took 965 s of pytest against 1051 s at -O2, but learning tests
+# ran up to 4x slower (DQN CartPole 18 -> 74 s, the Playground sweep 208 -> 288 s).
+FAST_COMPILE = "JAX_DISABLE_MOST_OPTIMIZATIONS"
+
 
 def script_env() -> dict:
   """This process's environment for a fresh Python, with XLA_FLAGS reset to
-  `SCRIPT_XLA_FLAGS` (not this process's, e.g. its device count)."""
+  `SCRIPT_XLA_FLAGS` (not this process's, e.g. its device count) and XLA's quick
+  compile on unless the caller chose (`FAST_COMPILE`)."""
   return {**{k: v for k, v in os.environ.items() if k != "XLA_FLAGS"},
-          "XLA_FLAGS": SCRIPT_XLA_FLAGS}
+          "XLA_FLAGS": SCRIPT_XLA_FLAGS, FAST_COMPILE: os.environ.get(FAST_COMPILE, "1")}
 
 
 def run_result(script: str, timeout: int) -> dict:

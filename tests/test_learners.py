@@ -129,6 +129,7 @@ def test_reinforce_steps_only_real_transitions():
   assert int(round(ended)) + running == 4 * 8 * 64, (ended, running)
 
 
+@pytest.mark.optimized
 def test_dqn_cartpole_reaches_400():
   # PureJaxRL's DQN settings (10 envs, buffer 10k, batch 128, lr 2.5e-4, target copy
   # every 500 env steps, epsilon 1 -> 0.05 over 250k); budget 500k env steps.
@@ -137,6 +138,7 @@ def test_dqn_cartpole_reaches_400():
   assert res.metrics["eval_return"][-1] >= 300
 
 
+@pytest.mark.optimized
 def test_reinforce_with_value_baseline_cartpole_reaches_400():
   # 8 envs x 256-step rollouts, reward-to-go bootstrapped only at cuts, learned V
   # baseline; default budget 500k env steps, every one a real transition.
@@ -144,6 +146,7 @@ def test_reinforce_with_value_baseline_cartpole_reaches_400():
   assert res.metrics["eval_return"].max() >= 400, res.metrics["eval_return"]
 
 
+@pytest.mark.optimized
 def test_a2c_cartpole_reaches_400():
   # 16 envs x 8 steps, n-step returns (gae_lambda = 1), lr 1e-3; budget 500k.
   res = jaxrl.train("a2c", "gymnax/CartPole-v1", seed=0, total_steps=500_000)
@@ -178,6 +181,7 @@ def test_box_actions_and_bad_input():
   assert a.shape == (1,) and -2.0 <= float(a[0]) <= 2.0
 
 
+@pytest.mark.optimized
 def test_reinforce_brax_inverted_pendulum_defaults_learn():
   # The tuned Brax defaults (64 envs x 64-step rollouts, lr 3e-3, log_std_init -1,
   # normalised observations and advantages, a constant lr): 5 of 5 seeds at 1000
@@ -189,6 +193,7 @@ def test_reinforce_brax_inverted_pendulum_defaults_learn():
   assert res.metrics["eval_return"].max() >= 900, res.metrics["eval_return"]
 
 
+@pytest.mark.optimized
 def test_a2c_brax_inverted_pendulum_defaults_learn():
   # The tuned Brax defaults (64 envs x 16 steps, reward and observation
   # normalisation, lr 1e-3 annealed, log_std_init -1, GAE 0.9): the tuning sweep's

@@ -323,6 +323,7 @@ def test_the_replay_buffer_is_circular_and_samples_only_filled_slots():
 
 
 # ------------------------------------------------------------------ learning
+@pytest.mark.optimized
 @pytest.mark.parametrize("algo,steps", [("sac", 8_000), ("td3", 8_000)])
 def test_learns_pendulum_on_a_small_budget(algo, steps):
   # Random actions score about -1200 to -1500; the defaults (64x64, 1k-step warm-up)

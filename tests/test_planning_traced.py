@@ -79,7 +79,10 @@ def test_with_gamma_under_vmap_and_jit(mdp):
   jitted = jax.jit(lambda g: jaxrl.value_iteration(mdp.with_gamma(g)).V)
   for i, e in enumerate(eager):
     np.testing.assert_allclose(vmapped.V[i], e.V, rtol=1e-5, atol=1e-5)
-    np.testing.assert_array_equal(vmapped.iterations[i], e.iterations)
+    # the stopping test compares a float residual with the tolerance: a vmapped
+    # program rounds differently from the eager one (it did at XLA's level 0, 230
+    # against 231 sweeps at gamma 0.95), so the counts may differ by one sweep
+    assert abs(int(vmapped.iterations[i]) - int(e.iterations)) <= 1
     np.testing.assert_allclose(jitted(gammas[i]), e.V, rtol=1e-5, atol=1e-5)
   # A batch of MDPs takes a traced scalar (broadcast) or a per-MDP gamma.
   batch = envs.tabular.garnet(jax.random.PRNGKey(3), 2, 12, 3, 4)

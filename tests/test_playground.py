@@ -232,6 +232,7 @@ LEARN = dict(total_steps=600_000, num_envs=64, num_steps=32, update_epochs=4,
 LEARN_BAR = 950
 
 
+@pytest.mark.optimized
 def test_ppo_learns_cartpole_balance_in_a_sweep_and_exports_the_best(tmp_path):
   # A sweep of two learning rates x two seeds in one program, on the registry's
   # playground task: the best config balances on both seeds, and its policy

@@ -13,6 +13,7 @@ def cartpole():
   return jaxrl.train("ppo", "gymnax/CartPole-v1", seed=0)
 
 
+@pytest.mark.optimized
 def test_ppo_cartpole_reaches_475(cartpole):
   # PureJaxRL's ppo.py settings (jaxrl's CartPole defaults) reach 475 within 500k
   # steps, but do not hold it on every seed: measured 2026-12-19 (AMD Zen 4), seeds
@@ -35,6 +36,7 @@ def test_policy_numpy_in_numpy_out(cartpole):
     cartpole.policy(np.zeros((5, 3)))
 
 
+@pytest.mark.optimized
 def test_ppo_brax_inverted_pendulum_defaults_learn():
   # Tuned defaults (128 envs x 8 steps, obs normalisation, lr 1e-3): 1000 from
   # 100k steps on 10 of 10 seeds in the tuning sweep; the test allows 200k of 500k

@@ -93,6 +93,7 @@ def _success_rate(mdp, policy, horizon=100):
   return float(mdp.initial @ V)
 
 
+@pytest.mark.optimized
 def test_online_q_learning_reaches_the_optimal_success_rate():
   # FrozenLake 4x4 slippery, Gymnasium's 100-step limit. The VI-optimal greedy
   # policy succeeds w.p. 0.740; budget 200k env steps per seed, 16 envs, default

@@ -199,6 +199,7 @@ def test_the_grus_hand_written_backward_pass_is_autodiffs():
   assert jax.tree.structure(got) == jax.tree.structure(want)
 
 
+@pytest.mark.optimized
 def test_the_masked_cartpole_defaults_learn_what_no_feed_forward_policy_can():
   # Without velocities a feed-forward policy balances ~44 steps (the memory suite: 5
   # seeds, 1M steps, 42-46). PPO's tuned default for the masked env (RL Zoo's

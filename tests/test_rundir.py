@@ -161,6 +161,7 @@ def test_a_damaged_middle_line_is_refused_and_nothing_is_touched(finished, tmp_p
     read_lines(str(out))
 
 
+@pytest.mark.optimized
 def test_runs_missing_their_points_restart_where_the_lines_end(finished, tmp_path,
                                                                calls):
   # Lines lost before the checkpoint (an old resume rewrote the file): the batch

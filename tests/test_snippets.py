@@ -64,6 +64,7 @@ def test_every_snippet_defines_what_it_uses(page):
                          "never defined or imported on the page up to there")
 
 
+@pytest.mark.optimized
 @pytest.mark.parametrize("page", ["README.md", "docs/guides/exact-dp.md"])
 def test_the_exact_dp_snippets_run_as_pasted(page):
   blocks = _blocks(page)
