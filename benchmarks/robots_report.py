@@ -273,6 +273,16 @@ def field_files(folder: str) -> list:
   return out
 
 
+def _field_seeds(rows: list) -> str:
+  """One trainer's seeds in a field-scale summary, in one phrase."""
+  return ", ".join(
+      f"seed {x['seed']} " + (f"held it from {secs(x['seconds_to_goal'])} s "
+                              f"({x['steps_to_goal']:,} steps), final {ret(x['final'])}"
+                              if x["steps_to_goal"] is not None else
+                              f"never (final {ret(x['final'])}, best {ret(x['best'])})")
+      for x in rows)
+
+
 def field_block(recs: list) -> str:
   """The README's lines on the field-scale runs, one per robot's file."""
   if not recs:
@@ -280,23 +290,16 @@ def field_block(recs: list) -> str:
   lines = []
   for rec in recs:
     s = rec["summary"]
-    def side(name):
-      return ", ".join(
-          f"seed {x['seed']} " + (f"held it from {secs(x['seconds_to_goal'])} s "
-                                  f"({x['steps_to_goal']:,} steps), final {ret(x['final'])}"
-                                  if x["steps_to_goal"] is not None else
-                                  f"never (final {ret(x['final'])}, best {ret(x['best'])})")
-          for x in s[name])
     rate = {r["trainer"]: r.get("steps_per_s") for r in rec["runs"] if r.get("steps_per_s")}
     brax_seeds = [x["seed"] for x in s["brax"]]
     parts = [p["part"] for p in rec.get("parts", [{"part": "all"}])]
     lines.append(
         f"- {rec['algo'].upper()} {rec['robot']} ({rec['backend']}), goal "
         f"{rec['goal']:.0f}, {rec['minutes']:.0f} minutes for seeds "
-        f"{', '.join(map(str, rec['seeds']))} vmapped: jaxrl {side('jaxrl')}; every "
+        f"{', '.join(map(str, rec['seeds']))} vmapped: jaxrl {_field_seeds(s['jaxrl'])}; every "
         f"seed at the goal: {'yes' if s['every_jaxrl_seed_reached'] else '**no**'}. "
         f"Brax's published set, {rec['brax_cap_s_per_seed']:.0f} s per seed: "
-        f"{side('brax')}"
+        f"{_field_seeds(s['brax'])}"
         + ("" if len(brax_seeds) == len(rec["seeds"]) else
            f" (seeds {', '.join(str(x) for x in rec['seeds'] if x not in brax_seeds)} "
            "not run yet: part 2)")
