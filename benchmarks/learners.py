@@ -24,7 +24,11 @@
    call, as PPO in 1(b). Baseline: PureJaxRL's dqn.py run the same day
    (`run_purejaxrl.py --algo dqn` writes
    benchmarks/reference/purejaxrl_dqn_same_day.json).
-5. PPO's minibatch gradient steps alone (`ppo_gradient_floor`): the bound that
+5. The cost of a recurrent core (`recurrent_cost`): PPO on gymnax/CartPole-v1 at
+   PureJaxRL's ppo_rnn settings (a GRU 128 between a 128 torso and 128 heads) beside
+   the same settings feed-forward (two 128 layers), 1 and 16 seeds, the compiled
+   program only, env steps/s and their ratio.
+6. PPO's minibatch gradient steps alone (`ppo_gradient_floor`): the bound that
    the dots of those steps put on any PPO's throughput ratio over PureJaxRL here,
    and with a bare rollout beside them; DQN's gradient steps alone
    (`dqn_gradient_floor`), the same kind of bound for DQN.
@@ -32,6 +36,7 @@
 
 from __future__ import annotations
 
+import datetime
 import json
 import os
 import time
@@ -126,6 +131,36 @@ def throughput(reps: int, quick: bool) -> list[dict]:
       rows.append(row)
       print(f"  {algo} {env} {seeds} seed(s): {steps / t['median_s']:,.0f} steps/s, "
             f"compile {compile_s:.1f}s", flush=True)
+  return rows
+
+
+# (env, total steps, quick total steps): the recurrent-cost rows' task and budget.
+RECURRENT_COST = ("gymnax/CartPole-v1", 204_800, 65_536)
+
+
+def recurrent_cost(reps: int, quick: bool, seeds_list=(1, 16)) -> list[dict]:
+  """PPO's env steps/s with a GRU core (benchmarks.memory.RNN, PureJaxRL's ppo_rnn
+  settings) and without (memory.FEED_FORWARD, the same settings), compiled apart,
+  median of `reps` runs after a warm-up run, training's evaluation minimal."""
+  from benchmarks import memory  # pylint: disable=import-outside-toplevel
+  env, steps, quick_steps = RECURRENT_COST
+  rows = []
+  for seeds in seeds_list:
+    pair = {}
+    for policy, settings in (("feed-forward", memory.FEED_FORWARD), ("GRU", memory.RNN)):
+      st = {**settings, **MINIMAL_EVAL, "total_steps": quick_steps if quick else steps}
+      prog, args, _, compile_s = _compiled("ppo", env, seeds, st)
+      _, metrics = prog(*args)   # the warm-up run, read for its step count
+      ran = int(np.max(np.asarray(metrics["step"]))) * seeds
+      t = common.timeit(lambda: prog(*args), reps=reps, warmup=0)
+      pair[policy] = {"policy": policy, "env": env, "seeds": seeds,
+                      "steps per seed": ran // seeds, "compile s": compile_s,
+                      "run s (median)": t["median_s"], "env steps/s": ran / t["median_s"]}
+      print(f"  ppo {policy} {env} {seeds} seed(s): {pair[policy]['env steps/s']:,.0f} "
+            f"steps/s, compile {compile_s:.1f}s", flush=True)
+    pair["GRU"]["x feed-forward"] = (pair["GRU"]["env steps/s"]
+                                     / pair["feed-forward"]["env steps/s"])
+    rows += [pair["feed-forward"], pair["GRU"]]
   return rows
 
 
@@ -294,6 +329,8 @@ def run(quick: bool = False, out: str = ".") -> dict:
   # row above has them), and this view's two variants x 4 calls would add ~20 min.
   res["dqn_cartpole_repeated"] = repeated_call(
       "dqn", {"total_steps": 500_000}, 2 if quick else 3, 50_000 if quick else None, (1,))
+  res["recurrent_cost"] = recurrent_cost(2 if quick else 3, quick,
+                                         (1,) if quick else (1, 16))
   res["dqn_gradient_floor"] = dqn_gradient_floor(2 if quick else 3,
                                                  steps=100 if quick else 400)
   res["offpolicy_pendulum"] = offpolicy_pendulum(2 if quick else 5)
@@ -302,7 +339,25 @@ def run(quick: bool = False, out: str = ".") -> dict:
   return res
 
 
+def add_recurrent_cost(path: str, reps: int = 2) -> dict:
+  """`python -m benchmarks.learners --add recurrent_cost DIR/learners.json`: the
+  recurrent-cost rows measured now into a finished suite file (a full run takes
+  ~1 hour here), with their own machine, date and commit."""
+  with open(path, encoding="utf-8") as f:
+    res = json.load(f)
+  res["recurrent_cost"] = recurrent_cost(reps, quick=False)
+  res["recurrent_cost_run"] = {
+      "machine": common.machine(), **common.git_commit(),
+      "date": datetime.datetime.now().isoformat(timespec="seconds")}
+  common.write_json(path, res)
+  return res
+
+
 def main() -> None:
+  import sys  # pylint: disable=import-outside-toplevel
+  if sys.argv[1:3] == ["--add", "recurrent_cost"] and len(sys.argv) == 4:
+    add_recurrent_cost(sys.argv[3])
+    return
   common.main("learners", __doc__, run, report)
 
 

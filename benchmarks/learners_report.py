@@ -57,6 +57,8 @@ def report(res: dict) -> str:
               "(env steps/s summed over seeds; DQN against PureJaxRL's dqn.py, same "
               "day: benchmarks/reference/purejaxrl_dqn_same_day.json)",
               common.table(res["throughput"], cols)]
+  if res.get("recurrent_cost"):
+    lines += ["", recurrent_cost_report(res["recurrent_cost"], res.get("recurrent_cost_run"))]
   if "dqn_cartpole_repeated" in res:
     lines += ["\n### DQN on gymnax/CartPole-v1, PureJaxRL's dqn.py settings (jaxrl's "
               "defaults): repeated user call", repeated_report(res["dqn_cartpole_repeated"])]
@@ -157,3 +159,16 @@ def plot_curves(data: dict, path: str) -> str:
     ax.legend(fontsize=7)
   return common.save_plot(fig, path)
 
+
+def recurrent_cost_report(rows: list, run: dict | None = None) -> str:
+  """The recurrent-cost rows (benchmarks.learners.recurrent_cost) as a titled table;
+  `run`: the machine, date and commit of a run added to a finished suite file."""
+  title = ("### The cost of a recurrent core: PPO on gymnax/CartPole-v1 at PureJaxRL's "
+           "ppo_rnn settings (16 envs x 128 steps, a GRU 128 between a 128 torso and "
+           "128 heads) against the same settings feed-forward (two 128 layers), "
+           "compiled program only, env steps/s summed over seeds")
+  if run:
+    title += (f" (measured {run['date']}, commit {str(run.get('commit', '?'))[:10]}, "
+              "`python -m benchmarks.learners --add recurrent_cost learners.json`)")
+  return "\n".join([title, common.table(rows, list(dict.fromkeys(k for r in rows
+                                                                  for k in r)))])

@@ -54,6 +54,33 @@ def test_learners_throughput_rows_count_every_seeds_steps(monkeypatch):
         r["steps per seed"] * r["seeds"] / r["run s (median)"], rel=1e-6)
 
 
+def test_recurrent_cost_rows_put_the_core_beside_the_same_settings_without(monkeypatch):
+  from benchmarks import learners, learners_report, memory
+  monkeypatch.setattr(learners, "RECURRENT_COST", ("gymnax/CartPole-v1", 0, 4096))
+  seen = []
+  real = learners._compiled
+  monkeypatch.setattr(learners, "_compiled", lambda algo, env, seeds, st: (
+      seen.append(st) or real(algo, env, seeds, st)))
+  rows = learners.recurrent_cost(1, quick=True, seeds_list=(2,))
+  assert [r["policy"] for r in rows] == ["feed-forward", "GRU"]
+  ff, gru = seen
+  assert gru["core"] == "gru" and ff.get("core", "none") == "none"
+  # the same settings but the core's: the feed-forward torso is the GRU's two layers
+  assert {k: v for k, v in gru.items() if k not in ("core", "core_size", "head_hidden",
+                                                   "hidden")} == \
+      {k: v for k, v in ff.items() if k != "hidden"}
+  assert ff["hidden"] == memory.FEED_FORWARD["hidden"] and ff["num_evals"] == 1
+  for r in rows:
+    assert r["seeds"] == 2 and r["steps per seed"] >= 4096
+    assert r["env steps/s"] == pytest.approx(
+        r["steps per seed"] * 2 / r["run s (median)"], rel=1e-6)
+  assert rows[1]["x feed-forward"] == pytest.approx(
+      rows[1]["env steps/s"] / rows[0]["env steps/s"])
+  text = learners_report.recurrent_cost_report(rows, {"date": "2026-12-25T03:00:00",
+                                                     "commit": "abcdef0123456"})
+  assert "GRU" in text and "x feed-forward" in text and "abcdef0123" in text
+
+
 def test_offpolicy_pendulum_rows_report_every_seed(monkeypatch):
   import jaxrl
   from benchmarks import learners, learners_report
