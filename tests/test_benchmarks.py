@@ -56,22 +56,29 @@ def test_learners_throughput_rows_count_every_seeds_steps(monkeypatch):
 
 def test_recurrent_cost_rows_put_the_core_beside_the_same_settings_without(monkeypatch):
   from benchmarks import learners, learners_report, memory
-  monkeypatch.setattr(learners, "RECURRENT_COST", ("gymnax/CartPole-v1", 0, 4096))
+  # the suite's pair: the same settings but the core's (the feed-forward torso has
+  # the GRU's width twice: torso + core)
+  rnn, ff = memory.RNN, memory.FEED_FORWARD
+  assert rnn["core"] == "gru" and ff.get("core", "none") == "none"
+  assert {k: v for k, v in rnn.items() if k not in ("core", "core_size", "head_hidden",
+                                                   "hidden")} == \
+      {k: v for k, v in ff.items() if k != "hidden"}
+  # the rows, on small programs (8 envs x 8 steps, 16-wide layers)
+  small = dict(num_envs=8, num_steps=8, update_epochs=1, num_minibatches=1)
+  monkeypatch.setattr(memory, "RNN", {**rnn, **small, "hidden": (16,), "core_size": 16,
+                                      "head_hidden": (16,)})
+  monkeypatch.setattr(memory, "FEED_FORWARD", {**ff, **small, "hidden": (16, 16)})
+  monkeypatch.setattr(learners, "RECURRENT_COST", ("gymnax/CartPole-v1", 0, 256))
   seen = []
   real = learners._compiled
   monkeypatch.setattr(learners, "_compiled", lambda algo, env, seeds, st: (
       seen.append(st) or real(algo, env, seeds, st)))
   rows = learners.recurrent_cost(1, quick=True, seeds_list=(2,))
   assert [r["policy"] for r in rows] == ["feed-forward", "GRU"]
-  ff, gru = seen
-  assert gru["core"] == "gru" and ff.get("core", "none") == "none"
-  # the same settings but the core's: the feed-forward torso is the GRU's two layers
-  assert {k: v for k, v in gru.items() if k not in ("core", "core_size", "head_hidden",
-                                                   "hidden")} == \
-      {k: v for k, v in ff.items() if k != "hidden"}
-  assert ff["hidden"] == memory.FEED_FORWARD["hidden"] and ff["num_evals"] == 1
+  assert seen[1]["core"] == "gru" and seen[0]["num_evals"] == 1 and \
+      seen[0]["total_steps"] == seen[1]["total_steps"] == 256
   for r in rows:
-    assert r["seeds"] == 2 and r["steps per seed"] >= 4096
+    assert r["seeds"] == 2 and r["steps per seed"] >= 256
     assert r["env steps/s"] == pytest.approx(
         r["steps per seed"] * 2 / r["run s (median)"], rel=1e-6)
   assert rows[1]["x feed-forward"] == pytest.approx(
