@@ -6,10 +6,14 @@ import subprocess
 import sys
 
 
-# LLVM's -O2, for the test processes (tests/conftest.py, which says why) and the
-# scripts they run; a script that sets its own XLA_FLAGS (e.g. 4 CPU devices)
-# appends to these.
-SCRIPT_XLA_FLAGS = "--xla_backend_optimization_level=2"
+# XLA:CPU's backend optimisation level 1 (LLVM's -O1; XLA's default is -O3), for the
+# test processes (tests/conftest.py, which says why) and the scripts they run; a
+# script that sets its own XLA_FLAGS (e.g. 4 CPU devices) appends to these. It holds
+# for the learning tests (marked `optimized`); the others compile quicker still
+# (FAST_COMPILE, below). Level 1 against 2, alone, two interleaved rounds
+# (2026-12-25): A2C's Brax pendulum test 44 / 51 s against 61 / 64 s, the Playground
+# PPO sweep 111 / 132 s against 118 / 135 s; both still learn.
+SCRIPT_XLA_FLAGS = "--xla_backend_optimization_level=1"
 
 # JAX's switch for XLA's quick compile (backend optimisation level 0, LLVM's
 # expensive passes off), read per compile. Most tests and every script they run

@@ -4,9 +4,10 @@ import os
 # process beyond what this 2-core machine has.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
-# Tests check behaviour, not speed, and most of their time is XLA compiling: LLVM's
-# -O2 instead of its default -O3 compiles jaxrl's programs 23-43% faster here and
-# runs them 0-14% slower (README, "Compile time on CPU"). Set before JAX starts; a
+# Tests check behaviour, not speed, and most of their time is XLA compiling: a lower
+# LLVM optimisation level than XLA's default -O3 compiles jaxrl's programs far
+# faster and runs them a little slower (README, "Compile time on CPU";
+# tests/_scripts.py gives the level and its figures). Set before JAX starts; a
 # caller's own choice in XLA_FLAGS is kept. Scripts that tests run in a fresh Python
 # set their own flags.
 from _scripts import FAST_COMPILE, SCRIPT_XLA_FLAGS  # noqa: E402  (the one place the flag is written)

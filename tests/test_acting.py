@@ -37,7 +37,8 @@ def custom_ppo():
 def _observations(env_name: str, n: int) -> np.ndarray:
   env, params = envs.make(env_name)
   keys = jax.random.split(jax.random.PRNGKey(3), n)
-  return np.asarray(jax.vmap(lambda k: env.reset(k, params)[0])(keys))
+  # jitted: an eager vmap dispatches (and compiles) every primitive of reset alone
+  return np.asarray(jax.jit(jax.vmap(lambda k: env.reset(k, params)[0]))(keys))
 
 
 def test_discrete_draws_follow_the_softmax(custom_ppo):

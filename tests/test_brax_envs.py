@@ -47,14 +47,14 @@ def test_unsupported_backend_is_a_clear_error():
 @pytest.mark.parametrize("name, backend", CASES)
 def test_brax_env_steps(name, backend):
   # Two small programs (vmapped reset, vmapped step) keep compilation short, and
-  # LLVM's -O0 shorter still (2 steps: their run time does not count); the
+  # XLA's quick compile (conftest.py) shorter still (2 steps: their run time does
+  # not count); the
   # wrappers themselves are covered by test_wrappers.py and the benchmarks.
   env, params = envs.make(f"brax/{name}", backend=backend)
   venv = envs.VecEnv(env, 2)
   space = env.action_space(params)
-  fast = {"xla_backend_optimization_level": 0}
-  obs, state = jax.jit(venv.reset, compiler_options=fast)(jax.random.PRNGKey(0), params)
-  step = jax.jit(venv.step, compiler_options=fast)
+  obs, state = jax.jit(venv.reset)(jax.random.PRNGKey(0), params)
+  step = jax.jit(venv.step)
   assert obs.shape == (2,) + env.observation_space(params).shape
   for t in range(2):
     k = jax.random.PRNGKey(t + 1)

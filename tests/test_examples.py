@@ -1,11 +1,9 @@
 """Every script in examples/ runs in its quick mode and does what it says.
 
 Each runs as a user would run it (`python examples/X.py --quick`), in a fresh
-process. XLA's slowest optimisation passes are turned off for these processes
-(`--xla_llvm_disable_expensive_passes`, backend optimisation level 0): the
-programs run a little slower and compile about twice as fast, and compiling is
-nearly all a quick example does (Brax's PPO program: ~13 s of XLA instead of ~30 s
-on 2 cores).
+process, with XLA's quick compile on (`_scripts.script_env`): the programs run a
+little slower and compile about twice as fast, and compiling is nearly all a quick
+example does (Brax's PPO program: ~13 s of XLA instead of ~30 s on 2 cores).
 """
 
 import os
@@ -14,13 +12,13 @@ import sys
 
 import pytest
 
+from _scripts import script_env
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-FAST_XLA = "--xla_llvm_disable_expensive_passes=true --xla_backend_optimization_level=0"
 
 
 def _run(name: str, tmp_path, *args: str, timeout: int = 300) -> str:
-  env = {**os.environ, "JAX_PLATFORMS": "cpu", "MPLBACKEND": "Agg",
-         "XLA_FLAGS": (os.environ.get("XLA_FLAGS", "") + " " + FAST_XLA).strip(),
+  env = {**script_env(), "JAX_PLATFORMS": "cpu", "MPLBACKEND": "Agg",
          "JAXRL_CACHE_DIR": "off"}
   proc = subprocess.run([sys.executable, os.path.join(ROOT, "examples", name), "--quick",
                          *args], cwd=tmp_path, env=env, capture_output=True, text=True,

@@ -25,7 +25,6 @@ if os.environ.get("JAXRL_TEST_ALL_PLAYGROUND") == "1":
   CHECKED = TASKS
 else:
   CHECKED = ["CartpoleSwingup", "PointMass", "ReacherEasy"]
-FAST = {"xla_backend_optimization_level": 0}
 
 
 def _load(task, **overrides):
@@ -53,9 +52,9 @@ def test_task_traces_resets_and_steps_through_the_registry(task):
   np.testing.assert_array_equal(space.low, -1.0)
   np.testing.assert_array_equal(space.high, 1.0)
   venv = envs.VecEnv(env, 2)
-  obs, state = jax.jit(venv.reset, compiler_options=FAST)(jax.random.PRNGKey(0), params)
+  obs, state = jax.jit(venv.reset)(jax.random.PRNGKey(0), params)
   assert obs.shape == (2,) + obs_space.shape and obs.dtype == jnp.float32
-  step = jax.jit(venv.step, compiler_options=FAST)
+  step = jax.jit(venv.step)
   for t in range(2):
     k = jax.random.PRNGKey(t + 1)
     out = step(k, state, jax.random.uniform(k, (2,) + space.shape, minval=-1.0,
@@ -96,7 +95,7 @@ def test_steps_agree_with_playgrounds_own():
     return s.obs, jax.lax.scan(body, s, actions)[1]
 
   (o0, (obs, rew, qpos)), (t0, (tobs, trew, tqpos)) = jax.jit(
-      lambda k: (ours_run(k), theirs_run(k)), compiler_options=FAST)(key)
+      lambda k: (ours_run(k), theirs_run(k)))(key)
   np.testing.assert_array_equal(o0, t0)
   np.testing.assert_allclose(obs, tobs, rtol=0, atol=1e-6)
   np.testing.assert_allclose(rew, trew, rtol=0, atol=1e-6)
@@ -118,7 +117,7 @@ def test_episodes_restart_from_fresh_draws_not_a_cached_state():
       return out.state, (out.obs, out.truncated)
     return obs, jax.lax.scan(body, s, jax.random.split(key, 6))[1]
 
-  first, (obs, truncated) = jax.jit(run, compiler_options=FAST)(jax.random.PRNGKey(3))
+  first, (obs, truncated) = jax.jit(run)(jax.random.PRNGKey(3))
   truncated = np.asarray(truncated)
   assert truncated[2].all() and truncated[5].all() and truncated.sum() == 8
   starts = np.stack([np.asarray(first), np.asarray(obs[2]), np.asarray(obs[5])])
@@ -183,7 +182,7 @@ def test_without_the_extra_make_names_it():
 
 def test_a_task_is_drawn_with_its_own_camera():
   env, params = envs.make("playground/CartpoleSwingup")
-  _, state = jax.jit(env.reset, compiler_options=FAST)(jax.random.PRNGKey(0), params)
+  _, state = jax.jit(env.reset)(jax.random.PRNGKey(0), params)
   draw = envs.rendering.Renderer(env, params)
   try:
     frame = draw(state)
@@ -245,7 +244,8 @@ def test_ppo_learns_cartpole_balance_in_a_sweep_and_exports_the_best(tmp_path):
   path = res.best_result.export(str(tmp_path / "balance.jaxrl"))
   loaded = jaxrl.load_policy(path)
   env, params = envs.make("playground/CartpoleBalance")
-  obs = np.asarray(jax.vmap(lambda k: env.reset(k, params)[0])(
+  # jitted: MJX's reset run eagerly under vmap is 729 single-op programs, 35 s here
+  obs = np.asarray(jax.jit(jax.vmap(lambda k: env.reset(k, params)[0]))(
       jax.random.split(jax.random.PRNGKey(5), 6)))
   np.testing.assert_allclose(loaded(obs), res.best_result.policy(obs)[0], atol=1e-5)
 

@@ -277,12 +277,14 @@ def test_brax_action_repeat_counts_its_episode_in_inner_steps():
   env, params = envs.make("brax/reacher", backend="spring", action_repeat=4)
   assert envs.wrappers.episode_limit(env, params) == 250   # 1000 inner steps / 4
   base, _ = envs.make("brax/reacher", backend="spring")
-  _, s = base.reset(jax.random.PRNGKey(0), params)
-  _, sr = env.reset(jax.random.PRNGKey(0), params)
+  # jitted: Brax's reset and step run eagerly dispatch every primitive alone
+  _, s = jax.jit(base.reset)(jax.random.PRNGKey(0), params)
+  _, sr = jax.jit(env.reset)(jax.random.PRNGKey(0), params)
   a = jnp.array([0.5, -0.3], jnp.float32)
   total, inner = 0.0, s
+  base_step = jax.jit(base.step)
   for _ in range(4):
-    o = base.step(jax.random.PRNGKey(1), inner, a, params)
+    o = base_step(jax.random.PRNGKey(1), inner, a, params)
     total, inner = total + float(o.reward), o.state
   out = jax.jit(env.step)(jax.random.PRNGKey(1), sr, a, params)
   np.testing.assert_allclose(float(out.reward), total, rtol=1e-5)
