@@ -167,13 +167,23 @@ def table(rows: list[dict], columns: list[str]) -> str:
   return "\n".join(out)
 
 
-def main(suite: str, doc: str, run, report) -> None:
-  """The command line every suite shares: --quick, --out; prints and writes JSON."""
+def main(suite: str, doc: str, run, report, commands: Optional[dict] = None) -> None:
+  """The command line every suite shares: --quick, --out; prints and writes JSON.
+  `commands` are a suite's own actions instead of a run, {flag: (metavars, help,
+  fn)}: `--flag A B` calls fn("A", "B") (e.g. rows added to a finished file)."""
   import argparse  # pylint: disable=import-outside-toplevel
   p = argparse.ArgumentParser(description=doc.splitlines()[0])
   p.add_argument("--quick", action="store_true")
   p.add_argument("--out", default=os.path.join("benchmarks", "results", "latest"))
+  own = p.add_mutually_exclusive_group()
+  for flag, (metavars, help_, _) in (commands or {}).items():
+    own.add_argument(flag, nargs=len(metavars), metavar=metavars, help=help_)
   args = p.parse_args()
+  for flag, (_, _, fn) in (commands or {}).items():
+    given = getattr(args, flag.lstrip("-").replace("-", "_"))
+    if given is not None:
+      fn(*given)
+      return
   res = {"suite": suite, "quick": args.quick, "machine": machine(),
          **run(args.quick, args.out)}
   print(report(res))

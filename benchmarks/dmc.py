@@ -159,10 +159,13 @@ def readme_block(res: dict) -> str:
       "(`benchmarks/results/example/dmc/dmc.json`):", "", task_table(rows)])
 
 
+def write_readme(path: str) -> None:
+  """`python -m benchmarks.dmc --readme FILE`: README's stepping block from FILE."""
+  with open(path, encoding="utf-8") as f:
+    print("wrote", common.replace_block(README, BEGIN, END, readme_block(json.load(f))))
+
+
 if __name__ == "__main__":
-  import sys  # pylint: disable=import-outside-toplevel
-  if sys.argv[1:2] == ["--readme"]:
-    with open(sys.argv[2]) as f:
-      print("wrote", common.replace_block(README, BEGIN, END, readme_block(json.load(f))))
-  else:
-    common.main("dmc", __doc__, run, report)
+  common.main("dmc", __doc__, run, report, commands={
+      "--readme": (("FILE",), "write README's stepping block from a dmc.json",
+                   write_readme)})

@@ -46,6 +46,7 @@ import numpy as np
 
 import envs
 from benchmarks import common
+from envs import checks
 import jaxrl
 from jaxrl import algorithms
 from jaxrl.runtime import compiled
@@ -353,12 +354,15 @@ def add_recurrent_cost(path: str, reps: int = 2) -> dict:
   return res
 
 
+def _add(rows: str, path: str) -> None:
+  checks.one_of(rows, "--add", ("recurrent_cost",))
+  add_recurrent_cost(path)
+
+
 def main() -> None:
-  import sys  # pylint: disable=import-outside-toplevel
-  if sys.argv[1:3] == ["--add", "recurrent_cost"] and len(sys.argv) == 4:
-    add_recurrent_cost(sys.argv[3])
-    return
-  common.main("learners", __doc__, run, report)
+  common.main("learners", __doc__, run, report, commands={
+      "--add": (("ROWS", "FILE"), "measure ROWS (recurrent_cost) into a finished "
+                "learners.json", _add)})
 
 
 if __name__ == "__main__":

@@ -209,11 +209,9 @@ def rerun(name: str, path: str) -> dict:
 
 
 def main() -> None:
-  import sys  # pylint: disable=import-outside-toplevel
-  if sys.argv[1:2] == ["--rerun"]:
-    rerun(sys.argv[2], sys.argv[3])
-    return
-  common.main("memory", __doc__, run, report)
+  common.main("memory", __doc__, run, report, commands={
+      "--rerun": (("TASK", "FILE"), "run TASK's rows again into a finished memory.json",
+                  rerun)})
 
 
 if __name__ == "__main__":
