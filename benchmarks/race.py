@@ -298,6 +298,8 @@ def brax_sac_kwargs(s: dict, share: float = 1.0) -> tuple[dict, list]:
                     "gradient step)")
   if not s["autotune"] or s["init_alpha"] != 1.0:
     unmapped.append("the temperature (Brax: learned from alpha 1)")
+  if s.get("n_step", 1) != 1:
+    unmapped.append(f"n_step {s['n_step']} (Brax's SAC targets are one-step)")
   return kwargs, unmapped
 
 

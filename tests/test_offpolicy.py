@@ -390,6 +390,7 @@ def test_sac_brax_defaults_are_per_robot_over_the_family_set():
   hopper = sac.defaults("brax/hopper")    # keeps the wider, slower-lr set
   assert hopper["hidden"] == (256, 256) and hopper["lr"] == family["lr"]
   assert hopper["normalize_obs"] is True and hopper["num_evals"] == 20
+  assert hopper["n_step"] == 5 and cheetah.get("n_step", 1) == 1   # tuned per robot
   fields = set(sac.Config.__dataclass_fields__) | set(sac.HParams.__dataclass_fields__)
   for env in tuned._table("sac")["env"]:
     assert set(sac.defaults(env)) <= fields, env

@@ -203,6 +203,8 @@ def test_sac_settings_map_both_ways():
   assert kw["min_replay_size"] == s["learning_starts"]
   assert kw["normalize_observations"] == s["normalize_obs"]
   assert any("target entropy" in u for u in unmapped)
+  assert s["n_step"] == 5 and any(u.startswith("n_step 5") for u in unmapped)
+  assert not any("n_step" in u for u in race.brax_sac_kwargs({**s, "n_step": 1})[1])
   with pytest.raises(ValueError, match="fraction of a gradient step"):
     race.brax_sac_kwargs({**s, "updates_per_step": 3, "train_every": 2})
   h = robots.BRAX_SAC["hopper"][1]
