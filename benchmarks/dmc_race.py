@@ -16,10 +16,17 @@ recorded, a same-settings column).
   Control results as curves, with no per-task table (searched 2026-12-24), so each
   task's threshold comes from the issue's fallback: one run of Playground's trainer
   here on a tuning seed (THRESHOLD_SEED, below race.TUNING_SEED_LIMIT), 90% of its
-  best evaluation within the rung's cap. `--fix-threshold` writes it, with that run's
+  best evaluation in the capped run (whose last point is the trainer's first
+  evaluation after the cap: AcrobotSwingup's best, 26.9, came 47 s past it, where
+  the best before it was 17.5; the code's reading, the higher, stands). `--fix-threshold` writes it, with that run's
   curve, machine and commit, to `dmc_thresholds.json` beside this file; it must be
   committed before any jaxrl run on the task, and is never rewritten (a second
-  --fix-threshold refuses, and a race refuses a task without one).
+  --fix-threshold refuses, and a race refuses a task without one). A run that never
+  scores above 0 (DMC's floor: rewards lie in [0, 1]) gives no threshold: the task is
+  recorded as void and not raced (PendulumSwingup, 2026-12-25: 0.0 at all 10
+  evaluations within the cap; Playground's config misses its PendulumSwingUp branch,
+  so its trainer runs the suite's defaults there). The race also checks every
+  threshold against the task's zero-action return before any trainer runs.
 - **Caps** (CAP_S) are fixed here, with the thresholds' rule, before any run.
 """
 
@@ -87,6 +94,8 @@ def threshold_of(task: str, path: str = THRESHOLDS_FILE) -> float:
     raise ValueError(f"no threshold is fixed for {task}: run `python -m "
                      f"benchmarks.dmc_race --fix-threshold {task}` and commit "
                      f"{os.path.basename(path)} before racing it")
+  if fixed["threshold"] is None:
+    raise ValueError(f"{task} has no threshold, and is not raced: {fixed['void']}")
   return float(fixed["threshold"])
 
 
@@ -96,7 +105,7 @@ def fix_threshold(task: str, path: str = THRESHOLDS_FILE, smoke: bool = False) -
   env = env_of(task)
   fixed = read_thresholds(path)
   if task in fixed:
-    raise ValueError(f"{task}'s threshold is fixed ({fixed[task]['threshold']:g}, "
+    raise ValueError(f"{task}'s threshold is fixed ({fixed[task]['threshold']}, "
                      f"{fixed[task]['date']}) and is never rewritten")
   source, hyper = playground_ppo_set(task)
   hyper["num_evals"] = BRAX_EVALS
@@ -107,12 +116,15 @@ def fix_threshold(task: str, path: str = THRESHOLDS_FILE, smoke: bool = False) -
   run = robots_trainers.brax_run(env, None, THRESHOLD_SEED, hyper, CAP_S[task],
                                  evaluator, "ppo")
   best = max(run["curve"]["eval_return"])
-  rec = {"threshold": THRESHOLD_SHARE * best, "best_eval": best,
+  rec = {"threshold": THRESHOLD_SHARE * best if best > 0 else None, "best_eval": best,
          "rule": f"{THRESHOLD_SHARE:g} x the best evaluation of one run of "
                  f"Playground's trainer (seed {THRESHOLD_SEED}) within the cap",
          "cap_s": CAP_S[task], "source": source, "run": run,
          "machine": common.machine(), **common.git_commit(),
          "date": datetime.datetime.now().isoformat(timespec="seconds")}
+  if rec["threshold"] is None:   # DMC rewards lie in [0, 1]: 0 is any policy's floor
+    rec["void"] = (f"Playground's trainer scored {best:g} at best within the cap, so the "
+                   "rule gives no threshold above doing nothing")
   if not smoke:
     common.write_json(path, {**fixed, task: rec})
   return rec

@@ -295,3 +295,13 @@ def test_dmc_race_scales_playgrounds_config_and_fixes_thresholds_once(tmp_path, 
   assert got["env"] == "playground/PointMass" and got["rung"].backend is None
   assert got["threshold"] == pytest.approx(720.0) and got["tag"] == "_dmc"
   assert got["brax_set"][1] == dmc_race.playground_ppo_set("PointMass")[1]
+  # A trainer that never scores gives no threshold (DMC returns are >= 0, so 90% of
+  # 0 lies above no policy): recorded as void, and the task is refused a race.
+  monkeypatch.setattr(robots_trainers, "brax_run", lambda *a: {"curve": {
+      "step": [1, 2], "eval_return": [0.0, 0.0], "seconds": [1.0, 2.0]}})
+  rec = dmc_race.fix_threshold("FingerSpin", path)
+  assert rec["threshold"] is None and "scored 0 at best" in rec["void"]
+  with pytest.raises(ValueError, match="FingerSpin has no threshold, and is not raced"):
+    dmc_race.race_task("FingerSpin", str(tmp_path), thresholds=path)
+  with pytest.raises(ValueError, match="never rewritten"):
+    dmc_race.fix_threshold("FingerSpin", path)
