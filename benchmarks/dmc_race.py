@@ -6,6 +6,7 @@ recorded, a same-settings column).
 
     python -m benchmarks.dmc_race --fix-threshold TASK   # once per task, then commit
     python -m benchmarks.dmc_race --task TASK [--columns a,b] [--seeds N] [--out DIR]
+    python -m benchmarks.dmc_race --readme               # README's thresholds block
 
 - **Playground's trainer, as its users run it:** `brax.training.agents.ppo.train` on
   the task wrapped by `mujoco_playground.wrapper.wrap_for_brax_training`, with
@@ -25,7 +26,8 @@ recorded, a same-settings column).
   scores above 0 (DMC's floor: rewards lie in [0, 1]) gives no threshold: the task is
   recorded as void and not raced (PendulumSwingup, 2026-12-25: 0.0 at all 10
   evaluations within the cap; Playground's config misses its PendulumSwingUp branch,
-  so its trainer runs the suite's defaults there). The race also checks every
+  so its trainer runs the suite's defaults there; BallInCup, the same day: 0.0 at all 6
+  evaluations, its reward being sparse, 1 only while the ball is in the cup). The race also checks every
   threshold against the task's zero-action return before any trainer runs.
 - **Caps** (CAP_S) are fixed here, with the thresholds' rule, before any run.
 """
@@ -59,6 +61,9 @@ THRESHOLDS_FILE = os.path.join(os.path.dirname(os.path.abspath(__file__)),
 SOURCE = ("mujoco_playground.config.dm_control_suite_params.brax_ppo_config(task) "
           "(playground {version}); num_envs and batch_size / {scale}")
 TAG = "_dmc"
+README = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                      "README.md")
+BEGIN, END = "<!-- dmc-thresholds:begin -->", "<!-- dmc-thresholds:end -->"
 
 
 def env_of(task: str) -> str:
@@ -130,6 +135,36 @@ def fix_threshold(task: str, path: str = THRESHOLDS_FILE, smoke: bool = False) -
   return rec
 
 
+def readme_block(fixed: dict) -> str:
+  """README's sentence on the fixed thresholds, from `dmc_thresholds.json`'s records
+  (`fixed`), in the ladder's task order."""
+  parts, void = [], []
+  for task in TASKS:
+    rec = fixed.get(task)
+    if rec is None:
+      continue
+    if rec["threshold"] is None:
+      void.append(f"{task} none ({rec['void'].split(' (')[0]}): not raced")
+      continue
+    curve = rec["run"]["curve"]["eval_return"]
+    rising = ", its last evaluation" if (
+        len(curve) > 1 and curve[-1] == rec["best_eval"] > curve[-2]) else ""
+    parts.append(f"{task} {rec['threshold']:.1f} ({rec['best_eval']:.1f}{rising})")
+  left = [t for t in TASKS if t not in fixed]
+  text = ("Fixed so far (`benchmarks/dmc_thresholds.json`; Playground's best evaluation "
+          "in brackets): " + (", ".join(parts) or "none"))
+  text += "".join(f"; {v}" for v in void) + "."
+  if left:
+    text += " Not fixed yet: " + ", ".join(left) + "."
+  return text
+
+
+def write_readme(path: str = THRESHOLDS_FILE) -> None:
+  """`--readme`: README's thresholds block from `path`."""
+  print("wrote", common.replace_block(README, BEGIN, END,
+                                      readme_block(read_thresholds(path))))
+
+
 def race_task(task: str, out: str, columns: tuple = ("a", "b"),
               seeds: tuple = race.REPORT_SEEDS, thresholds: str = THRESHOLDS_FILE,
               smoke: bool = False) -> dict:
@@ -149,9 +184,13 @@ def main(argv: Optional[list] = None) -> None:
   g = p.add_mutually_exclusive_group(required=True)
   g.add_argument("--fix-threshold", metavar="TASK", choices=TASKS)
   g.add_argument("--task", choices=TASKS)
+  g.add_argument("--readme", action="store_true",
+                 help="write README's thresholds block from dmc_thresholds.json")
   p.add_argument("--columns", default="a,b", help="comma-separated, of a, b, c")
   p.add_argument("--seeds", type=int, default=len(race.REPORT_SEEDS))
   p.add_argument("--out", default="benchmarks/results/dmc-race")
+  p.add_argument("--thresholds", default=THRESHOLDS_FILE, metavar="FILE",
+                 help="the thresholds file (default: the committed one)")
   a = p.parse_args(argv)
   columns = tuple(c.strip() for c in a.columns.split(",") if c.strip())
   for c in columns:
@@ -159,15 +198,20 @@ def main(argv: Optional[list] = None) -> None:
       p.error(f"--columns: unknown column {c!r} (of {', '.join(robots.COLUMNS)})")
   if a.seeds < 1:
     p.error(f"--seeds must be >= 1, got {a.seeds}")
+  if a.readme:
+    write_readme(a.thresholds)
+    return
   if a.fix_threshold:
-    rec = fix_threshold(a.fix_threshold)
-    print(f"{a.fix_threshold}: threshold {rec['threshold']:.1f} (best evaluation "
-          f"{rec['best_eval']:.1f}); commit {THRESHOLDS_FILE} before any jaxrl run")
+    rec = fix_threshold(a.fix_threshold, a.thresholds)
+    fixed = ("none: " + rec["void"] if rec["threshold"] is None else
+             f"{rec['threshold']:.1f}")
+    print(f"{a.fix_threshold}: threshold {fixed} (best evaluation {rec['best_eval']:.1f}); "
+          f"commit {a.thresholds} before any jaxrl run")
     return
   race.check_seed_split()
   seeds = tuple(race.REPORT_SEEDS[0] + i for i in range(a.seeds))
   os.makedirs(a.out, exist_ok=True)
-  rec = race_task(a.task, a.out, columns, seeds)
+  rec = race_task(a.task, a.out, columns, seeds, thresholds=a.thresholds)
   print(json.dumps({k: rec[k] for k in ("column_a", "column_b") if k in rec}, indent=1,
                    default=float))
 

@@ -251,7 +251,8 @@ def test_ppo_learns_cartpole_balance_in_a_sweep_and_exports_the_best(tmp_path):
 
 
 # ------------------------------------------------------------- the DMC ladder race
-def test_dmc_race_scales_playgrounds_config_and_fixes_thresholds_once(tmp_path, monkeypatch):
+def test_dmc_race_scales_playgrounds_config_and_fixes_thresholds_once(tmp_path, monkeypatch,
+                                                                     capsys):
   # Playground's own PPO config, num_envs and batch_size by one factor; a task's
   # threshold is 90% of one Playground-trainer run's best evaluation, written once
   # and never rewritten; a race refuses a task with none and gets the fixed one.
@@ -299,9 +300,31 @@ def test_dmc_race_scales_playgrounds_config_and_fixes_thresholds_once(tmp_path, 
   # 0 lies above no policy): recorded as void, and the task is refused a race.
   monkeypatch.setattr(robots_trainers, "brax_run", lambda *a: {"curve": {
       "step": [1, 2], "eval_return": [0.0, 0.0], "seconds": [1.0, 2.0]}})
-  rec = dmc_race.fix_threshold("FingerSpin", path)
+  dmc_race.main(["--fix-threshold", "FingerSpin", "--thresholds", path])
+  assert "FingerSpin: threshold none: Playground's trainer scored 0" in capsys.readouterr().out
+  rec = dmc_race.read_thresholds(path)["FingerSpin"]
   assert rec["threshold"] is None and "scored 0 at best" in rec["void"]
   with pytest.raises(ValueError, match="FingerSpin has no threshold, and is not raced"):
     dmc_race.race_task("FingerSpin", str(tmp_path), thresholds=path)
   with pytest.raises(ValueError, match="never rewritten"):
     dmc_race.fix_threshold("FingerSpin", path)
+  # README's sentence on the thresholds comes from the file: here, PointMass's 720
+  # (its best, 800, not the last point) and FingerSpin void; the rest not fixed yet.
+  text = dmc_race.readme_block(dmc_race.read_thresholds(path))
+  assert "PointMass 720.0 (800.0)" in text and "last evaluation" not in text
+  assert "FingerSpin none (Playground's trainer scored 0 at best" in text
+  assert "Not fixed yet: CartpoleBalance, CartpoleSwingup" in text
+
+
+def test_the_readme_thresholds_are_generated_from_the_committed_file():
+  from benchmarks import dmc_race  # pylint: disable=import-outside-toplevel
+  fixed = dmc_race.read_thresholds()
+  with open(dmc_race.README) as f:
+    text = f.read()
+  start = text.index(dmc_race.BEGIN) + len(dmc_race.BEGIN)
+  assert text[start:text.index(dmc_race.END)].strip() == dmc_race.readme_block(fixed)
+  for task, rec in fixed.items():
+    assert rec["commit"] and rec["machine"]["cpu"] and rec["cap_s"] == dmc_race.CAP_S[task]
+    if rec["threshold"] is not None:
+      assert rec["threshold"] == pytest.approx(dmc_race.THRESHOLD_SHARE * rec["best_eval"])
+      assert rec["best_eval"] == max(rec["run"]["curve"]["eval_return"])
