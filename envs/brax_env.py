@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from envs.catalog import BACKENDS
-from envs.core import Environment, Step
+from envs.core import Environment, Step, observation_size
 from envs.spaces import Box
 
 # What Brax says on every import and environment that tells a jaxrl user nothing:
@@ -84,10 +84,11 @@ class BraxEnv(Environment):
   def observation_space(self, params):
     if self._obs_size is None:
       # Brax's observation_size runs reset op by op (8 s on generalized here): the
-      # shape alone, traced once, costs a fraction of that.
+      # shape alone, traced once (per process and build: `observation_size`),
+      # costs a fraction of that.
       reset = getattr(self.brax_env, "unwrapped", self.brax_env).reset
-      obs = jax.eval_shape(reset, jax.random.PRNGKey(0)).obs
-      self._obs_size = int(obs.shape[-1])
+      self._obs_size = observation_size(self, lambda: int(
+          jax.eval_shape(reset, jax.random.PRNGKey(0)).obs.shape[-1]))
     return Box(-jnp.inf, jnp.inf, (self._obs_size,))
 
   def action_space(self, params):

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import abc
 import threading
-from typing import Any, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import chex
 import jax
@@ -40,8 +40,10 @@ class Environment(abc.ABC):
   (plus `batch_shape`) and kind of dtype, and that the state has the structure and
   batch shape of this environment's states; then it calls `_step`. The state is
   checked by the outermost `step` only: a wrapper hands its inner env a state it
-  took from its own (checked) one, and each check traces `reset` once
-  (`jax.eval_shape`), which on a Brax pipeline costs about a second per layer.
+  took from its own (checked) one. The shapes it checks against are those `reset`
+  gave on this object (a learner resets, then steps, one env stack); an env never
+  reset with such params traces `reset` for them once (`jax.eval_shape`), which on a
+  Brax pipeline costs about a second per layer.
   """
 
   batch_shape: tuple = ()
@@ -73,7 +75,12 @@ class Environment(abc.ABC):
 
   def reset(self, key: chex.PRNGKey, params: Any) -> tuple[Any, Any]:
     """Draws an initial state: (obs, state)."""
-    return self._reset(key, params)
+    obs, state = self._reset(key, params)
+    # What `step`'s state check compares against: known now, without tracing reset
+    # again (a learner resets, then steps, the same env object).
+    self.__dict__.setdefault("_state_shape_cache", {}).setdefault(
+        _params_signature(params), jax.tree.map(_shape_of, state))
+    return obs, state
 
   def step(self, key: chex.PRNGKey, state: Any, action: chex.Array,
            params: Any) -> Step:
@@ -103,13 +110,39 @@ class Environment(abc.ABC):
 
 
   def _state_shapes(self, key: chex.PRNGKey, params: Any) -> Any:
-    """Shapes of this env's states (traced once per params structure, cached)."""
-    leaves, treedef = jax.tree.flatten(params)
-    sig = (treedef, tuple((jnp.shape(x), jnp.result_type(x)) for x in leaves))
+    """Shapes of this env's states, per params structure: those of this object's
+    first reset with such params (`reset` keeps them), else reset traced once."""
+    sig = _params_signature(params)
     cache = self.__dict__.setdefault("_state_shape_cache", {})
     if sig not in cache:
       cache[sig] = jax.eval_shape(lambda k, p: self._reset(k, p)[1], key, params)
     return cache[sig]
+
+
+def _params_signature(params: Any) -> tuple:
+  leaves, treedef = jax.tree.flatten(params)
+  return treedef, tuple((jnp.shape(x), jnp.result_type(x)) for x in leaves)
+
+
+def _shape_of(x: Any) -> jax.ShapeDtypeStruct:
+  return jax.ShapeDtypeStruct(jnp.shape(x), jnp.result_type(x))
+
+
+# Observation sizes of the envs the registry builds, per build (name and arguments,
+# the env's `_build_key`): a Brax or Playground env's comes from a traced reset (1-2 s
+# on a Brax pipeline), the same for every build with those arguments in a process.
+_BUILT_OBS_SIZES: dict = {}
+
+
+def observation_size(env: Any, compute: Callable[[], int]) -> int:
+  """`compute()`, once per process for the envs the registry built with the same
+  arguments (`env._build_key`; None for a user's own env object: computed here)."""
+  key = getattr(env, "_build_key", None)
+  if key is None:
+    return compute()
+  if key not in _BUILT_OBS_SIZES:
+    _BUILT_OBS_SIZES[key] = compute()
+  return _BUILT_OBS_SIZES[key]
 
 
 # How many `Environment.step` calls are being traced on this thread, one inside the

@@ -36,7 +36,7 @@ import numpy as np
 
 from envs import checks
 from envs.brax_env import NoParams, quiet_brax, strong_state
-from envs.core import Environment, Step
+from envs.core import Environment, Step, observation_size
 from envs.spaces import Box
 
 EXTRA_HELP = ("playground/ environments need MuJoCo Playground: pip install "
@@ -177,13 +177,16 @@ class PlaygroundEnv(Environment):
 
   def observation_space(self, params):
     if self._obs_size is None:
-      state = jax.eval_shape(self.playground_env.reset, jax.random.PRNGKey(0))
-      obs = _observation(state.obs, self.name)
-      if len(obs.shape) != 1:
-        raise TypeError(f"{self.name} observes shape {obs.shape}: jaxrl's learners "
-                        "take 1-D observations")
-      self._obs_size = int(obs.shape[0])
+      self._obs_size = observation_size(self, self._traced_obs_size)
     return Box(-jnp.inf, jnp.inf, (self._obs_size,))
+
+  def _traced_obs_size(self) -> int:
+    state = jax.eval_shape(self.playground_env.reset, jax.random.PRNGKey(0))
+    obs = _observation(state.obs, self.name)
+    if len(obs.shape) != 1:
+      raise TypeError(f"{self.name} observes shape {obs.shape}: jaxrl's learners "
+                      "take 1-D observations")
+    return int(obs.shape[0])
 
   def action_space(self, params):
     return Box(jnp.asarray(self._low), jnp.asarray(self._high), self._low.shape)

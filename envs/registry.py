@@ -148,8 +148,11 @@ def _make_brax(name: str, kw: dict):
       env = brax_envs.get_environment(name, backend=backend, **kw)
   except TypeError as e:
     raise ValueError(f"brax/{name} rejected its arguments {sorted(kw)}: {e}") from None
-  return from_brax(env, episode_length=episode_length, name=f"{name}",
-                   action_repeat=repeat)
+  wrapped, params = from_brax(env, episode_length=episode_length, name=f"{name}",
+                              action_repeat=repeat)
+  getattr(wrapped, "unwrapped", wrapped)._build_key = (
+      "brax", name, backend, repr(sorted(kw.items())))
+  return wrapped, params
 
 
 def _make_gymnax(name: str, kw: dict):
@@ -172,6 +175,8 @@ def _make_playground(name: str, kw: dict):
       checks.int_at_least(kw[key], key, 1)
   env, config = playground_env.load(name, kw.get("impl"), kw.get("config_overrides"))
   wrapped = PlaygroundEnv(env, name)
+  wrapped._build_key = ("playground", name, kw.get("impl"),
+                        repr(sorted(dict(kw.get("config_overrides") or {}).items())))
   repeat = int(kw.get("action_repeat", config.get("action_repeat", 1)))
   if repeat != 1:
     wrapped = ActionRepeat(wrapped, repeat)

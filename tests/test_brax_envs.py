@@ -103,3 +103,27 @@ def test_brax_import_noise_is_silenced_and_nothing_else():
     assert message not in said[0], message
   assert "UserWarning: an unrelated warning" in runs[0].stderr
   assert "an unrelated line" in runs[0].stdout
+
+
+def test_a_build_with_the_same_arguments_takes_the_known_observation_size(monkeypatch):
+  # A Brax env's observation size is a traced reset (seconds on a pipeline): once
+  # per process for the registry's builds with the same arguments, not per build.
+  monkeypatch.setattr(envs.core, "_BUILT_OBS_SIZES", {})   # none known yet
+  def counted(env):
+    brax = env.unwrapped.brax_env
+    brax = getattr(brax, "unwrapped", brax)
+    calls, reset = [], brax.reset
+    brax.reset = lambda *a: calls.append(1) or reset(*a)
+    return calls
+
+  first, params = envs.make("brax/fast", backend="spring", episode_length=7)
+  size = first.observation_space(params).shape
+  again, _ = envs.make("brax/fast", backend="spring", episode_length=9)
+  calls = counted(again)
+  assert again.observation_space(params).shape == size and calls == []
+  other, _ = envs.make("brax/fast", backend="positional")   # other arguments: traced
+  calls = counted(other)
+  assert other.observation_space(params).shape == size and calls == [1]
+  mine = envs.from_brax(again.unwrapped.brax_env)[0]        # a user's own env: traced
+  calls = counted(mine)
+  assert mine.observation_space(params).shape == size and calls == [1]

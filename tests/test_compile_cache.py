@@ -193,8 +193,9 @@ def test_two_mdps_of_one_shape_share_a_program_and_neither_bakes_in_the_other(ch
   # epsilon = 1, transitions unchanged; scaling by 2 is exact in floating point),
   # so Q' = 2 Q bit for bit, and so is every evaluation return.
   env, mdp, first = chain_run
+  twice = mdp.replace(R=mdp.R * 2)     # (its eager multiply compiled before counting)
   traces, n = compiled.traces("train"), compiles()
-  doubled = jaxrl.train("q_learning", (env, mdp.replace(R=mdp.R * 2)), seed=0, **CHAIN)
+  doubled = jaxrl.train("q_learning", (env, twice), seed=0, **CHAIN)
   assert compiled.traces("train") == traces and compiles() == n
   assert np.abs(first.q).max() > 0
   np.testing.assert_array_equal(doubled.q, 2 * first.q)

@@ -153,8 +153,9 @@ def test_spaces():
 
 
 def test_wrapped_step_traces_reset_once_for_its_state_check():
-  """Only the outermost step checks its state (one jax.eval_shape of reset), not
-  every wrapper layer: on a Brax pipeline each reset trace costs about a second."""
+  """Only the outermost step checks its state, not every wrapper layer, against the
+  shapes of that env's own reset (one jax.eval_shape of reset where it never reset):
+  on a Brax pipeline each reset trace costs about a second."""
   env, params = envs.make("gymnax/CartPole-v1")
   calls = []
   base = env.unwrapped if isinstance(env, envs.Wrapper) else env
@@ -165,14 +166,20 @@ def test_wrapped_step_traces_reset_once_for_its_state_check():
       return super()._reset(key, params)
 
   base.__class__ = Counting
-  venv = envs.NormalizeObservation(envs.EpisodeStats(envs.AutoReset(
+  stack = lambda: envs.NormalizeObservation(envs.EpisodeStats(envs.AutoReset(
       envs.VecEnv(env, 4), "pool")))
+  venv = stack()
   _, s = venv.reset(jax.random.PRNGKey(0), params)
   calls.clear()
   jax.jit(venv.step).trace(jax.random.PRNGKey(1), s, jnp.zeros(4, jnp.int32), params)
-  # The outermost state check traces the stack's reset once (AutoReset's reset draws
-  # the first states alone: 1 base reset; the pool starts spent), the pool's refill
-  # 1 more. Every layer checking its own state traced 9 (with a drawn pool).
+  # The stack was reset: its state check has the shapes, and the only reset traced
+  # is the pool's refill.
+  assert len(calls) == 1, len(calls)
+  # A stack never reset (its state from another one) traces its reset once for the
+  # check (AutoReset's reset draws the first states alone: 1 base reset; the pool
+  # starts spent), the refill 1 more. Every layer checking its own state traced 9.
+  calls.clear()
+  jax.jit(stack().step).trace(jax.random.PRNGKey(1), s, jnp.zeros(4, jnp.int32), params)
   assert len(calls) == 2, len(calls)
   # and a state of another batch size is still caught, at the outermost layer
   _, s8 = envs.NormalizeObservation(envs.EpisodeStats(envs.AutoReset(

@@ -94,8 +94,9 @@ def build(program, hparams_example, mesh: Mesh, batch_size: int, *,
   hps = jax.tree.map(spec, hparams_example)
   t0 = time.perf_counter()
   init_l = jax.jit(init, out_shardings=runs).lower(keys, hps)
+  # init's output as lowered (not jax.eval_shape, which would trace init again)
   states = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=runs),
-                        jax.eval_shape(init, keys, hps))
+                        init_l.out_info)
   scalar = jax.ShapeDtypeStruct((), jnp.int32)
   step_l = jax.jit(step, donate_argnums=0, out_shardings=(runs, repl)).lower(
       states, hps, scalar, scalar)
