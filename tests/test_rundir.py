@@ -210,6 +210,29 @@ def _like(ck, step):
       state=ocp.args.StandardRestore())).state
 
 
+def test_zero_size_arrays_are_checkpointed_and_restored_with_their_shape(tmp_path):
+  # orbax refuses zero-size arrays, which MJX states hold (Data.act on a task
+  # without activations: every Playground DMC sweep with a run directory failed at
+  # its first checkpoint); the one-device mesh's sharding comes back too.
+  import jax  # pylint: disable=import-outside-toplevel
+  import jax.numpy as jnp  # pylint: disable=import-outside-toplevel
+  mesh = execute.make_mesh(jax.devices()[:1])
+  runs = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("runs"))
+  state = {"act": jax.device_put(jnp.zeros((2, 0), jnp.float32), runs),
+           "q": jax.device_put(jnp.arange(6.0).reshape(2, 3), runs),
+           "inner": (jnp.zeros((0,), jnp.int32), jnp.int32(7))}
+  like = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype,
+                                                     sharding=x.sharding), state)
+  with Checkpoints(str(tmp_path / "ck")) as ck:
+    ck.save(1, state, {"v": 1})
+    assert ck.readable(1) is None
+    got, meta = ck.restore(1, like)
+  assert meta == {"v": 1} and jax.tree.structure(got) == jax.tree.structure(state)
+  for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(state)):
+    assert a.shape == b.shape and a.dtype == b.dtype and a.sharding == b.sharding
+    np.testing.assert_array_equal(a, b)
+
+
 def test_replacing_a_checkpoint_never_leaves_no_copy(tmp_path, monkeypatch):
   d = str(tmp_path / "ck")
   with Checkpoints(d, max_to_keep=1) as ck:

@@ -6,6 +6,10 @@ buffer: everything `Program.chunk` reads) plus a small JSON record. orbax writes
 each step into a temporary directory and renames it when complete, so a process
 killed mid-write leaves the previous checkpoint as the latest readable one.
 
+orbax refuses arrays of zero size (an MJX `Data`'s `act` on a task without
+activations): each is saved as a one-element stand-in and rebuilt, zeros of its
+shape, dtype and sharding, from the state `restore` is given to match.
+
 Replacing a checkpoint that exists (best/ of a resumed sweep, or a step written
 again after a damaged one) never deletes the only copy first: the new one is
 written beside it and swapped in by renames, and a process killed in between
@@ -14,12 +18,15 @@ leaves one complete copy, which the next `Checkpoints` on the folder puts back.
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import warnings
 from typing import Any, Callable, Optional
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 import orbax.checkpoint as ocp
 
 _STAGING = ".staging"      # <directory>.staging: a replacement being written
@@ -57,6 +64,7 @@ class Checkpoints:
 
   @staticmethod
   def _save(manager, step: int, state: Any, meta: dict) -> None:
+    state = jax.tree.map(lambda x: _stand_in(x) if _empty(x) else x, state)
     manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state),
                                                meta=ocp.args.JsonSave(meta)),
                  force=True)
@@ -118,10 +126,11 @@ class Checkpoints:
   def restore(self, step: int, like: Any) -> tuple[Any, dict]:
     """(state, meta) of checkpoint `step`; `like` gives the state's structure,
     shapes, dtypes and shardings (arrays or jax.ShapeDtypeStructs)."""
-    abstract = jax.tree.map(_abstract, like)
+    abstract = jax.tree.map(lambda x: _stand_in(x) if _empty(x) else _abstract(x), like)
     r = self.manager.restore(step, args=ocp.args.Composite(
         state=ocp.args.StandardRestore(abstract), meta=ocp.args.JsonRestore()))
-    return r.state, r.meta
+    return jax.tree.map(lambda w, got: _zeros(w) if _empty(w) else got, like,
+                        r.state), r.meta
 
   def close(self) -> None:
     """Releases the manager's threads and files (also when a run stops early)."""
@@ -147,6 +156,22 @@ def _recover(directory: str) -> None:
       else:                          # killed between the renames: put the old back
         os.replace(os.path.join(directory, name), step_dir)
   shutil.rmtree(staging, ignore_errors=True)
+
+
+def _stand_in(x) -> np.ndarray:
+  """What a zero-size array is saved as: one element of its dtype."""
+  return np.zeros(1, jnp.result_type(x))
+
+
+def _empty(x) -> bool:
+  return math.prod(jnp.shape(x)) == 0
+
+
+def _zeros(like):
+  """A zero-size array of `like`'s shape, dtype and sharding (where it has one)."""
+  shape, dtype = jnp.shape(like), jnp.result_type(like)
+  return jax.jit(lambda: jnp.zeros(shape, dtype),
+                 out_shardings=getattr(like, "sharding", None))()
 
 
 def _abstract(x):
