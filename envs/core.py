@@ -78,8 +78,10 @@ class Environment(abc.ABC):
     obs, state = self._reset(key, params)
     # What `step`'s state check compares against: known now, without tracing reset
     # again (a learner resets, then steps, the same env object).
-    self.__dict__.setdefault("_state_shape_cache", {}).setdefault(
-        _params_signature(params), jax.tree.map(_shape_of, state))
+    cache = self.__dict__.setdefault("_state_shape_cache", {})
+    sig = _params_signature(params)
+    if sig not in cache:
+      cache[sig] = jax.tree.map(_shape_of, state)
     return obs, state
 
   def step(self, key: chex.PRNGKey, state: Any, action: chex.Array,

@@ -168,10 +168,13 @@ def _empty(x) -> bool:
 
 
 def _zeros(like):
-  """A zero-size array of `like`'s shape, dtype and sharding (where it has one)."""
-  shape, dtype = jnp.shape(like), jnp.result_type(like)
-  return jax.jit(lambda: jnp.zeros(shape, dtype),
-                 out_shardings=getattr(like, "sharding", None))()
+  """A zero-size array of `like`'s shape, dtype and sharding (where it has one),
+  built from host data: no program to compile, and global under jax.distributed."""
+  host = np.zeros(jnp.shape(like), jnp.result_type(like))
+  sharding = getattr(like, "sharding", None)
+  if sharding is None:
+    return jnp.asarray(host)
+  return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
 
 
 def _abstract(x):
