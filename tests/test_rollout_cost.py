@@ -195,10 +195,15 @@ def test_rollout_and_brax_env_trace_the_physics_once(monkeypatch):
     return f
   monkeypatch.setattr(cls, "reset", counted("reset"))
   monkeypatch.setattr(cls, "step", counted("step"))
+  # Sizes another test's build left in this process would skip the one trace counted.
+  monkeypatch.setattr(envs.core, "_BUILT_OBS_SIZES", {})
   env2, _ = envs.make("brax/inverted_pendulum", backend="spring")
   assert env2.observation_space(params).shape == (4,)
   env2.observation_space(params)
   assert counts["reset"] == 1 and counts["step"] == 0   # one trace, shape only
+  env3, _ = envs.make("brax/inverted_pendulum", backend="spring")
+  assert env3.observation_space(params).shape == (4,)
+  assert counts["reset"] == 1                           # same build: none more
   spec = algorithms.ALGORITHMS["ppo"]
   config, hp = algorithms.split_settings(spec, {"num_envs": 4, "num_steps": 8})
   ac = ro.make_actor_critic(env, params, config)
