@@ -250,6 +250,25 @@ def test_ppo_learns_cartpole_balance_in_a_sweep_and_exports_the_best(tmp_path):
   np.testing.assert_allclose(loaded(obs), res.best_result.policy(obs)[0], atol=1e-5)
 
 
+def test_ppo_playground_defaults_are_one_family_with_the_balance_task_its_own():
+  from benchmarks import robots_trainers  # pylint: disable=import-outside-toplevel
+  from jaxrl.deep import ppo, tuned  # pylint: disable=import-outside-toplevel
+  family = ppo.defaults("playground/FingerSpin")          # no entry of its own
+  assert family == ppo.defaults("playground/CartpoleSwingup")
+  assert (family["num_envs"], family["num_steps"], family["lr"], family["gamma"],
+          family["total_steps"]) == (64, 32, 3e-4, 0.99, 3_000_000)
+  balance = ppo.defaults("playground/CartpoleBalance")
+  assert (balance["lr"], balance["total_steps"]) == (1e-3, 1_000_000)
+  assert {k: v for k, v in balance.items() if k not in ("lr", "total_steps")} == \
+      {k: v for k, v in family.items() if k not in ("lr", "total_steps")}
+  fields = set(ppo.Config.__dataclass_fields__) | set(ppo.HParams.__dataclass_fields__)
+  assert set(family) <= fields and set(balance) <= fields
+  assert len(tuned.provenance("ppo", "playground/CartpoleBalance")) == 2
+  # the DMC race's jaxrl column trains with them
+  own = robots_trainers.jaxrl_settings("playground/CartpoleBalance", None, {}, "ppo")
+  assert {k: own[k] for k in balance} == balance, own
+
+
 # ------------------------------------------------------------- the DMC ladder race
 def test_dmc_race_scales_playgrounds_config_and_fixes_thresholds_once(tmp_path, monkeypatch,
                                                                      capsys):

@@ -80,7 +80,8 @@ class HParams:
 def defaults(env_name: str) -> dict:
   """Tuned settings per env (`jaxrl/deep/tuned/ppo.toml`, each with the sweep that
   found it): PureJaxRL's CartPole settings (the Config and HParams defaults) for
-  gymnax; for `brax/<env>`, one family set updated by the env's own."""
+  gymnax; for `brax/<env>` and `playground/<task>`, one family set updated by the
+  env's own."""
   return tuned.defaults("ppo", env_name)
 
 
