@@ -6,7 +6,7 @@ recorded, a same-settings column).
 
     python -m benchmarks.dmc_race --fix-threshold TASK   # once per task, then commit
     python -m benchmarks.dmc_race --task TASK [--columns a,b] [--seeds N] [--out DIR]
-    python -m benchmarks.dmc_race --readme               # README's thresholds block
+    python -m benchmarks.dmc_race --readme               # README's thresholds and race
 
 - **Playground's trainer, as its users run it:** `brax.training.agents.ppo.train` on
   the task wrapped by `mujoco_playground.wrapper.wrap_for_brax_training`, with
@@ -64,6 +64,10 @@ TAG = "_dmc"
 README = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                       "README.md")
 BEGIN, END = "<!-- dmc-thresholds:begin -->", "<!-- dmc-thresholds:end -->"
+RACE_BEGIN, RACE_END = "<!-- dmc-race:begin -->", "<!-- dmc-race:end -->"
+# The raced tasks' rung files the README's race block is generated from.
+RACE_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "example",
+                        "dmc-race")
 
 
 def env_of(task: str) -> str:
@@ -159,10 +163,34 @@ def readme_block(fixed: dict) -> str:
   return text
 
 
-def write_readme(path: str = THRESHOLDS_FILE) -> None:
-  """`--readme`: README's thresholds block from `path`."""
-  print("wrote", common.replace_block(README, BEGIN, END,
-                                      readme_block(read_thresholds(path))))
+def race_files(folder: str = RACE_DIR) -> list:
+  """The rung files under the race's rules in `folder`, in the ladder's task order."""
+  out = []
+  for task in TASKS:
+    path = robots.rung_path(folder, env_of(task), TAG)
+    if os.path.exists(path):
+      with open(path) as f:
+        rec = json.load(f)
+      if "rules" in rec:
+        out.append(rec)
+  return out
+
+
+def race_block(recs: list) -> str:
+  """README's lines on the raced tasks (benchmarks.robots_report's, one per file)."""
+  from benchmarks import robots_report  # pylint: disable=import-outside-toplevel
+  if not recs:
+    return "No task raced yet."
+  return robots_report.readme_block(recs)
+
+
+def write_readme(path: str = THRESHOLDS_FILE, race_dir: str = RACE_DIR,
+                 readme: str = README) -> None:
+  """`--readme`: README's thresholds block from `path`, its race block from the rung
+  files in `race_dir`."""
+  common.replace_block(readme, BEGIN, END, readme_block(read_thresholds(path)))
+  print("wrote", common.replace_block(readme, RACE_BEGIN, RACE_END,
+                                      race_block(race_files(race_dir))))
 
 
 def race_task(task: str, out: str, columns: tuple = ("a", "b"),
@@ -191,6 +219,9 @@ def main(argv: Optional[list] = None) -> None:
   p.add_argument("--out", default="benchmarks/results/dmc-race")
   p.add_argument("--thresholds", default=THRESHOLDS_FILE, metavar="FILE",
                  help="the thresholds file (default: the committed one)")
+  p.add_argument("--race-dir", default=RACE_DIR, metavar="DIR",
+                 help="--readme: the rung files of the race block (default: the "
+                      "committed results/example/dmc-race)")
   a = p.parse_args(argv)
   columns = tuple(c.strip() for c in a.columns.split(",") if c.strip())
   for c in columns:
@@ -199,7 +230,7 @@ def main(argv: Optional[list] = None) -> None:
   if a.seeds < 1:
     p.error(f"--seeds must be >= 1, got {a.seeds}")
   if a.readme:
-    write_readme(a.thresholds)
+    write_readme(a.thresholds, a.race_dir)
     return
   if a.fix_threshold:
     rec = fix_threshold(a.fix_threshold, a.thresholds)

@@ -242,7 +242,8 @@ def readme_block(recs: list) -> str:
     c = _equal_row(rec, "c", "jaxrl_brax_set", "brax")
     call = rec.get("user_call")
     lines.append(
-        f"- {rec['algo'].upper()} {rec['env']} ({rec['backend']}, threshold "
+        f"- {rec['algo'].upper()} {rec['env']} ("
+        + (f"{rec['backend']}, " if rec["backend"] else "") + f"threshold "
         f"{row['threshold']}, zero-action {row['zero-action return']}): (a) jaxrl "
         f"{row['jaxrl s to thr, median (min-max)']} s, Brax "
         f"{row['Brax s to thr, median (min-max)']} s: {row['jaxrl / Brax']}, target "

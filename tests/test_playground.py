@@ -347,3 +347,15 @@ def test_the_readme_thresholds_are_generated_from_the_committed_file():
     if rec["threshold"] is not None:
       assert rec["threshold"] == pytest.approx(dmc_race.THRESHOLD_SHARE * rec["best_eval"])
       assert rec["best_eval"] == max(rec["run"]["curve"]["eval_return"])
+  # The race block too, from the committed rung files; each raced at its task's
+  # fixed threshold and cap, on the reporting seeds, with its machine recorded.
+  start = text.index(dmc_race.RACE_BEGIN) + len(dmc_race.RACE_BEGIN)
+  recs = dmc_race.race_files()
+  assert text[start:text.index(dmc_race.RACE_END)].strip() == dmc_race.race_block(recs)
+  from benchmarks import race  # pylint: disable=import-outside-toplevel
+  for rec in recs:
+    task = rec["env"].split("/", 1)[1]
+    assert rec["threshold"] == fixed[task]["threshold"], task
+    assert rec["cap_s"] == dmc_race.CAP_S[task] and rec["complete"], task
+    assert rec["seeds"] == list(race.REPORT_SEEDS) and rec["machine"]["commit"], task
+    assert all(len(runs) == len(rec["seeds"]) for runs in rec["runs"].values()), task
