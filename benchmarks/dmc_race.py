@@ -181,7 +181,27 @@ def race_block(recs: list) -> str:
   from benchmarks import robots_report  # pylint: disable=import-outside-toplevel
   if not recs:
     return "No task raced yet."
-  return robots_report.readme_block(recs)
+  lines = [robots_report.readme_block(recs), ""]
+  for rec in recs:
+    lines.append(f"- {rec['env']}'s evaluation grids: " + "; ".join(
+        _grid(who, rec["runs"][who]) for who in ("brax", "jaxrl") if rec["runs"].get(who))
+        + ". A time to threshold is that of the first evaluation of the two that hold it.")
+  return "\n".join(lines)
+
+
+def _grid(who: str, runs: list) -> str:
+  """Where a trainer's first evaluation past step 0 came, in steps and seconds."""
+  from benchmarks import robots_report  # pylint: disable=import-outside-toplevel
+  name = "Brax's at Playground's set" if who == "brax" else "jaxrl's"
+  c = [r["curve"] for r in runs if any(r["curve"]["step"])]
+  firsts = [next(p for p in zip(x["step"], x["seconds"], x["eval_return"]) if p[0])
+            for x in c]
+  if not firsts:
+    return f"{name}: none past step 0"
+  ts, rs = [f[1] for f in firsts], [f[2] for f in firsts]
+  return (f"{name} first past step 0 at {firsts[0][0]:,} steps, "
+          f"{robots_report.secs(min(ts))}-{robots_report.secs(max(ts))} s, returning "
+          f"{robots_report.ret(min(rs))}-{robots_report.ret(max(rs))}")
 
 
 def write_readme(path: str = THRESHOLDS_FILE, race_dir: str = RACE_DIR,

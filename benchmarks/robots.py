@@ -140,7 +140,7 @@ BRAX_SAC = {
                         _BRAX_SAC_HOPPER, num_timesteps=7_864_320, reward_scaling=5,
                         batch_size=128, grad_updates_per_step=32)),
 }
-JAXRL_SOURCE = "jaxrl.deep.{algo}.defaults('brax/<env>') (documented defaults, unchanged)"
+JAXRL_SOURCE = "jaxrl.deep.{algo}.defaults('{env}') (documented defaults, unchanged)"
 
 QUICK_CAP_S = 180.0
 SMOKE_JAXRL = {"total_steps": 8192, "num_evals": 2}
@@ -234,7 +234,8 @@ def run_rung(env: str, rung: Rung, out: str, tag: str, algo: str = "ppo",
   rec = {"env": env, "algo": algo, "backend": rung.backend, "threshold": threshold,
          "rules": _rules(), "cap_s": cap_s, "seeds": list(seeds),
          "columns": list(columns), "brax_source": source,
-         "jaxrl_source": JAXRL_SOURCE.format(algo=algo), "unmapped": unmapped,
+         "jaxrl_source": JAXRL_SOURCE.format(
+             algo=algo, env=robots_trainers.env_name(env)), "unmapped": unmapped,
          "smoke": smoke, "machine": common.machine(), "runs": {k: [] for k in jobs},
          "started": datetime.datetime.now().isoformat(timespec="seconds")}
   # Measured before any trainer runs, so it times nothing of theirs.

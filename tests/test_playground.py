@@ -359,3 +359,13 @@ def test_the_readme_thresholds_are_generated_from_the_committed_file():
     assert rec["cap_s"] == dmc_race.CAP_S[task] and rec["complete"], task
     assert rec["seeds"] == list(race.REPORT_SEEDS) and rec["machine"]["commit"], task
     assert all(len(runs) == len(rec["seeds"]) for runs in rec["runs"].values()), task
+  block = dmc_race.race_block(recs)
+  for rec in recs:
+    assert f"{rec['env']}'s evaluation grids" in block
+  # Each trainer's evaluation grid, from its curves: the first point past step 0.
+  runs = [{"curve": {"step": [0, 10, 20], "seconds": [1.0, 5.0, 9.0],
+                     "eval_return": [0.0, 50.0, 60.0]}},
+          {"curve": {"step": [10, 20], "seconds": [7.0, 9.0], "eval_return": [40.0, 1.0]}}]
+  assert dmc_race._grid("jaxrl", runs) == \
+      "jaxrl's first past step 0 at 10 steps, 5-7 s, returning 40.0-50.0"
+  assert dmc_race.race_block([]) == "No task raced yet."
