@@ -40,7 +40,7 @@ import json
 import os
 from typing import Optional
 
-from benchmarks import common, race, robots, robots_trainers
+from benchmarks import common, race, robots, robots_report, robots_trainers
 from envs import checks
 
 TASKS = ("CartpoleBalance", "CartpoleSwingup", "PendulumSwingup", "AcrobotSwingup",
@@ -178,7 +178,6 @@ def race_files(folder: str = RACE_DIR) -> list:
 
 def race_block(recs: list) -> str:
   """README's lines on the raced tasks (benchmarks.robots_report's, one per file)."""
-  from benchmarks import robots_report  # pylint: disable=import-outside-toplevel
   if not recs:
     return "No task raced yet."
   lines = [robots_report.readme_block(recs), ""]
@@ -191,7 +190,6 @@ def race_block(recs: list) -> str:
 
 def _grid(who: str, runs: list) -> str:
   """Where a trainer's first evaluation past step 0 came, in steps and seconds."""
-  from benchmarks import robots_report  # pylint: disable=import-outside-toplevel
   name = "Brax's at Playground's set" if who == "brax" else "jaxrl's"
   c = [r["curve"] for r in runs if any(r["curve"]["step"])]
   firsts = [next(p for p in zip(x["step"], x["seconds"], x["eval_return"]) if p[0])

@@ -360,9 +360,9 @@ def plot_rung(rec: dict, path: str) -> str:
   if base is not None:
     ax.axhline(base, ls="-.", color="black", lw=0.8, label=f"zero action {base:.0f}")
   ax.set_xlim(left=0)
-  env = rec["env"] if "/" in rec["env"] else f"brax/{rec['env']}"   # robots: bare names
+  from benchmarks.robots_trainers import env_name  # pylint: disable=import-outside-toplevel
   backend = f" ({rec['backend']})" if rec["backend"] else ""
-  ax.set_title(f"{env}{backend}, seeds "
+  ax.set_title(f"{env_name(rec['env'])}{backend}, seeds "
                f"{', '.join(map(str, rec['seeds']))}", fontsize=9)
   ax.set_xlabel("training seconds from the call's start (compile in, evaluation out)")
   ax.set_ylabel(f"return, {race.EVAL_EPISODES} deterministic episodes")
