@@ -21,6 +21,7 @@ from benchmarks import common, race
 README = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                       "README.md")
 BEGIN, END = "<!-- robots-race:begin -->", "<!-- robots-race:end -->"
+SHARE = "env's share of jaxrl's training"   # a column of (b) with a profile
 FIELD_BEGIN, FIELD_END = "<!-- field-scale:begin -->", "<!-- field-scale:end -->"
 
 
@@ -111,7 +112,23 @@ def _equal_row(rec: dict, col: str, jkey: str, bkey: str) -> Optional[dict]:
     row["target (>= 1.5x, returns)"] = _met(
         c["speedup"] is not None and c["speedup"] >= 1.5 and
         c["returns_overlap_or_better"])
+    p = rec.get("profile")
+    if p:
+      top = ceiling(rec)
+      row["env alone steps/s (profiled)"] = rate(p["env_only_steps_per_s"])
+      row[SHARE] = f"{p['env_share']:.0%}"
+      row["ceiling over Brax"] = ratio(top) if top is not None else "-"
   return row
+
+
+def ceiling(rec: dict) -> Optional[float]:
+  """The most a trainer on jaxrl's env stack could reach over Brax's trainer's env
+  steps/s at column (b)'s settings: the race's jaxrl / Brax over the profile's
+  env_share (`benchmarks.race_profile`); None without both."""
+  b, p = rec.get("column_b"), rec.get("profile")
+  if not b or not p or not b.get("speedup"):
+    return None
+  return b["speedup"] / p["env_share"]
 
 
 def _provenance(rec: dict) -> str:
@@ -254,6 +271,11 @@ def readme_block(recs: list) -> str:
            f"returns at equal steps {_pairs(rec, 'b')}, target "
            f"{b['target (>= 1.5x, returns)']}; Brax's time to threshold there "
            f"{b['Brax s to thr']} s" if b else "")
+        + (f"; profiled {rec['profile']['machine']['date'][:10]} (benchmarks.race_profile)"
+           f": the env alone steps at {b['env alone steps/s (profiled)']}/s, "
+           f"{b[SHARE]} of jaxrl's training time, so a "
+           f"trainer's ceiling over Brax's at these settings is {b['ceiling over Brax']}"
+           if b and rec.get("profile") else "")
         + (f"; (c) jaxrl at Brax's set: {c['jaxrl steps/s']} against "
            f"{c['Brax steps/s']} env steps/s ({c['jaxrl / Brax speed']}), returns "
            f"{_pairs(rec, 'c')}" if c else "")

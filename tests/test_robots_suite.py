@@ -10,7 +10,7 @@ import pytest
 
 import envs
 
-from benchmarks import common, race, robots, robots_report, robots_trainers
+from benchmarks import common, race, race_profile, robots, robots_report, robots_trainers
 from jaxrl import algorithms
 from jaxrl.deep import ppo, sac
 
@@ -283,6 +283,39 @@ def test_a_rung_interleaves_every_column_seed_by_seed_and_records_the_rules(
   text = robots.report({"rungs": {"hopper": on_disk}})
   assert "2 (2-2; 3/3 crossed)" in text and "4 (4-4; 3/3 crossed)" in text
   assert "0.50x" in text and "lr annealing" in text and "| met |" in text
+
+
+def test_a_profile_times_jaxrl_and_the_env_alone_over_equal_steps():
+  env = "gymnax/Pendulum-v1"
+  used = robots_trainers.jaxrl_settings(env, None, {
+      "total_steps": 4096, "num_envs": 8, "num_steps": 16, "num_evals": 4}, "ppo")
+  p = race_profile.profile(env, used, "ppo", reps=1)
+  assert p["num_envs"] == 8 and p["chunk_steps"] == 4096 // 4
+  # the env alone does a chunk's env steps and none of its policy or updates
+  assert 0 < p["jaxrl_steps_per_s"] < p["env_only_steps_per_s"]
+  assert p["env_share"] == pytest.approx(p["jaxrl_steps_per_s"] / p["env_only_steps_per_s"])
+  assert p["machine"]["cores"] >= 1 and set(p["spread_s"]) == {"jaxrl", "env"}
+  with pytest.raises(ValueError, match="reps"):
+    race_profile.profile(env, used, "ppo", reps=0)
+
+
+def test_a_profiled_rung_reports_the_env_share_and_the_ceiling_over_brax(
+    tmp_path, fake_rung):
+  rec = robots.run_rung("hopper", robots.RUNGS["hopper"], str(tmp_path), "",
+                        seeds=(1000,), columns=("a", "b"))
+  assert robots_report.ceiling(rec) is None         # no profile yet
+  rec["column_b"]["speedup"] = 1.2
+  rec["profile"] = {"num_envs": 4, "env_share": 0.6, "env_only_steps_per_s": 5000.0,
+                    "jaxrl_steps_per_s": 3000.0, "machine": common.machine()}
+  assert robots_report.ceiling(rec) == pytest.approx(2.0)
+  row = robots_report._equal_row(rec, "b", "jaxrl", "brax_same")
+  assert row["env alone steps/s (profiled)"] == "5,000"
+  assert row[robots_report.SHARE] == "60%" and row["ceiling over Brax"] == "2.00x"
+  assert "target is out of reach" not in race_profile.line(rec)
+  rec["profile"]["env_share"] = 0.9                 # 1.2 / 0.9 = 1.33x < 1.5x
+  assert "1.5x target is out of reach" in race_profile.line(rec)
+  assert "the env alone steps at 5,000/s, 90% of jaxrl's training time" in (
+      robots_report.readme_block([rec]))
 
 
 def test_a_rung_fails_when_one_jaxrl_seed_never_crosses(tmp_path, fake_rung):
