@@ -56,6 +56,10 @@ CAP_S = {task: 900.0 for task in TASKS}     # fixed 2026-12-24, before any run
 # Brax's num_evals in every run here (Playground's 10 over 60M steps leave one or two
 # points inside a cap): more curve points, the same training.
 BRAX_EVALS = 120
+# The issue's IQM target: return / DMC_MAX (DMC's rewards lie in [0, 1] over 1000
+# steps) at equal wall time, fixed 2026-12-25 from the caps, before it was computed.
+DMC_MAX = 1000.0
+IQM_TIMES = (60.0, 120.0, 300.0, 900.0)
 THRESHOLDS_FILE = os.path.join(os.path.dirname(os.path.abspath(__file__)),
                                "dmc_thresholds.json")
 SOURCE = ("mujoco_playground.config.dm_control_suite_params.brax_ppo_config(task) "
@@ -185,7 +189,45 @@ def race_block(recs: list) -> str:
     lines.append(f"- {rec['env']}'s evaluation grids: " + "; ".join(
         _grid(who, rec["runs"][who]) for who in ("brax", "jaxrl") if rec["runs"].get(who))
         + ". A time to threshold is that of the first evaluation of the two that hold it.")
-  return "\n".join(lines)
+  return "\n".join(lines + [iqm_line(recs)])
+
+
+def return_at_time(curve: dict, seconds: float) -> Optional[float]:
+  """The return of the policy a run holds `seconds` training seconds in: its last
+  evaluation at or before then (past its end, its final one); None before its first."""
+  held = [r for r, t in zip(curve["eval_return"], curve["seconds"]) if t <= seconds]
+  return held[-1] if held else None
+
+
+def iqm_at_times(recs: list, times: tuple = IQM_TIMES) -> dict:
+  """{trainer: [{"seconds", "n", "iqm", "iqm_ci", ...}, ...]}: per wall time T, the
+  IQM over the raced tasks' seeds of return / 1000 (DMC's maximum) of the policy each
+  run holds at T, with a percentile-bootstrap 95% CI (`jaxrl.sweeps.summary`); a run
+  with no evaluation by T counts 0, DMC's floor (it has no policy to hand over)."""
+  from jaxrl.sweeps import summary  # pylint: disable=import-outside-toplevel
+  out = {}
+  for who in ("jaxrl", "brax"):
+    out[who] = []
+    for t in times:
+      vals = [(return_at_time(r["curve"], t) or 0.0) / DMC_MAX for rec in recs
+              for r in rec["runs"].get(who, [])]
+      out[who].append({"seconds": t, **summary.aggregate(vals)})
+  return out
+
+
+def iqm_line(recs: list, times: tuple = IQM_TIMES) -> str:
+  """README's line on the IQM of normalised returns at equal wall time."""
+  res = iqm_at_times(recs, times)
+  fmt = lambda a: (f"{a['iqm']:.2f} [{a['iqm_ci'][0]:.2f}, {a['iqm_ci'][1]:.2f}]"
+                   if a["iqm"] is not None else "-")
+  parts = [f"{t:g} s: jaxrl {fmt(j)}, Brax {fmt(b)}"
+           for t, j, b in zip(times, res["jaxrl"], res["brax"])]
+  tasks = ", ".join(r["env"].split("/")[-1] for r in recs)
+  return (f"- IQM of return / {DMC_MAX:g} over {tasks} ({res['jaxrl'][0]['n']} jaxrl "
+          f"and {res['brax'][0]['n']} Brax runs: every seed of every raced task), of "
+          "the policy each run holds at equal training seconds (its last evaluation by "
+          "then; none yet counts 0), with percentile-bootstrap 95% CIs: "
+          + "; ".join(parts) + ".")
 
 
 def _grid(who: str, runs: list) -> str:

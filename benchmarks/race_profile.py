@@ -40,9 +40,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from benchmarks import common, dmc, robots_report, robots_trainers
-from jaxrl import algorithms
+import envs
+from benchmarks import common, robots_report, robots_trainers
 from envs import checks
+from jaxrl import algorithms
 
 SPEED_TARGET = 1.5
 
@@ -51,6 +52,35 @@ def settings_of(rec: dict) -> dict:
   """The settings the rung's jaxrl runs used (the first seed's), as jaxrl takes them."""
   used = dict(rec["runs"]["jaxrl"][0]["settings"])
   return {k: (tuple(v) if isinstance(v, list) else v) for k, v in used.items()}
+
+
+def env_alone(env, params, n: int, steps: int):
+  """run(key): `steps` steps of `envs.learner_env(env, n)` under uniform random
+  actions in the action box, drawn with the step keys in one batched draw before
+  the scan (a draw per step would time jax's Threefry on CPU, which the learners
+  avoid: `jaxrl.deep._xla`); a scalar that depends on every step's physics."""
+  venv = envs.learner_env(env, n)
+  space = env.action_space(params)
+  if not (np.isfinite(np.asarray(space.low)).all() and
+          np.isfinite(np.asarray(space.high)).all()):
+    raise ValueError(f"{env}: the env alone draws actions in its action box, which is "
+                     f"unbounded ({space.low} to {space.high})")
+  low = jnp.broadcast_to(jnp.asarray(space.low, jnp.float32), space.shape)
+  high = jnp.broadcast_to(jnp.asarray(space.high, jnp.float32), space.shape)
+
+  def run(key):
+    k_reset, k_steps, k_act = jax.random.split(key, 3)
+    actions = jax.random.uniform(k_act, (steps, n) + space.shape, minval=low,
+                                 maxval=high)
+
+    def body(state, x):
+      out = venv.step(x[0], state, x[1], params)
+      return out.state, out.reward.sum() + out.obs.sum()
+    final, outs = jax.lax.scan(body, venv.reset(k_reset, params)[1],
+                               (jax.random.split(k_steps, steps), actions))
+    return outs.sum() + sum(jnp.sum(x) for x in jax.tree.leaves(final)
+                            if jnp.issubdtype(x.dtype, jnp.floating))
+  return run
 
 
 def profile(env: str, used: dict, algo: str = "ppo", reps: int = 3, seed: int = 0) -> dict:
@@ -73,9 +103,8 @@ def profile(env: str, used: dict, algo: str = "ppo", reps: int = 3, seed: int = 
   chunk_steps = int(train_chunk()["step"]) - before
   _, e, params = algorithms.resolve_env(robots_trainers.env_name(env), used["env_kwargs"])
   n = int(used["num_envs"])
-  loop = dmc.learner_env_loop(e, params, n, max(1, chunk_steps // n),
-                              e.action_space(params).shape[0])
-  alone, env_compile_s = common.compile_timed(jax.jit(loop), key)
+  alone, env_compile_s = common.compile_timed(
+      jax.jit(env_alone(e, params, n, max(1, chunk_steps // n))), key)
   t = common.timeit_interleaved({"jaxrl": train_chunk,
                                  "env": lambda: np.asarray(alone(key))}, reps=reps)
   jaxrl_rate = chunk_steps / t["jaxrl"]["median_s"]

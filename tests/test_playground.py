@@ -369,3 +369,25 @@ def test_the_readme_thresholds_are_generated_from_the_committed_file():
   assert dmc_race._grid("jaxrl", runs) == \
       "jaxrl's first past step 0 at 10 steps, 5-7 s, returning 40.0-50.0"
   assert dmc_race.race_block([]) == "No task raced yet."
+
+
+def test_the_iqm_at_equal_wall_time_takes_the_policy_each_run_holds_then():
+  from benchmarks import dmc_race  # pylint: disable=import-outside-toplevel
+  c = {"step": [0, 10, 20], "eval_return": [0.0, 500.0, 900.0], "seconds": [5.0, 50.0, 80.0]}
+  assert dmc_race.return_at_time(c, 4.0) is None          # nothing evaluated yet
+  assert dmc_race.return_at_time(c, 50.0) == 500.0        # its last evaluation by then
+  assert dmc_race.return_at_time(c, 1e4) == 900.0         # past its end: its final one
+  late = {"step": [10], "eval_return": [1000.0], "seconds": [100.0]}
+  recs = [{"env": "playground/A", "runs": {"jaxrl": [{"curve": c}, {"curve": c}],
+                                           "brax": [{"curve": late}, {"curve": late}]}},
+          {"env": "playground/B", "runs": {"jaxrl": [{"curve": late}, {"curve": c}],
+                                           "brax": [{"curve": c}, {"curve": late}]}}]
+  res = dmc_race.iqm_at_times(recs, (60.0, 120.0))
+  at60 = res["jaxrl"][0]
+  # jaxrl at 60 s: 0.5, 0.5, 0 (no policy yet counts 0), 0.5 -> IQM of the middle two
+  assert at60["seconds"] == 60.0 and at60["n"] == 4 and at60["iqm"] == pytest.approx(0.5)
+  assert res["brax"][0]["iqm"] == pytest.approx(0.0)       # 0, 0, 0.5, 0
+  assert res["jaxrl"][1]["iqm"] == pytest.approx(0.9)      # 0.9, 0.9, 1.0, 0.9
+  assert res["jaxrl"][1]["iqm_ci"][0] <= 0.9 <= res["jaxrl"][1]["iqm_ci"][1]
+  line = dmc_race.iqm_line(recs, (60.0, 120.0))
+  assert "over A, B (4 jaxrl and 4 Brax runs" in line and "60 s: jaxrl 0.50" in line
