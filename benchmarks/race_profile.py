@@ -16,7 +16,8 @@ runs used:
   update.
 
 The env alone is a ceiling on any trainer's env steps/s on this env stack at that
-num_envs; `env_share` (jaxrl's rate over the env's) is the part of jaxrl's training
+num_envs, where its episodes last as long as in training (not on envs whose robot
+falls under random actions: `robots_report.EARLY_TERMINATION`); `env_share` (jaxrl's rate over the env's) is the part of jaxrl's training
 time the env takes. Column (b)'s target asks jaxrl for 1.5x Brax's trainer's env
 steps/s at the same settings; the most a trainer here could reach over Brax's there
 is the race's jaxrl / Brax ratio divided by `env_share` (two ratios, each from one
@@ -133,8 +134,12 @@ def line(rec: dict) -> str:
   p, top = rec["profile"], robots_report.ceiling(rec)
   text = (f"{rec['env']} ({p['num_envs']} envs): jaxrl trains at "
           f"{p['jaxrl_steps_per_s']:,.0f} env steps/s, the env alone steps at "
-          f"{p['env_only_steps_per_s']:,.0f}: the env takes {p['env_share']:.0%} of "
-          f"jaxrl's training time")
+          f"{p['env_only_steps_per_s']:,.0f}")
+  if rec["env"] in robots_report.EARLY_TERMINATION:
+    return text + ("; no share or ceiling claimed: random actions end its episodes "
+                   "within tens of steps, so the env alone resets far more often than "
+                   "training does")
+  text += f": the env takes {p['env_share']:.0%} of jaxrl's training time"
   if top is not None:
     text += (f"; ceiling over Brax's trainer at the same settings {top:.2f}x "
              f"(race: {rec['column_b']['speedup']:.2f}x)"
@@ -157,8 +162,12 @@ def main(argv: Optional[list] = None) -> None:
   files = rung_files(args.folders)
   if not files:
     raise ValueError(f"no rung file under the race rules in {args.folders}")
+  # The checkout as the invocation found it: the profiles it writes into tracked
+  # rung files would make every later record read "dirty".
+  checkout = common.git_commit()
   for path, rec in files:
     rec["profile"] = profile(rec["env"], settings_of(rec), rec["algo"], args.reps)
+    rec["profile"]["machine"].update(checkout)
     common.write_json(path, rec)
     print(" ", line(rec), flush=True)
 

@@ -116,17 +116,29 @@ def _equal_row(rec: dict, col: str, jkey: str, bkey: str) -> Optional[dict]:
     if p:
       top = ceiling(rec)
       row["env alone steps/s (profiled)"] = rate(p["env_only_steps_per_s"])
-      row[SHARE] = f"{p['env_share']:.0%}"
-      row["ceiling over Brax"] = ratio(top) if top is not None else "-"
+      row[SHARE] = ("-" if rec["env"] in EARLY_TERMINATION else f"{p['env_share']:.0%}")
+      row["ceiling over Brax"] = ratio(top) if top is not None else (
+          "- (random actions end its episodes early)"
+          if rec["env"] in EARLY_TERMINATION else "-")
   return row
+
+
+# Envs whose episodes end when the robot falls: under the profile's random actions
+# they end within tens of steps, far sooner than in training, so the env alone
+# resets far more often than a learner's rollout does, and its rate is no ceiling
+# (measured 2026-12-25: hopper alone 20.9k steps/s over a chunk's 1,984 steps,
+# ~37k over 64, where jaxrl trained at 49.5k in its race). DMC's tasks and Brax's
+# halfcheetah and reacher run every episode to its time limit.
+EARLY_TERMINATION = ("hopper", "inverted_pendulum", "inverted_double_pendulum", "ant")
 
 
 def ceiling(rec: dict) -> Optional[float]:
   """The most a trainer on jaxrl's env stack could reach over Brax's trainer's env
   steps/s at column (b)'s settings: the race's jaxrl / Brax over the profile's
-  env_share (`benchmarks.race_profile`); None without both."""
+  env_share (`benchmarks.race_profile`); None without both, or where the env's
+  episodes end early (EARLY_TERMINATION)."""
   b, p = rec.get("column_b"), rec.get("profile")
-  if not b or not p or not b.get("speedup"):
+  if not b or not p or not b.get("speedup") or rec["env"] in EARLY_TERMINATION:
     return None
   return b["speedup"] / p["env_share"]
 
@@ -272,9 +284,12 @@ def readme_block(recs: list) -> str:
            f"{b['target (>= 1.5x, returns)']}; Brax's time to threshold there "
            f"{b['Brax s to thr']} s" if b else "")
         + (f"; profiled {rec['profile']['machine']['date'][:10]} (benchmarks.race_profile)"
-           f": the env alone steps at {b['env alone steps/s (profiled)']}/s, "
-           f"{b[SHARE]} of jaxrl's training time, so a "
-           f"trainer's ceiling over Brax's at these settings is {b['ceiling over Brax']}"
+           f": the env alone steps at {b['env alone steps/s (profiled)']}/s"
+           + (f", {b[SHARE]} of jaxrl's training time, so a trainer's ceiling over "
+              f"Brax's at these settings is {b['ceiling over Brax']}"
+              if ceiling(rec) is not None else
+              " under random actions, which end its episodes early, so it resets more "
+              "often than in training: no share or ceiling is read from it")
            if b and rec.get("profile") else "")
         + (f"; (c) jaxrl at Brax's set: {c['jaxrl steps/s']} against "
            f"{c['Brax steps/s']} env steps/s ({c['jaxrl / Brax speed']}), returns "

@@ -307,6 +307,11 @@ def test_a_profiled_rung_reports_the_env_share_and_the_ceiling_over_brax(
   rec["column_b"]["speedup"] = 1.2
   rec["profile"] = {"num_envs": 4, "env_share": 0.6, "env_only_steps_per_s": 5000.0,
                     "jaxrl_steps_per_s": 3000.0, "machine": common.machine()}
+  # hopper falls under random actions: the env alone resets far more than training
+  assert robots_report.ceiling(rec) is None
+  assert "no share or ceiling claimed" in race_profile.line(rec)
+  assert "no share or ceiling is read from it" in robots_report.readme_block([rec])
+  rec["env"] = "halfcheetah"                         # runs every episode to 1000 steps
   assert robots_report.ceiling(rec) == pytest.approx(2.0)
   row = robots_report._equal_row(rec, "b", "jaxrl", "brax_same")
   assert row["env alone steps/s (profiled)"] == "5,000"
