@@ -35,7 +35,7 @@ QUICK_TASKS = ("CartpoleBalance",)
 TARGET_S = 1.0   # one timed sample lasts about this long
 
 
-def random_action_loop(step_fn, init_fn, n, steps, action_size):
+def _loop(step_fn, init_fn, n, steps, action_size):
   """run(key): `steps` steps under uniform random actions; a scalar that depends on
   every step's physics (XLA cannot drop the simulation)."""
   def run(key):
@@ -48,23 +48,21 @@ def random_action_loop(step_fn, init_fn, n, steps, action_size):
   return run
 
 
-def learner_env_loop(env, params, n, steps, act):
-  """run(key): `steps` steps of the batch every learner trains on
-  (`envs.learner_env(env, n)`) under uniform random actions in [-1, 1]."""
+def _wrapped(env, params, n, steps, act):
   venv = envs.learner_env(env, n)
 
   def step(state, k, a):
     out = venv.step(k, state, a, params)
     return out.state, out.reward.sum() + out.obs.sum()
-  return random_action_loop(step, lambda key: venv.reset(key, params)[1], n, steps, act)
+  return _loop(step, lambda key: venv.reset(key, params)[1], n, steps, act)
 
 
 def _raw(task_env, n, steps, act):
   def step(state, _, a):
     s = jax.vmap(task_env.step)(state, a)
     return s, s.reward.sum() + s.obs.sum()
-  return random_action_loop(
-      step, lambda key: jax.vmap(task_env.reset)(jax.random.split(key, n)), n, steps, act)
+  return _loop(step, lambda key: jax.vmap(task_env.reset)(jax.random.split(key, n)),
+               n, steps, act)
 
 
 def stepping(tasks, n: int = NUM_ENVS, reps: int = 3, steps: int = 20) -> list[dict]:
@@ -78,7 +76,7 @@ def stepping(tasks, n: int = NUM_ENVS, reps: int = 3, steps: int = 20) -> list[d
     task_env = env.unwrapped.playground_env
     act = env.action_space(params).shape[0]
     key = jax.random.PRNGKey(0)
-    loops = {"wrapped": learner_env_loop(env, params, n, steps, act)}
+    loops = {"wrapped": _wrapped(env, params, n, steps, act)}
     if task in RAW_TASKS:
       loops["raw"] = _raw(task_env, n, steps, act)
     compiled, compile_s = {}, {}

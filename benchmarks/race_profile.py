@@ -17,8 +17,8 @@ runs used:
 
 The env alone is a ceiling on any trainer's env steps/s on this env stack at that
 num_envs, where its episodes last as long as in training (not on envs whose robot
-falls under random actions: `robots_report.EARLY_TERMINATION`); `env_share` (jaxrl's rate over the env's) is the part of jaxrl's training
-time the env takes. Column (b)'s target asks jaxrl for 1.5x Brax's trainer's env
+falls under random actions: `robots_report.EARLY_TERMINATION`); `env_share`
+(jaxrl's rate over the env's) is the part of jaxrl's training time the env takes. Column (b)'s target asks jaxrl for 1.5x Brax's trainer's env
 steps/s at the same settings; the most a trainer here could reach over Brax's there
 is the race's jaxrl / Brax ratio divided by `env_share` (two ratios, each from one
 invocation, so the day's drift cancels in each). Where that ceiling is under 1.5x,
@@ -104,12 +104,13 @@ def profile(env: str, used: dict, algo: str = "ppo", reps: int = 3, seed: int = 
   chunk_steps = int(train_chunk()["step"]) - before
   _, e, params = algorithms.resolve_env(robots_trainers.env_name(env), used["env_kwargs"])
   n = int(used["num_envs"])
+  per_env = max(1, chunk_steps // n)          # the env alone's scan length
   alone, env_compile_s = common.compile_timed(
-      jax.jit(env_alone(e, params, n, max(1, chunk_steps // n))), key)
+      jax.jit(env_alone(e, params, n, per_env)), key)
   t = common.timeit_interleaved({"jaxrl": train_chunk,
                                  "env": lambda: np.asarray(alone(key))}, reps=reps)
   jaxrl_rate = chunk_steps / t["jaxrl"]["median_s"]
-  env_rate = n * max(1, chunk_steps // n) / t["env"]["median_s"]
+  env_rate = n * per_env / t["env"]["median_s"]
   return {"num_envs": n, "chunk_steps": chunk_steps, "reps": reps,
           "jaxrl_steps_per_s": jaxrl_rate, "env_only_steps_per_s": env_rate,
           "env_share": jaxrl_rate / env_rate,
